@@ -1,0 +1,59 @@
+cmake_minimum_required(VERSION 3.22)
+project(mcil LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+# build types: Release (default, -O2), Debug, ASan (address + undefined sanitizers).
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Release, Debug, RelWithDebInfo or ASan" FORCE)
+endif()
+set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG")
+set(CMAKE_C_FLAGS_RELEASE "-O2 -DNDEBUG")
+set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g -DNDEBUG")
+set(CMAKE_CXX_FLAGS_ASAN "-O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined")
+set(CMAKE_C_FLAGS_ASAN "${CMAKE_CXX_FLAGS_ASAN}")
+set(CMAKE_EXE_LINKER_FLAGS_ASAN "-fsanitize=address,undefined")
+set(CMAKE_SHARED_LINKER_FLAGS_ASAN "-fsanitize=address,undefined")
+
+# MCIL_NATIVE=ON tunes for the build machine (AVX2/FMA for Eigen); off by default so CI binaries run anywhere.
+option(MCIL_NATIVE "compile with -march=native" OFF)
+if(MCIL_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+find_package(Threads REQUIRED)
+find_package(OpenMP REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(mujoco REQUIRED)
+find_package(GTest REQUIRED)
+find_package(benchmark QUIET)
+find_package(MPI COMPONENTS CXX)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ZMQ REQUIRED IMPORTED_TARGET libzmq)
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+find_package(Curses REQUIRED)
+find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
+
+include_directories(${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+
+enable_testing()
+include(GoogleTest)
+
+# one library per part of the system; each folder owns its CMakeLists.txt.
+foreach(part common proto sim nn model lang actors replay learner evaluator deploy cli)
+  if(EXISTS ${CMAKE_SOURCE_DIR}/${part}/CMakeLists.txt)
+    add_subdirectory(${part})
+  endif()
+endforeach()
+add_subdirectory(tests)
+if(benchmark_FOUND AND EXISTS ${CMAKE_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,10 @@
+# the `mcil` binary: links every part and dispatches to its subcommands.
+add_executable(mcil main.cc)
+set(MCIL_PART_LIBS)
+foreach(lib mcil_sim mcil_actors mcil_nn mcil_model mcil_lang mcil_replay mcil_learner mcil_evaluator mcil_deploy)
+  if(TARGET ${lib})
+    list(APPEND MCIL_PART_LIBS ${lib})
+  endif()
+endforeach()
+target_link_libraries(mcil PRIVATE ${MCIL_PART_LIBS} mcil_proto mcil_common)
+set_target_properties(mcil PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -1,0 +1,68 @@
+// mcil: one binary, one subcommand per process role (see README.md and ../DESIGN.md §1).
+#include <google/protobuf/stubs/common.h>
+
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <string>
+
+#include "cli/commands.h"
+#include "common/flags.h"
+#include "proto/config.h"
+
+namespace mcil {
+
+int cmd_config(int argc, char** argv) {
+  Flags f("config", "Print the resolved config (embedded defaults, file, --set overrides) as text format.");
+  f.add_config_flags();
+  f.add_bool("hash", "print only the config hash that messages between processes carry");
+  if (!f.parse(argc, argv)) return 0;
+  const proto::Config cfg = load_config(f.str("config"), f.overrides());
+  if (f.on("hash")) {
+    std::printf("%016llx\n", static_cast<unsigned long long>(config_hash(cfg)));
+  } else {
+    std::fputs(config_to_text(cfg).c_str(), stdout);
+  }
+  return 0;
+}
+
+namespace {
+
+struct Command {
+  const char* name;
+  int (*fn)(int, char**);
+  const char* summary;
+};
+
+// the table of subcommands; parts add their entry when they land.
+const Command kCommands[] = {
+    {"config", cmd_config, "print the resolved config"},
+};
+
+void usage() {
+  std::fputs("usage: mcil <command> [flags]   (mcil <command> --help for its flags)\n\ncommands:\n", stderr);
+  for (const auto& c : kCommands) std::fprintf(stderr, "  %-10s %s\n", c.name, c.summary);
+}
+
+}  // namespace
+}  // namespace mcil
+
+int main(int argc, char** argv) {
+  GOOGLE_PROTOBUF_VERIFY_VERSION;
+  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
+    mcil::usage();
+    return argc < 2 ? 2 : 0;
+  }
+  for (const auto& c : mcil::kCommands) {
+    if (std::strcmp(argv[1], c.name) != 0) continue;
+    try {
+      return c.fn(argc - 2, argv + 2);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "mcil %s: error: %s\n", c.name, e.what());
+      return 1;
+    }
+  }
+  std::fprintf(stderr, "mcil: unknown command '%s'\n\n", argv[1]);
+  mcil::usage();
+  return 2;
+}

@@ -1,0 +1,282 @@
+#include "proto/config.h"
+
+#include <google/protobuf/descriptor.h>
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+#include <google/protobuf/text_format.h>
+
+#include <fstream>
+#include <sstream>
+#include <utility>
+
+namespace mcil {
+
+const std::vector<std::pair<std::string_view, std::string_view>>& embedded_configs();
+
+namespace {
+
+namespace pb = google::protobuf;
+
+class Collector : public pb::io::ErrorCollector {
+ public:
+  explicit Collector(std::string_view origin) : origin_(origin) {}
+  void AddError(int line, int column, const std::string& message) override {
+    if (!first_.empty()) return;
+    std::ostringstream os;
+    os << origin_ << ":" << line + 1 << ":" << column + 1 << ": " << message;
+    first_ = os.str();
+  }
+  void AddWarning(int, int, const std::string&) override {}
+  const std::string& first() const { return first_; }
+
+ private:
+  std::string origin_;
+  std::string first_;
+};
+
+std::string field_list(const pb::Descriptor* d) {
+  std::string s;
+  for (int i = 0; i < d->field_count(); ++i) {
+    if (i) s += ", ";
+    s += d->field(i)->name();
+  }
+  return s;
+}
+
+template <class T>
+T parse_number(std::string_view path, std::string_view v) {
+  std::string s(v);
+  std::istringstream is(s);
+  T x{};
+  is >> x;
+  if (is.fail() || !is.eof()) throw ConfigError("config field '" + std::string(path) + "': '" + s + "' is not a valid number");
+  return x;
+}
+
+bool parse_bool(std::string_view path, std::string_view v) {
+  if (v == "true" || v == "1") return true;
+  if (v == "false" || v == "0") return false;
+  throw ConfigError("config field '" + std::string(path) + "': '" + std::string(v) + "' is not true/false");
+}
+
+void set_scalar(pb::Message* m, const pb::FieldDescriptor* f, std::string_view path, std::string_view v) {
+  const pb::Reflection* r = m->GetReflection();
+  const bool rep = f->is_repeated();
+  switch (f->cpp_type()) {
+#define MCIL_CASE(CT, T, Set, Add) \
+  case pb::FieldDescriptor::CT: {  \
+    T x = parse_number<T>(path, v); \
+    rep ? r->Add(m, f, x) : r->Set(m, f, x); \
+    break; }
+    MCIL_CASE(CPPTYPE_INT32, int32_t, SetInt32, AddInt32)
+    MCIL_CASE(CPPTYPE_INT64, int64_t, SetInt64, AddInt64)
+    MCIL_CASE(CPPTYPE_UINT32, uint32_t, SetUInt32, AddUInt32)
+    MCIL_CASE(CPPTYPE_UINT64, uint64_t, SetUInt64, AddUInt64)
+    MCIL_CASE(CPPTYPE_FLOAT, float, SetFloat, AddFloat)
+    MCIL_CASE(CPPTYPE_DOUBLE, double, SetDouble, AddDouble)
+#undef MCIL_CASE
+    case pb::FieldDescriptor::CPPTYPE_BOOL: {
+      bool b = parse_bool(path, v);
+      rep ? r->AddBool(m, f, b) : r->SetBool(m, f, b);
+      break;
+    }
+    case pb::FieldDescriptor::CPPTYPE_STRING:
+      rep ? r->AddString(m, f, std::string(v)) : r->SetString(m, f, std::string(v));
+      break;
+    case pb::FieldDescriptor::CPPTYPE_ENUM: {
+      const pb::EnumValueDescriptor* e = f->enum_type()->FindValueByName(std::string(v));
+      if (!e) throw ConfigError("config field '" + std::string(path) + "': unknown value '" + std::string(v) + "'");
+      rep ? r->AddEnum(m, f, e) : r->SetEnum(m, f, e);
+      break;
+    }
+    case pb::FieldDescriptor::CPPTYPE_MESSAGE:
+      throw ConfigError("config field '" + std::string(path) + "' is a message; set one of its fields (" +
+                        field_list(f->message_type()) + ")");
+  }
+}
+
+[[noreturn]] void bad(const std::string& field, const std::string& why) {
+  throw ConfigError("config field '" + field + "': " + why);
+}
+
+}  // namespace
+
+std::vector<std::string> embedded_config_names() {
+  std::vector<std::string> names;
+  for (auto& [n, t] : embedded_configs()) names.emplace_back(n);
+  return names;
+}
+
+proto::Config parse_config_text(std::string_view text, std::string_view origin) {
+  proto::Config cfg;
+  pb::TextFormat::Parser parser;
+  Collector errors(origin);
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(std::string(text), &cfg)) {
+    throw ConfigError(errors.first().empty() ? std::string(origin) + ": cannot parse config" : errors.first());
+  }
+  return cfg;
+}
+
+proto::Config load_config(std::string_view name_or_path, const std::vector<std::string>& overrides) {
+  proto::Config cfg;
+  bool found = false;
+  for (auto& [n, t] : embedded_configs()) {
+    if (n == name_or_path) {
+      cfg = parse_config_text(t, "configs/" + std::string(n) + ".pbtxt (embedded)");
+      found = true;
+    }
+  }
+  if (!found) {
+    std::ifstream in{std::string(name_or_path)};
+    if (!in) {
+      std::string names;
+      for (auto& n : embedded_config_names()) names += (names.empty() ? "" : ", ") + n;
+      throw ConfigError("config '" + std::string(name_or_path) + "' is neither an embedded config (" + names +
+                        ") nor a readable file");
+    }
+    std::stringstream ss;
+    ss << in.rdbuf();
+    cfg = parse_config_text(ss.str(), name_or_path);
+  }
+  for (const auto& o : overrides) apply_override(cfg, o);
+  validate_config(cfg);
+  return cfg;
+}
+
+void apply_override(proto::Config& cfg, std::string_view assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string_view::npos || eq == 0)
+    throw ConfigError("override '" + std::string(assignment) + "' is not of the form path.to.field=value");
+  const std::string path(assignment.substr(0, eq));
+  const std::string_view value = assignment.substr(eq + 1);
+  pb::Message* m = &cfg;
+  size_t start = 0;
+  std::string walked;
+  while (true) {
+    const size_t dot = path.find('.', start);
+    const std::string name = path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
+    const pb::Descriptor* d = m->GetDescriptor();
+    const pb::FieldDescriptor* f = d->FindFieldByName(name);
+    walked += (walked.empty() ? "" : ".") + name;
+    if (!f)
+      throw ConfigError("unknown config field '" + walked + "' (" + (d == proto::Config::descriptor() ? std::string("top level") : std::string(d->name())) +
+                        " has: " + field_list(d) + ")");
+    if (dot == std::string::npos) {
+      if (f->is_repeated()) {
+        m->GetReflection()->ClearField(m, f);
+        size_t s = 0;
+        while (s <= value.size()) {
+          size_t c = value.find(',', s);
+          if (c == std::string_view::npos) c = value.size();
+          if (c > s) set_scalar(m, f, path, value.substr(s, c - s));
+          s = c + 1;
+        }
+      } else {
+        set_scalar(m, f, path, value);
+      }
+      return;
+    }
+    if (f->cpp_type() != pb::FieldDescriptor::CPPTYPE_MESSAGE || f->is_repeated())
+      throw ConfigError("config field '" + walked + "' has no sub-fields");
+    m = m->GetReflection()->MutableMessage(m, f);
+    start = dot + 1;
+  }
+}
+
+void validate_config(const proto::Config& c) {
+  const auto& s = c.sim();
+  if (s.control_hz() <= 0 || s.control_hz() > 1000) bad("sim.control_hz", "must be in 1..1000");
+  if (s.substeps() <= 0 || s.substeps() > 1000) bad("sim.substeps", "must be in 1..1000");
+  if (s.image_size() < 16 || s.image_size() > 512) bad("sim.image_size", "must be in 16..512");
+  const auto& co = c.collect();
+  if (co.hours() <= 0) bad("collect.hours", "must be positive");
+  if (co.actors() <= 0 || co.actors() > 256) bad("collect.actors", "must be in 1..256");
+  if (co.mode() != "play" && co.mode() != "demos") bad("collect.mode", "must be \"play\" or \"demos\"");
+  if (co.shard_steps() < 64) bad("collect.shard_steps", "must be at least 64");
+  if (co.demos_per_task() <= 0) bad("collect.demos_per_task", "must be positive");
+  const auto& l = c.lang();
+  if (l.encoder() != "scratch" && l.encoder() != "pretrained") bad("lang.encoder", "must be \"scratch\" or \"pretrained\"");
+  if (l.vocab_size() < 32 || l.vocab_size() > 100000) bad("lang.vocab_size", "must be in 32..100000");
+  const auto& m = c.model();
+  if (m.obs() != "state" && m.obs() != "pixels") bad("model.obs", "must be \"state\" or \"pixels\"");
+  for (auto [name, v] : {std::pair{"model.mlp_hidden", m.mlp_hidden()}, {"model.rnn_hidden", m.rnn_hidden()},
+                         {"model.plan_dim", m.plan_dim()}, {"model.goal_dim", m.goal_dim()},
+                         {"model.token_embed_dim", m.token_embed_dim()}, {"model.pretrained_dim", m.pretrained_dim()},
+                         {"model.mixtures", m.mixtures()}}) {
+    if (v <= 0 || v > 16384) bad(name, "must be in 1..16384");
+  }
+  if (m.action_bins() < 2 || m.action_bins() > 65536) bad("model.action_bins", "must be in 2..65536");
+  if (!(m.beta() >= 0)) bad("model.beta", "must be >= 0");
+  const auto& t = c.train();
+  if (t.batch_sequences() <= 0) bad("train.batch_sequences", "must be positive");
+  if (t.window_min() < 2) bad("train.window_min", "must be at least 2");
+  if (t.window_max() < t.window_min()) bad("train.window_max", "must be >= train.window_min");
+  if (!(t.lr() > 0)) bad("train.lr", "must be positive");
+  if (!(t.grad_clip() >= 0)) bad("train.grad_clip", "must be >= 0 (0 disables clipping)");
+  if (t.steps() <= 0) bad("train.steps", "must be positive");
+  if (t.minutes() < 0) bad("train.minutes", "must be >= 0");
+  if (t.checkpoint_every() <= 0) bad("train.checkpoint_every", "must be positive");
+  if (t.publish_every() <= 0) bad("train.publish_every", "must be positive");
+  for (int i = 0; i < t.datasets_size(); ++i) {
+    const auto& d = t.datasets(i);
+    const std::string f = "train.datasets[" + std::to_string(i) + "]";
+    if (d.name().empty()) bad(f + ".name", "is required");
+    static const char* goals[] = {"state", "image", "lang_scratch", "lang_pretrained", "task_id"};
+    bool ok = false;
+    for (auto g : goals) ok |= d.goal() == g;
+    if (!ok) bad(f + ".goal", "must be one of state, image, lang_scratch, lang_pretrained, task_id");
+  }
+  const auto& r = c.replay();
+  if (r.annotate_windows() < 0) bad("replay.annotate_windows", "must be >= 0");
+  if (!(r.annotate_share() > 0 && r.annotate_share() <= 1)) bad("replay.annotate_share", "must be in (0, 1]");
+  if (r.loaders() <= 0 || r.loaders() > 256) bad("replay.loaders", "must be in 1..256");
+  if (r.queue_batches() <= 0) bad("replay.queue_batches", "must be positive");
+  const auto& n = c.net();
+  for (auto [name, v] : {std::pair{"net.batch_endpoint", &n.batch_endpoint()}, {"net.params_endpoint", &n.params_endpoint()},
+                         {"net.metrics_endpoint", &n.metrics_endpoint()}, {"net.results_endpoint", &n.results_endpoint()}}) {
+    if (v->rfind("tcp://", 0) != 0 && v->rfind("ipc://", 0) != 0 && v->rfind("inproc://", 0) != 0)
+      bad(name, "must be a ZeroMQ endpoint (tcp://host:port or ipc://path), got '" + *v + "'");
+  }
+  const auto& e = c.eval();
+  if (e.evaluators() <= 0 || e.evaluators() > 256) bad("eval.evaluators", "must be in 1..256");
+  if (e.episodes_per_task() <= 0) bad("eval.episodes_per_task", "must be positive");
+  if (e.stage_timeout_steps() <= 0) bad("eval.stage_timeout_steps", "must be positive");
+  if (e.pause_steps() < 0) bad("eval.pause_steps", "must be >= 0");
+  if (e.replan_every() <= 0) bad("eval.replan_every", "must be positive");
+  for (int i = 0; i < e.chains_size(); ++i)
+    if (e.chains(i) < 2 || e.chains(i) > 4) bad("eval.chains", "chain lengths must be 2, 3 or 4");
+}
+
+uint64_t config_hash(const proto::Config& c) {
+  // fnv-1a over the deterministic serialization of the shape-defining parts.
+  proto::Config shape;
+  *shape.mutable_model() = c.model();
+  shape.mutable_model()->clear_seed();
+  *shape.mutable_lang() = c.lang();
+  shape.mutable_lang()->clear_seed();
+  shape.mutable_train()->set_window_min(c.train().window_min());
+  shape.mutable_train()->set_window_max(c.train().window_max());
+  std::string bytes;
+  {
+    pb::io::StringOutputStream raw(&bytes);
+    pb::io::CodedOutputStream out(&raw);
+    out.SetSerializationDeterministic(true);
+    shape.SerializeToCodedStream(&out);
+  }
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char ch : bytes) {
+    h ^= ch;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+std::string config_to_text(const proto::Config& cfg) {
+  std::string s;
+  pb::TextFormat::PrintToString(cfg, &s);
+  return s;
+}
+
+}  // namespace mcil

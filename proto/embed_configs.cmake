@@ -1,0 +1,11 @@
+# writes a C++ table of every configs/*.pbtxt file (name -> text) to OUT.
+file(GLOB files ${CONFIG_DIR}/*.pbtxt)
+list(SORT files)
+set(body "// generated from configs/*.pbtxt by proto/embed_configs.cmake; do not edit\n#include <string_view>\n#include <utility>\n#include <vector>\nnamespace mcil {\nconst std::vector<std::pair<std::string_view, std::string_view>>& embedded_configs() {\n  static const std::vector<std::pair<std::string_view, std::string_view>> table = {\n")
+foreach(f ${files})
+  get_filename_component(name ${f} NAME_WE)
+  file(READ ${f} text)
+  string(APPEND body "    {\"${name}\", R\"mcilcfg(${text})mcilcfg\"},\n")
+endforeach()
+string(APPEND body "  };\n  return table;\n}\n}  // namespace mcil\n")
+file(WRITE ${OUT} "${body}")

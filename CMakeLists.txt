@@ -19,8 +19,8 @@ set(CMAKE_C_FLAGS_ASAN "${CMAKE_CXX_FLAGS_ASAN}")
 set(CMAKE_EXE_LINKER_FLAGS_ASAN "-fsanitize=address,undefined")
 set(CMAKE_SHARED_LINKER_FLAGS_ASAN "-fsanitize=address,undefined")
 
-# MCIL_NATIVE=ON tunes for the build machine (AVX2/FMA for Eigen); off by default so CI binaries run anywhere.
-option(MCIL_NATIVE "compile with -march=native" OFF)
+# mcil is built where it runs (install-deps + build), so tune for this CPU by default.
+option(MCIL_NATIVE "compile with -march=native (AVX2/FMA for Eigen); turn off for portable binaries" ON)
 if(MCIL_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -48,7 +48,7 @@ enable_testing()
 include(GoogleTest)
 
 # one library per part of the system; each folder owns its CMakeLists.txt.
-foreach(part common proto sim nn model lang actors replay learner evaluator deploy cli)
+foreach(part common proto net sim nn model lang actors replay learner evaluator deploy cli)
   if(EXISTS ${CMAKE_SOURCE_DIR}/${part}/CMakeLists.txt)
     add_subdirectory(${part})
   endif()

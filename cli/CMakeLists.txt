@@ -1,7 +1,7 @@
 # the `mcil` binary: links every part and dispatches to its subcommands.
 add_executable(mcil main.cc)
 set(MCIL_PART_LIBS)
-foreach(lib mcil_sim mcil_actors mcil_collect mcil_nn mcil_model mcil_lang mcil_use mcil_replay mcil_learner mcil_evaluator mcil_deploy)
+foreach(lib mcil_net mcil_sim mcil_actors mcil_collect mcil_nn mcil_model mcil_lang mcil_use mcil_replay mcil_learner mcil_evaluator mcil_deploy)
   if(TARGET ${lib})
     list(APPEND MCIL_PART_LIBS ${lib})
   endif()

@@ -36,7 +36,21 @@ struct Command {
 
 // the table of subcommands; parts add their entry when they land.
 const Command kCommands[] = {
+    {"collect", cmd_collect, "run play/demo actors in parallel and write episode shards"},
+    {"inspect", cmd_inspect, "what shards hold: frames, duration, oracle events, checksums"},
+    {"render", cmd_render, "render an episode of a shard to PNG frames (and video with ffmpeg)"},
+    {"annotate", cmd_annotate, "pair a share of play windows with hindsight instructions"},
     {"config", cmd_config, "print the resolved config"},
+    {"batch-sink", cmd_batch_sink, "stand-in learner rank: receive, validate and count batches"},
+    {"batch-source", cmd_batch_source, "stand-in loader: send synthetic batches"},
+    {"net-keygen", cmd_net_keygen, "write CURVE key pairs for net.curve_key_dir"},
+    {"learn", cmd_learn, "train the model on play shards + annotations (data parallel with mpirun -np R)"},
+    {"train-synthetic", cmd_train_synthetic, "train the model on in-memory synthetic play; print the loss curve"},
+    {"eval", cmd_eval, "run Multi-18 and Chain-N from a checkpoint (or --method scripted) in parallel evaluators"},
+    {"results", cmd_results, "paper-style table (and --png bar chart) of an eval results file"},
+    {"skills", cmd_skills, "scripted skill success table (and --chains counts)"},
+    {"embed", cmd_embed, "embed texts with the pretrained sentence encoder (TransferLangLfP)"},
+    {"phrases", cmd_phrases, "instruction sets (train/test/ood_syn), counts, tokenizer vocab, annotator quality"},
 };
 
 void usage() {

@@ -198,7 +198,9 @@ void validate_config(const proto::Config& c) {
   if (co.demos_per_task() <= 0) bad("collect.demos_per_task", "must be positive");
   const auto& l = c.lang();
   if (l.encoder() != "scratch" && l.encoder() != "pretrained") bad("lang.encoder", "must be \"scratch\" or \"pretrained\"");
-  if (l.vocab_size() < 32 || l.vocab_size() > 100000) bad("lang.vocab_size", "must be in 32..100000");
+  // byte-level BPE (lang/tokenizer.h): padding, 256 byte ids and 32 oov-word buckets, then merges.
+  if (l.vocab_size() < 289 || l.vocab_size() > 100000)
+    bad("lang.vocab_size", "must be in 289..100000 (pad + 256 bytes + 32 oov buckets + merges)");
   const auto& m = c.model();
   if (m.obs() != "state" && m.obs() != "pixels") bad("model.obs", "must be \"state\" or \"pixels\"");
   for (auto [name, v] : {std::pair{"model.mlp_hidden", m.mlp_hidden()}, {"model.rnn_hidden", m.rnn_hidden()},
@@ -208,6 +210,12 @@ void validate_config(const proto::Config& c) {
     if (v <= 0 || v > 16384) bad(name, "must be in 1..16384");
   }
   if (m.action_bins() < 2 || m.action_bins() > 65536) bad("model.action_bins", "must be in 2..65536");
+  for (auto [name, v] : {std::pair{"model.posterior_layers", m.posterior_layers()}, {"model.policy_layers", m.policy_layers()},
+                         {"model.prior_layers", m.prior_layers()}, {"model.goal_layers", m.goal_layers()}}) {
+    if (v < 1 || v > 8) bad(name, "must be in 1..8");
+  }
+  if (m.num_tasks() < 1 || m.num_tasks() > 100000) bad("model.num_tasks", "must be in 1..100000");
+  if (m.vocab_size() < 0 || m.vocab_size() > 100000) bad("model.vocab_size", "must be in 0..100000 (0: lang.vocab_size)");
   if (!(m.beta() >= 0)) bad("model.beta", "must be >= 0");
   const auto& t = c.train();
   if (t.batch_sequences() <= 0) bad("train.batch_sequences", "must be positive");
@@ -239,6 +247,11 @@ void validate_config(const proto::Config& c) {
     if (v->rfind("tcp://", 0) != 0 && v->rfind("ipc://", 0) != 0 && v->rfind("inproc://", 0) != 0)
       bad(name, "must be a ZeroMQ endpoint (tcp://host:port or ipc://path), got '" + *v + "'");
   }
+  if (n.learner_ranks() < 1 || n.learner_ranks() > 1024) bad("net.learner_ranks", "must be in 1..1024");
+  if (n.batch_credits() < 1 || n.batch_credits() > 1024) bad("net.batch_credits", "must be in 1..1024");
+  if (n.heartbeat_ms() < 10 || n.heartbeat_ms() > 60000) bad("net.heartbeat_ms", "must be in 10..60000");
+  if (n.peer_timeout_ms() <= n.heartbeat_ms()) bad("net.peer_timeout_ms", "must be larger than net.heartbeat_ms");
+  if (n.max_message_mb() < 1 || n.max_message_mb() > 2047) bad("net.max_message_mb", "must be in 1..2047 (messages are parsed with 31-bit sizes)");
   const auto& e = c.eval();
   if (e.evaluators() <= 0 || e.evaluators() > 256) bad("eval.evaluators", "must be in 1..256");
   if (e.episodes_per_task() <= 0) bad("eval.episodes_per_task", "must be positive");

@@ -1,0 +1,282 @@
+#include "evaluator/episode.h"
+
+#include <algorithm>
+#include <sstream>
+#include <stdexcept>
+
+#include "actors/skills.h"
+#include "common/atomic_file.h"
+#include "lang/phrases.h"
+#include "model/policy.h"
+
+namespace mcil::eval {
+
+using sim::Task;
+
+const char* method_name(Method m) {
+  switch (m) {
+    case Method::kLang:
+      return "lang";
+    case Method::kPretrained:
+      return "pretrained";
+    case Method::kGoalState:
+      return "goal_state";
+    case Method::kTaskId:
+      return "task_id";
+    case Method::kScripted:
+      return "scripted";
+  }
+  return "?";
+}
+
+Method method_from_name(const std::string& s) {
+  for (Method m : {Method::kLang, Method::kPretrained, Method::kGoalState, Method::kTaskId, Method::kScripted})
+    if (s == method_name(m)) return m;
+  throw std::invalid_argument("unknown method '" + s + "' (lang, pretrained, goal_state, task_id, scripted)");
+}
+
+Method default_method(const model::ModelDims& d) {
+  if (d.has_goal[static_cast<int>(model::GoalKind::kLangScratch)]) return Method::kLang;
+  if (d.has_goal[static_cast<int>(model::GoalKind::kLangPretrained)]) return Method::kPretrained;
+  return Method::kGoalState;
+}
+
+Instructions load_instructions(const std::string& src) {
+  Instructions ins;
+  ins.source = src;
+  if (auto set = lang::phrase_set_from_name(src)) {
+    const auto& pb = lang::Phrasebook::get();
+    for (int t = 0; t < sim::kNumTasks; ++t) ins.per_task[t] = pb.set(*set, static_cast<Task>(t));
+    return ins;
+  }
+  std::string text;
+  try {
+    text = read_file(src);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("instructions '" + src +
+                             "': neither a phrase set (train, test, ood_syn) nor a readable file: " + e.what());
+  }
+  std::istringstream in(text);
+  std::string line;
+  for (int no = 1; std::getline(in, line); ++no) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    const size_t tab = line.find('\t');
+    if (tab == std::string::npos || tab + 1 >= line.size())
+      throw std::runtime_error(src + ":" + std::to_string(no) + ": expected 'task<TAB>instruction'");
+    auto t = sim::task_from_name(line.substr(0, tab));
+    if (!t) throw std::runtime_error(src + ":" + std::to_string(no) + ": unknown task '" + line.substr(0, tab) + "'");
+    ins.per_task[static_cast<int>(*t)].push_back(line.substr(tab + 1));
+  }
+  return ins;
+}
+
+std::vector<EpisodeSpec> make_work_list(const BenchmarkOptions& opt, const Instructions& ins) {
+  std::vector<EpisodeSpec> out;
+  sim::Rng rng(opt.seed);
+  auto instruction = [&](Task t) -> const std::string& {
+    const auto& v = ins.per_task[static_cast<int>(t)];
+    if (v.empty())
+      throw std::runtime_error("instructions '" + ins.source + "' have none for task " +
+                               std::string(sim::task_name(t)));
+    return v[rng() % v.size()];
+  };
+  std::vector<Task> tasks = opt.tasks;
+  if (tasks.empty())
+    for (int t = 0; t < sim::kNumTasks; ++t) tasks.push_back(static_cast<Task>(t));
+  for (Task t : tasks)
+    for (int k = 0; k < opt.episodes_per_task; ++k) {
+      EpisodeSpec e;
+      e.index = static_cast<int>(out.size());
+      e.kind = EpisodeKind::kMulti;
+      e.tasks = {t};
+      e.instructions = {instruction(t)};
+      e.seed = rng();
+      out.push_back(std::move(e));
+    }
+  for (int n : opt.chains) {
+    if (n < 2 || n > 4) throw std::invalid_argument("chain length must be 2, 3 or 4, got " + std::to_string(n));
+    std::vector<std::vector<Task>> all = sim::enumerate_chains(n);
+    if (opt.chain_samples > 0 && opt.chain_samples < static_cast<int>(all.size())) {
+      std::shuffle(all.begin(), all.end(), rng);  // seeded: the same sample every run
+      all.resize(opt.chain_samples);
+    }
+    for (auto& chain : all) {
+      EpisodeSpec e;
+      e.index = static_cast<int>(out.size());
+      e.kind = EpisodeKind::kChain;
+      for (Task t : chain) e.instructions.push_back(instruction(t));
+      e.tasks = std::move(chain);
+      e.seed = rng();
+      out.push_back(std::move(e));
+    }
+  }
+  return out;
+}
+
+namespace {
+
+class ScriptedAgent : public Agent {
+ public:
+  void begin_episode(uint64_t seed) override { rng_.seed(seed); }
+  void begin_stage(Task task, const std::string&, const float*) override { skill_ = actors::make_skill(task, rng_()); }
+  void act(sim::Env&, const float* s, float* a) override {
+    if (skill_ && skill_->act(s, a)) return;
+    skill_.reset();  // finished: hold the gripper where it is, fingers as they are
+    std::copy(s, s + sim::kActionDim, a);
+  }
+
+ private:
+  sim::Rng rng_;
+  std::unique_ptr<actors::Skill> skill_;
+};
+
+class PolicyAgent : public Agent {
+ public:
+  PolicyAgent(const TrainedModel& tm, Method method, std::shared_ptr<const sim::Scene> scene, const EmbeddingTable* emb)
+      : tm_(tm),
+        method_(method),
+        emb_(emb),
+        policy_(*tm.model,
+                model::ActionQuantizer(sim::action_bounds().lo, sim::action_bounds().hi, tm.model->dims().NB),
+                model::PolicyOptions{.replan_every = std::max(1, tm.cfg.eval().replan_every())}) {
+    const auto& d = tm.model->dims();
+    auto need = [&](model::GoalKind k, const char* what) {
+      if (!d.has_goal[static_cast<int>(k)])
+        throw std::invalid_argument(std::string("method ") + method_name(method) + " needs a model with a " + what +
+                                    " goal encoder; " + tm.path + " has none");
+    };
+    if (method == Method::kLang) {
+      need(model::GoalKind::kLangScratch, "scratch language");
+      if (!tm.tokenizer) throw std::invalid_argument("method lang: " + tm.path + " carries no tokenizer");
+    } else if (method == Method::kPretrained) {
+      need(model::GoalKind::kLangPretrained, "pretrained language");
+      if (!emb_) throw std::invalid_argument("method pretrained: no sentence embeddings given");
+    } else if (method == Method::kTaskId) {
+      need(model::GoalKind::kTaskId, "task id");
+    } else if (method == Method::kGoalState) {
+      if (d.pixels) throw std::invalid_argument("method goal_state: pixel models take goal images (not done yet)");
+      proto::SimConfig sc = tm.cfg.sim();
+      sc.set_pixels(false);
+      demo_env_ = std::make_unique<sim::Env>(scene, sc);
+    } else {
+      throw std::invalid_argument("make_policy_agent: method scripted has no policy");
+    }
+    tokens_.reserve(64);
+  }
+
+  void begin_episode(uint64_t seed) override {
+    rng_.seed(seed);
+    policy_.reset();
+  }
+
+  void begin_stage(Task task, const std::string& text, const float* start) override {
+    switch (method_) {
+      case Method::kLang: {
+        tm_.tokenizer->encode_into(text, &tokens_);
+        const int V = tm_.model->dims().vocab;
+        for (auto& id : tokens_)
+          if (id >= V) id = id % V;  // a vocab larger than the table (should not happen with a matching file)
+        if (tokens_.empty()) tokens_.push_back(lang::Tokenizer::kFirstByteId + ' ');
+        policy_.set_goal_tokens(tokens_.data(), static_cast<int>(tokens_.size()));
+        break;
+      }
+      case Method::kPretrained: {
+        auto it = emb_->find(text);
+        if (it == emb_->end()) throw std::logic_error("no embedding for instruction '" + text + "'");
+        policy_.set_goal_embedding(it->second.data());
+        break;
+      }
+      case Method::kTaskId:
+        policy_.set_goal_task(static_cast<int>(task));
+        break;
+      case Method::kGoalState: {
+        // the goal a test demonstration would show: the scripted skill's end state from here.
+        demo_env_->pose(start);
+        auto skill = actors::make_skill(task, rng_());
+        float s[sim::kStateDim], a[sim::kActionDim];
+        for (int t = 0; t < 300; ++t) {
+          demo_env_->state(s);
+          if (!skill->act(s, a)) break;
+          demo_env_->step(a);
+        }
+        demo_env_->state(goal_);
+        policy_.set_goal_state(goal_);
+        break;
+      }
+      case Method::kScripted:
+        break;
+    }
+  }
+
+  void act(sim::Env& env, const float* s, float* a) override {
+    if (tm_.model->dims().pixels) {
+      float p[sim::kProprioDim];
+      env.proprio(p);
+      policy_.act(nullptr, env.pixels(), p, a);
+    } else {
+      policy_.act(s, nullptr, nullptr, a);
+    }
+  }
+
+ private:
+  const TrainedModel& tm_;
+  Method method_;
+  const EmbeddingTable* emb_;
+  model::Policy policy_;
+  std::unique_ptr<sim::Env> demo_env_;
+  std::vector<int32_t> tokens_;
+  sim::Rng rng_;
+  float goal_[sim::kStateDim] = {};
+};
+
+}  // namespace
+
+std::unique_ptr<Agent> make_scripted_agent() { return std::make_unique<ScriptedAgent>(); }
+
+std::unique_ptr<Agent> make_policy_agent(const TrainedModel& tm, Method method, std::shared_ptr<const sim::Scene> scene,
+                                         const EmbeddingTable* embeddings) {
+  return std::make_unique<PolicyAgent>(tm, method, std::move(scene), embeddings);
+}
+
+void run_episode(sim::Env& env, Agent& agent, const EpisodeSpec& ep, const StageTiming& timing,
+                 std::vector<StageResult>& out) {
+  sim::Rng rng(ep.seed);
+  float start[sim::kStateDim], s[sim::kStateDim], a[sim::kActionDim];
+  if (ep.kind == EpisodeKind::kMulti)
+    sim::sample_valid_start(ep.tasks[0], rng, start);
+  else
+    sim::sample_chain_start(ep.tasks, rng, start);
+  env.reset_to(start);
+  agent.begin_episode(rng());
+  out.assign(ep.tasks.size(), StageResult{});
+  for (size_t k = 0; k < ep.tasks.size(); ++k) {
+    const Task task = ep.tasks[k];
+    env.state(start);  // this stage's start: where the previous stage (and pause) left the scene
+    StageResult& r = out[k];
+    r.valid = sim::task_valid(task, start);
+    r.steps = timing.timeout_steps;
+    agent.begin_stage(task, ep.instructions[k], start);
+    for (int t = 0; t < timing.timeout_steps; ++t) {
+      env.state(s);
+      agent.act(env, s, a);
+      env.step(a);
+      env.state(s);
+      // a stage that was impossible at its start (e.g. after a failed stage) never counts,
+      // even if the oracle's end condition already holds (close_drawer on a closed drawer).
+      if (r.valid && sim::task_success(task, start, s)) {
+        r.success = true;
+        r.steps = t + 1;
+        break;
+      }
+    }
+    if (k + 1 < ep.tasks.size())
+      for (int t = 0; t < timing.pause_steps; ++t) {
+        env.state(s);
+        agent.act(env, s, a);
+        env.step(a);
+      }
+  }
+}
+
+}  // namespace mcil::eval

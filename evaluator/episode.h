@@ -1,0 +1,108 @@
+// the benchmarks of DESIGN.md §5 as a list of episodes, the agents that act in them (learned
+// policies for each method, and the scripted oracle), and the closed-loop episode runner.
+//
+// an episode is one Multi-18 attempt (one stage) or one Chain-N sequence (N stages). a stage:
+// the goal is set once, the agent acts for up to timeout_steps control steps and succeeds as
+// soon as task_success(task, stage start, now) holds; then pause_steps more steps with the same
+// goal (the person "types" the next instruction), then the next stage starts from where the
+// scene is.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "evaluator/trained_model.h"
+#include "sim/env.h"
+#include "sim/tasks.h"
+
+namespace mcil::eval {
+
+// how goals are given to the agent.
+enum class Method {
+  kLang,        // scratch subword tokens of the instruction (LangBC, LangLfP)
+  kPretrained,  // a frozen sentence embedding of the instruction (TransferLangLfP)
+  kGoalState,   // the final state of a scripted demonstration from the stage start (LfP)
+  kTaskId,      // the task id (a restricted baseline)
+  kScripted,    // no model: the scripted skill of the task (evaluator sanity oracle)
+};
+const char* method_name(Method);
+// "lang", "pretrained", "goal_state", "task_id", "scripted"; throws std::invalid_argument.
+Method method_from_name(const std::string&);
+// the method a model was trained for: lang if it has a scratch language encoder, else
+// pretrained, else goal_state.
+Method default_method(const model::ModelDims&);
+
+// instructions per task (index = task id), each non-empty.
+struct Instructions {
+  std::string source;  // "test", "train", "ood_syn" or the file path
+  std::vector<std::string> per_task[sim::kNumTasks];
+};
+// a phrase set name, or a file of "task<TAB>instruction" lines (# comments and blank lines
+// skipped). throws std::runtime_error naming the file and line for an unknown task or a bad
+// line, and when the file gives no instruction for a task the benchmark needs (checked later by
+// make_work_list).
+Instructions load_instructions(const std::string& set_or_file);
+
+enum class EpisodeKind { kMulti, kChain };
+
+struct EpisodeSpec {
+  int index = 0;  // position in the work list
+  EpisodeKind kind = EpisodeKind::kMulti;
+  std::vector<sim::Task> tasks;           // 1 for Multi-18, N for Chain-N
+  std::vector<std::string> instructions;  // one per stage
+  uint64_t seed = 0;                      // start state and agent sampling
+};
+
+struct BenchmarkOptions {
+  int episodes_per_task = 10;
+  std::vector<sim::Task> tasks;  // Multi-18 tasks (empty: all 18)
+  std::vector<int> chains;       // chain lengths (2..4)
+  int chain_samples = 0;         // sequences per chain length (0: every valid sequence)
+  uint64_t seed = 100;
+};
+
+// the whole benchmark, deterministic in opt.seed: Multi-18 episodes first (task-major), then
+// each chain length. chain sequences are a seeded sample of sim::enumerate_chains(n) when
+// chain_samples > 0. throws std::runtime_error when a needed task has no instruction.
+std::vector<EpisodeSpec> make_work_list(const BenchmarkOptions& opt, const Instructions& ins);
+
+class Agent {
+ public:
+  virtual ~Agent() = default;
+  virtual void begin_episode(uint64_t seed) = 0;
+  // the new goal; `start19` is the scene at the start of the stage.
+  virtual void begin_stage(sim::Task task, const std::string& instruction, const float* start19) = 0;
+  virtual void act(sim::Env& env, const float* state19, float* action8) = 0;
+};
+
+// the scripted skill of each stage's task (a finished skill holds still).
+std::unique_ptr<Agent> make_scripted_agent();
+
+// sentence embeddings of every instruction, computed once before the evaluators fork.
+using EmbeddingTable = std::unordered_map<std::string, std::vector<float>>;
+
+// a model::Policy over tm.model (which must outlive the agent) for `method`. kGoalState runs
+// the scripted skill in a private Env (from `scene`) from the stage start and uses its final
+// state. kPretrained needs `embeddings` (not owned). throws std::invalid_argument when the model
+// has no encoder for the method, or a kLang model has no tokenizer.
+std::unique_ptr<Agent> make_policy_agent(const TrainedModel& tm, Method method, std::shared_ptr<const sim::Scene> scene,
+                                         const EmbeddingTable* embeddings);
+
+struct StageResult {
+  bool valid = false;    // task_valid at the stage start (later chain stages may not be after a failure)
+  bool success = false;  // valid and task_success within the timeout
+  int steps = 0;         // steps until success (timeout_steps if none)
+};
+
+struct StageTiming {
+  int timeout_steps = 240;
+  int pause_steps = 15;
+};
+
+// runs one episode in closed loop; `out` is resized to the number of stages.
+void run_episode(sim::Env& env, Agent& agent, const EpisodeSpec& ep, const StageTiming& timing,
+                 std::vector<StageResult>& out);
+
+}  // namespace mcil::eval

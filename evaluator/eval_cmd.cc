@@ -1,0 +1,211 @@
+// `mcil eval` (offline benchmarks from a checkpoint, or the scripted oracle) and `mcil results`
+// (the paper-style table and bar chart of a results file).
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "common/flags.h"
+#include "common/log.h"
+#include "evaluator/episode.h"
+#include "evaluator/parallel.h"
+#include "evaluator/results.h"
+#include "evaluator/trained_model.h"
+#include "lang/use/sentence_encoder.h"
+#include "nn/threads.h"
+#include "proto/config.h"
+
+namespace mcil {
+
+namespace {
+
+std::vector<int> parse_int_list(const std::string& flag, const std::string& s) {
+  std::vector<int> v;
+  std::stringstream in(s);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    if (item.empty()) continue;
+    try {
+      size_t used = 0;
+      v.push_back(std::stoi(item, &used));
+      if (used != item.size()) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      throw FlagError("--" + flag + ": '" + item + "' is not an integer (expected e.g. 2,3,4)");
+    }
+  }
+  return v;
+}
+
+}  // namespace
+
+int cmd_eval(int argc, char** argv) {
+  Flags f("eval", "Run Multi-18 and Chain-N from a model checkpoint (or the scripted oracle) in parallel evaluators.");
+  f.add_config_flags();
+  f.add("checkpoint", "", "model checkpoint (eval::save_trained_model layout); not needed with --method scripted");
+  f.add("method", "auto", "lang, pretrained, goal_state, task_id, scripted; auto: what the model was trained for");
+  f.add("evaluators", "", "evaluator processes (default eval.evaluators)");
+  f.add("episodes-per-task", "", "Multi-18 episodes per task (default eval.episodes_per_task; 0: no Multi-18)");
+  f.add("chains", "", "chain lengths, e.g. 2,3,4 (default eval.chains)");
+  f.add("chain-samples", "0", "sequences per chain length, a seeded sample (0: every valid sequence)");
+  f.add("tasks", "", "Multi-18 only these tasks (comma-separated names); default all 18");
+  f.add("instructions", "", "test, train, ood_syn or a file of task<TAB>instruction lines (default eval.instructions)");
+  f.add("results", "", "results file, JSON lines (default eval.results_file)");
+  f.add("seed", "", "benchmark seed (default eval.seed)");
+  f.add_bool("append", "append to the results file instead of replacing it");
+  f.add("untrained", "",
+        "write a freshly initialised model (from --config) to this checkpoint and evaluate it (a floor)");
+  if (!f.parse(argc, argv)) return 0;
+  const proto::Config cli_cfg = load_config(f.str("config"), f.overrides());
+  const proto::EvalConfig& ec = cli_cfg.eval();
+  nn::set_threads(1);  // one thread per evaluator process: M processes share the cores
+
+  const std::string mname = f.str("method");
+  eval::TrainedModel tm;
+  eval::Method method = eval::Method::kScripted;
+  if (mname != "scripted") {
+    std::string ckpt = f.str("checkpoint");
+    if (!f.str("untrained").empty()) {
+      if (!ckpt.empty()) throw FlagError("--untrained and --checkpoint exclude each other");
+      ckpt = f.str("untrained");
+      model::Model fresh(model::dims_from_config(cli_cfg), cli_cfg.model().seed());
+      const lang::Tokenizer tok = lang::Tokenizer::from_phrasebook(cli_cfg.lang().vocab_size());
+      eval::save_trained_model(ckpt, fresh, cli_cfg, &tok);
+    }
+    if (ckpt.empty()) throw FlagError("--checkpoint is required unless --method scripted");
+    tm = eval::load_trained_model(ckpt);
+    method = mname == "auto" ? eval::default_method(tm.model->dims()) : eval::method_from_name(mname);
+    MCIL_LOG(info) << "loaded " << tm.path << " (step " << tm.step << ", " << tm.model->params().size()
+                   << " parameters), method " << eval::method_name(method);
+  } else {
+    tm.cfg = cli_cfg;
+  }
+  proto::SimConfig sc = tm.cfg.sim();  // the model's sim settings (control rate, pixels)
+  if (method == eval::Method::kScripted) sc.set_pixels(false);
+  // the eval settings (replan period) come from the command line, not the training run.
+  *tm.cfg.mutable_eval() = ec;
+
+  eval::BenchmarkOptions bo;
+  bo.episodes_per_task =
+      static_cast<int>(f.given("episodes-per-task") ? f.i64("episodes-per-task") : ec.episodes_per_task());
+  if (bo.episodes_per_task < 0) throw FlagError("--episodes-per-task must be >= 0");
+  bo.chains = f.given("chains") ? parse_int_list("chains", f.str("chains"))
+                                : std::vector<int>(ec.chains().begin(), ec.chains().end());
+  for (int n : bo.chains)
+    if (n < 2 || n > 4) throw FlagError("--chains: lengths must be 2, 3 or 4, got " + std::to_string(n));
+  bo.chain_samples = static_cast<int>(f.i64("chain-samples"));
+  if (bo.chain_samples < 0) throw FlagError("--chain-samples must be >= 0");
+  bo.seed = f.given("seed") ? static_cast<uint64_t>(f.i64("seed")) : ec.seed();
+  if (!f.str("tasks").empty()) {
+    std::stringstream in(f.str("tasks"));
+    std::string name;
+    while (std::getline(in, name, ',')) {
+      auto t = sim::task_from_name(name);
+      if (!t) throw FlagError("--tasks: unknown task '" + name + "'");
+      bo.tasks.push_back(*t);
+    }
+  }
+  const int M = static_cast<int>(f.given("evaluators") ? f.i64("evaluators") : ec.evaluators());
+  if (M < 1) throw FlagError("--evaluators must be >= 1");
+  const eval::Instructions ins =
+      eval::load_instructions(f.given("instructions") ? f.str("instructions") : ec.instructions());
+  const std::vector<eval::EpisodeSpec> work = eval::make_work_list(bo, ins);
+  if (work.empty()) throw FlagError("nothing to run: --episodes-per-task 0 and no --chains");
+  const eval::StageTiming timing{ec.stage_timeout_steps(), ec.pause_steps()};
+  if (timing.timeout_steps < 1 || timing.pause_steps < 0)
+    throw FlagError("eval.stage_timeout_steps must be >= 1 and eval.pause_steps >= 0");
+
+  // sentence embeddings before forking: each evaluator then only looks them up.
+  eval::EmbeddingTable emb;
+  if (method == eval::Method::kPretrained) {
+    CachedSentenceEncoder enc(open_sentence_encoder(tm.cfg.lang().pretrained_dir()));
+    if (enc.dim() != tm.model->dims().Dpre)
+      throw std::runtime_error("sentence encoder dim " + std::to_string(enc.dim()) + " != model pretrained_dim " +
+                               std::to_string(tm.model->dims().Dpre));
+    for (const auto& e : work)
+      for (const auto& text : e.instructions)
+        if (!emb.count(text)) {
+          std::vector<float>& v = emb[text];
+          v.assign(static_cast<size_t>(enc.dim()), 0.f);
+          enc.encode(text, v.data());
+        }
+  }
+
+  const std::string results = f.given("results") ? f.str("results") : ec.results_file();
+  const std::string version = method == eval::Method::kScripted ? "scripted" : tm.path;
+  std::vector<eval::EpisodeRecord> recs;
+  FILE* out = nullptr;
+  {
+    const std::filesystem::path dir = std::filesystem::path(results).parent_path();
+    std::error_code ec_dir;
+    if (!dir.empty()) std::filesystem::create_directories(dir, ec_dir);
+    out = std::fopen(results.c_str(), f.on("append") ? "a" : "w");
+    if (!out) throw std::runtime_error("cannot open results file " + results + " for writing");
+  }
+  MCIL_LOG(info) << work.size() << " episodes over " << M << " evaluators, results to " << results;
+  const auto t0 = std::chrono::steady_clock::now();
+
+  eval::MakeWorker make = [&](int e) -> std::function<std::string(int)> {
+    set_log_tag("evaluator-" + std::to_string(e));
+    auto scene = sim::Scene::load(sc);
+    auto env = std::make_shared<sim::Env>(scene, sc);
+    std::shared_ptr<eval::Agent> agent =
+        method == eval::Method::kScripted
+            ? std::shared_ptr<eval::Agent>(eval::make_scripted_agent())
+            : std::shared_ptr<eval::Agent>(eval::make_policy_agent(tm, method, scene, &emb));
+    auto stages = std::make_shared<std::vector<eval::StageResult>>();
+    return [&, env, agent, stages, e](int i) {
+      eval::run_episode(*env, *agent, work[i], timing, *stages);
+      return eval::record_to_json(eval::make_record(work[i], *stages, method, tm.step, version, e));
+    };
+  };
+  int done = 0;
+  const eval::ParallelReport rep =
+      eval::run_parallel(static_cast<int>(work.size()), M, make, [&](int item, int e, const std::string& line) {
+        eval::EpisodeRecord r = eval::record_from_json(line, "evaluator " + std::to_string(e));
+        std::fprintf(out, "%s\n", line.c_str());
+        std::fflush(out);
+        recs.push_back(std::move(r));
+        if (++done % 20 == 0) MCIL_LOG(info) << done << "/" << work.size() << " episodes";
+      });
+  for (int i : rep.lost) {
+    eval::EpisodeRecord r = eval::make_record(work[i], {}, method, tm.step, version, -1);
+    r.lost = true;
+    std::fprintf(out, "%s\n", eval::record_to_json(r).c_str());
+    recs.push_back(std::move(r));
+  }
+  std::fclose(out);
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (const auto& s : eval::summarize(recs)) std::printf("%s", eval::format_table(s).c_str());
+  std::printf("%d episodes in %.1f s (%.2f episodes/s) over %d evaluators; %zu lost, %d evaluator deaths\n", rep.done,
+              secs, rep.done / secs, M, rep.lost.size(), rep.deaths);
+  return rep.lost.empty() ? 0 : 3;
+}
+
+int cmd_results(int argc, char** argv) {
+  Flags f("results",
+          "Print the paper-style table of a results file (mcil eval --results); optionally a PNG bar chart.");
+  f.add("png", "", "write a bar chart (per-task success, then Chain-N) to this PNG");
+  if (!f.parse(argc, argv)) return 0;
+  if (f.positional().size() != 1) throw FlagError("usage: mcil results FILE [--png out.png]");
+  const auto summaries = eval::summarize(eval::read_results(f.positional()[0]));
+  if (summaries.empty()) throw std::runtime_error(f.positional()[0] + ": no episodes");
+  for (size_t i = 0; i < summaries.size(); ++i) {
+    if (i) std::printf("\n");
+    std::printf("%s", eval::format_table(summaries[i]).c_str());
+    if (!f.str("png").empty()) {
+      std::string p = f.str("png");
+      if (summaries.size() > 1) {
+        const size_t dot = p.rfind(".png");
+        p = (dot == std::string::npos ? p : p.substr(0, dot)) + "-" + std::to_string(i) + ".png";
+      }
+      eval::write_bar_chart(p, summaries[i]);
+      std::printf("wrote %s\n", p.c_str());
+    }
+  }
+  return 0;
+}
+
+}  // namespace mcil

@@ -1,0 +1,270 @@
+#include "evaluator/results.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+
+#include "actors/collect/png.h"
+#include "common/atomic_file.h"
+#include "nn/params.h"
+
+namespace mcil::eval {
+
+using nlohmann::json;
+
+std::string record_to_json(const EpisodeRecord& r) {
+  json j;
+  j["format"] = kResultsFormat;
+  j["episode"] = r.episode;
+  j["evaluator"] = r.evaluator;
+  j["method"] = r.method;
+  j["param_step"] = r.param_step;
+  j["param_version"] = r.param_version;
+  j["kind"] = r.kind == EpisodeKind::kMulti ? "multi" : "chain";
+  j["tasks"] = r.tasks;
+  j["instructions"] = r.instructions;
+  j["seed"] = r.seed;
+  if (r.lost) {
+    j["lost"] = true;
+  } else {
+    j["success"] = r.success;
+    j["valid"] = r.valid;
+    j["steps"] = r.steps;
+  }
+  return j.dump();
+}
+
+EpisodeRecord record_from_json(const std::string& line, const std::string& origin) {
+  json j;
+  try {
+    j = json::parse(line);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(origin + ": not JSON: " + e.what());
+  }
+  EpisodeRecord r;
+  try {
+    if (!j.is_object()) throw std::runtime_error("not a JSON object");
+    if (j.at("format").get<int>() != kResultsFormat)
+      throw std::runtime_error("unknown format " + j.at("format").dump() + " (this build reads " +
+                               std::to_string(kResultsFormat) + ")");
+    r.episode = j.at("episode").get<int>();
+    r.evaluator = j.value("evaluator", 0);
+    r.method = j.at("method").get<std::string>();
+    r.param_step = j.value("param_step", int64_t{0});
+    r.param_version = j.value("param_version", std::string());
+    const std::string kind = j.at("kind").get<std::string>();
+    if (kind != "multi" && kind != "chain") throw std::runtime_error("kind must be multi or chain, got " + kind);
+    r.kind = kind == "multi" ? EpisodeKind::kMulti : EpisodeKind::kChain;
+    r.tasks = j.at("tasks").get<std::vector<std::string>>();
+    r.instructions = j.value("instructions", std::vector<std::string>());
+    r.seed = j.value("seed", uint64_t{0});
+    r.lost = j.value("lost", false);
+    if (!r.lost) {
+      r.success = j.at("success").get<std::vector<bool>>();
+      r.valid = j.value("valid", std::vector<bool>());
+      r.steps = j.value("steps", std::vector<int>());
+      if (r.success.size() != r.tasks.size())
+        throw std::runtime_error("success has " + std::to_string(r.success.size()) + " stages, tasks " +
+                                 std::to_string(r.tasks.size()));
+    }
+    if (r.tasks.empty()) throw std::runtime_error("no tasks");
+    if (r.kind == EpisodeKind::kMulti && r.tasks.size() != 1) throw std::runtime_error("a multi episode has one task");
+    for (const auto& t : r.tasks)
+      if (!sim::task_from_name(t)) throw std::runtime_error("unknown task '" + t + "'");
+  } catch (const json::exception& e) {
+    throw std::runtime_error(origin + ": bad or missing field: " + e.what());
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(origin + ": " + e.what());
+  }
+  return r;
+}
+
+EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>& stages, Method m, int64_t param_step,
+                          const std::string& param_version, int evaluator) {
+  EpisodeRecord r;
+  r.method = method_name(m);
+  r.param_step = param_step;
+  r.param_version = param_version;
+  r.kind = ep.kind;
+  for (auto t : ep.tasks) r.tasks.emplace_back(sim::task_name(t));
+  r.instructions = ep.instructions;
+  for (const auto& s : stages) {
+    r.success.push_back(s.success);
+    r.valid.push_back(s.valid);
+    r.steps.push_back(s.steps);
+  }
+  r.seed = ep.seed;
+  r.episode = ep.index;
+  r.evaluator = evaluator;
+  return r;
+}
+
+std::vector<EpisodeRecord> read_results(const std::string& path) {
+  const std::string text = read_file(path);
+  std::vector<EpisodeRecord> out;
+  std::istringstream in(text);
+  std::string line;
+  for (int no = 1; std::getline(in, line); ++no) {
+    if (line.empty()) continue;
+    out.push_back(record_from_json(line, path + ":" + std::to_string(no)));
+  }
+  return out;
+}
+
+Interval wilson95(int k, int n) {
+  if (n <= 0) return {0, 1};
+  const double z = 1.959963984540054, p = static_cast<double>(k) / n, z2 = z * z;
+  const double den = 1 + z2 / n, mid = (p + z2 / (2 * n)) / den;
+  const double half = z * std::sqrt(p * (1 - p) / n + z2 / (4.0 * n * n)) / den;
+  return {std::max(0.0, mid - half), std::min(1.0, mid + half)};
+}
+
+Interval bootstrap95(const std::vector<double>& x, int resamples, uint64_t seed) {
+  if (x.empty()) return {0, 1};
+  nn::Rng rng(seed);
+  std::vector<double> means(static_cast<size_t>(resamples));
+  for (auto& m : means) {
+    double s = 0;
+    for (size_t i = 0; i < x.size(); ++i) s += x[rng.next_u64() % x.size()];
+    m = s / static_cast<double>(x.size());
+  }
+  std::sort(means.begin(), means.end());
+  auto at = [&](double q) {
+    return means[std::min(means.size() - 1, static_cast<size_t>(q * (means.size() - 1) + 0.5))];
+  };
+  return {at(0.025), at(0.975)};
+}
+
+double ChainCell::mean() const {
+  if (scores.empty()) return 0;
+  double s = 0;
+  for (double v : scores) s += v;
+  return s / static_cast<double>(scores.size());
+}
+
+std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs) {
+  std::vector<Summary> out;
+  auto find = [&](const EpisodeRecord& r) -> Summary& {
+    for (auto& s : out)
+      if (s.method == r.method && s.param_step == r.param_step && s.param_version == r.param_version) return s;
+    out.push_back({r.method, r.param_version, r.param_step, {}, {}, 0});
+    return out.back();
+  };
+  for (const auto& r : recs) {
+    Summary& s = find(r);
+    if (r.lost) {
+      ++s.lost;
+      continue;
+    }
+    if (r.kind == EpisodeKind::kMulti) {
+      TaskCell& c = s.tasks[r.tasks[0]];
+      ++c.n;
+      c.ok += r.success[0] ? 1 : 0;
+    } else {
+      ChainCell& c = s.chains[static_cast<int>(r.tasks.size())];
+      int ok = 0;
+      for (bool b : r.success) ok += b ? 1 : 0;
+      c.stages_ok += ok;
+      c.stages += static_cast<int>(r.success.size());
+      c.scores.push_back(static_cast<double>(ok) / static_cast<double>(r.success.size()));
+    }
+  }
+  return out;
+}
+
+namespace {
+// tasks in the paper's (sim::Task) order.
+std::vector<std::pair<std::string, TaskCell>> ordered_tasks(const Summary& s) {
+  std::vector<std::pair<std::string, TaskCell>> v;
+  for (int t = 0; t < sim::kNumTasks; ++t) {
+    auto it = s.tasks.find(std::string(sim::task_name(static_cast<sim::Task>(t))));
+    if (it != s.tasks.end()) v.push_back(*it);
+  }
+  return v;
+}
+}  // namespace
+
+std::string format_table(const Summary& s) {
+  std::ostringstream o;
+  char buf[256];
+  o << "method " << s.method << "  param_step " << s.param_step;
+  if (!s.param_version.empty()) o << "  params " << s.param_version;
+  o << "\n";
+  std::snprintf(buf, sizeof buf, "%-16s %8s %9s %17s\n", "task", "success", "count", "95% CI (Wilson)");
+  o << buf;
+  int ok = 0, n = 0;
+  double mean = 0;
+  const auto tasks = ordered_tasks(s);
+  for (const auto& [name, c] : tasks) {
+    const Interval ci = wilson95(c.ok, c.n);
+    std::snprintf(buf, sizeof buf, "%-16s %7.1f%% %4d/%-4d [%5.1f, %5.1f]\n", name.c_str(), 100.0 * c.ok / c.n, c.ok,
+                  c.n, 100 * ci.lo, 100 * ci.hi);
+    o << buf;
+    ok += c.ok;
+    n += c.n;
+    mean += static_cast<double>(c.ok) / c.n;
+  }
+  if (n > 0) {
+    const Interval ci = wilson95(ok, n);
+    // the per-task mean is the paper's Multi-18 figure; the pooled CI equals it with equal counts.
+    std::snprintf(buf, sizeof buf, "%-16s %7.1f%% %4d/%-4d [%5.1f, %5.1f]  (mean over %zu tasks)\n", "Multi-18",
+                  100.0 * mean / static_cast<double>(tasks.size()), ok, n, 100 * ci.lo, 100 * ci.hi, tasks.size());
+    o << buf;
+  }
+  if (!s.chains.empty()) {
+    std::snprintf(buf, sizeof buf, "%-16s %8s %9s %17s %s\n", "chain", "score", "seqs", "95% CI (bootstr.)",
+                  "stages done");
+    o << buf;
+  }
+  for (const auto& [len, c] : s.chains) {
+    const Interval ci = bootstrap95(c.scores);
+    std::snprintf(buf, sizeof buf, "Chain-%-10d %7.1f%% %9zu [%5.1f, %5.1f] %d/%d\n", len, 100 * c.mean(),
+                  c.scores.size(), 100 * ci.lo, 100 * ci.hi, c.stages_ok, c.stages);
+    o << buf;
+  }
+  if (s.lost) o << "lost episodes: " << s.lost << " (evaluator died while running them)\n";
+  return o.str();
+}
+
+void write_bar_chart(const std::string& path, const Summary& s) {
+  // one bar per task (paper order), a gap, one bar per chain length; grid lines every 25%.
+  const auto tasks = ordered_tasks(s);
+  std::vector<std::pair<double, Interval>> bars;
+  for (const auto& [name, c] : tasks) bars.push_back({double(c.ok) / c.n, wilson95(c.ok, c.n)});
+  const size_t n_tasks = bars.size();
+  for (const auto& [len, c] : s.chains) bars.push_back({c.mean(), bootstrap95(c.scores)});
+  const int bw = 16, gap = 6, margin = 20, H = 240;
+  const int W = margin * 2 + static_cast<int>(bars.size()) * (bw + gap) + (s.chains.empty() ? 0 : 3 * gap);
+  std::vector<uint8_t> img(static_cast<size_t>(W) * H * 3, 255);
+  auto px = [&](int x, int y, uint8_t r, uint8_t g, uint8_t b) {
+    if (x < 0 || y < 0 || x >= W || y >= H) return;
+    uint8_t* p = &img[(static_cast<size_t>(y) * W + x) * 3];
+    p[0] = r, p[1] = g, p[2] = b;
+  };
+  const int top = margin, bottom = H - margin, h = bottom - top;
+  auto y_of = [&](double v) { return bottom - static_cast<int>(std::lround(v * h)); };
+  for (int q = 0; q <= 4; ++q)
+    for (int x = margin / 2; x < W - margin / 2; ++x) px(x, y_of(q / 4.0), 210, 210, 210);
+  int x = margin;
+  for (size_t i = 0; i < bars.size(); ++i) {
+    if (i == n_tasks && i > 0) x += 3 * gap;
+    const bool chain = i >= n_tasks;
+    for (int xx = x; xx < x + bw; ++xx)
+      for (int y = y_of(bars[i].first); y <= bottom; ++y)
+        px(xx, y, chain ? 220 : 60, chain ? 120 : 110, chain ? 40 : 200);
+    const int cx = x + bw / 2;  // CI whisker
+    for (int y = y_of(bars[i].second.hi); y <= y_of(bars[i].second.lo); ++y) px(cx, y, 0, 0, 0);
+    for (int xx = cx - 3; xx <= cx + 3; ++xx) {
+      px(xx, y_of(bars[i].second.hi), 0, 0, 0);
+      px(xx, y_of(bars[i].second.lo), 0, 0, 0);
+    }
+    x += bw + gap;
+  }
+  for (int xx = margin / 2; xx < W - margin / 2; ++xx) px(xx, bottom, 0, 0, 0);
+  collect::write_png(path, img.data(), W, H);
+}
+
+}  // namespace mcil::eval

@@ -1,0 +1,71 @@
+// the results file (JSON lines, one per episode) and the paper-style table made from it.
+//
+// a line: {"format":1,"method":"lang","kind":"multi"|"chain","tasks":["open_drawer",...],
+//   "instructions":[...],"success":[true,...],"valid":[...],"steps":[...],"seed":N,
+//   "episode":i,"evaluator":e,"param_step":S,"param_version":"<checkpoint path or publisher id>"}
+// lost episodes are written as {"format":1,"lost":true,"episode":i,...} and counted apart.
+#pragma once
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "evaluator/episode.h"
+
+namespace mcil::eval {
+
+inline constexpr int kResultsFormat = 1;
+
+struct EpisodeRecord {
+  std::string method, param_version;
+  int64_t param_step = 0;
+  EpisodeKind kind = EpisodeKind::kMulti;
+  std::vector<std::string> tasks, instructions;
+  std::vector<bool> success, valid;
+  std::vector<int> steps;
+  uint64_t seed = 0;
+  int episode = 0, evaluator = 0;
+  bool lost = false;
+};
+
+std::string record_to_json(const EpisodeRecord& r);
+// throws std::runtime_error naming `origin` (file:line) and the bad field.
+EpisodeRecord record_from_json(const std::string& line, const std::string& origin);
+EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>& stages, Method m, int64_t param_step,
+                          const std::string& param_version, int evaluator);
+
+// reads every line of `path`; throws std::runtime_error naming the file and line.
+std::vector<EpisodeRecord> read_results(const std::string& path);
+
+// 95% Wilson score interval of k successes in n trials, as fractions (n = 0: [0, 1]).
+struct Interval {
+  double lo = 0, hi = 1;
+};
+Interval wilson95(int k, int n);
+// 95% percentile bootstrap interval of the mean of `x` (deterministic: fixed seed).
+Interval bootstrap95(const std::vector<double>& x, int resamples = 2000, uint64_t seed = 1);
+
+struct TaskCell {
+  int ok = 0, n = 0;
+};
+struct ChainCell {
+  std::vector<double> scores;  // share of stages completed, per sequence
+  int stages_ok = 0, stages = 0;
+  double mean() const;
+};
+// one table per (method, param_step, param_version).
+struct Summary {
+  std::string method, param_version;
+  int64_t param_step = 0;
+  std::map<std::string, TaskCell> tasks;  // by task name
+  std::map<int, ChainCell> chains;        // by length
+  int lost = 0;
+};
+std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs);
+
+// the paper-style table: per-task success % (k/n) [95% CI], Multi-18 average, Chain-N scores.
+std::string format_table(const Summary& s);
+// a bar chart of per-task success (and Chain-N) with CI whiskers; throws IoError naming the path.
+void write_bar_chart(const std::string& path, const Summary& s);
+
+}  // namespace mcil::eval

@@ -1,0 +1,347 @@
+#include "learner/learn.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "common/checksum.h"
+#include "common/flags.h"
+#include "common/log.h"
+#include "learner/batch_builder.h"
+#include "learner/checkpoints.h"
+#include "proto/config.h"
+
+namespace mcil::learner {
+
+bool data_parallel_step(model::Model& m, nn::Adam& adam, const Dist& dist, const model::Batch* const* batches, int K,
+                        nn::Rng& rng, double clip, StepStats& out, const float* const* eps, bool inject_nan) {
+  auto& p = m.params();
+  out.terms.resize(K);
+  double loss = eps ? m.loss_and_grad_eps(batches, K, eps, out.terms.data(), true)
+                    : m.loss_and_grad(batches, K, rng, out.terms.data());
+  if (inject_nan) {
+    loss = std::nan("");
+    p.grad()[0] = std::nanf("");
+  }
+  // the gradient: one collective over the whole contiguous buffer
+  dist.allreduce_mean(p.grad(), p.size());
+  // the loss terms of every rank: one small collective (for logs and the finiteness check)
+  out.scratch.assign(size_t(K) * 4 + 2, 0.0);
+  for (int k = 0; k < K; ++k) {
+    out.scratch[k * 4 + 0] = out.terms[k].nll;
+    out.scratch[k * 4 + 1] = out.terms[k].kl;
+    out.scratch[k * 4 + 2] = out.terms[k].loss;
+    out.scratch[k * 4 + 3] = out.terms[k].frames;
+  }
+  out.scratch[K * 4] = loss;
+  out.scratch[K * 4 + 1] = std::isfinite(loss) ? 0.0 : 1.0;
+  dist.allreduce_sum(out.scratch.data(), out.scratch.size());
+  const double R = dist.size();
+  out.frames = 0;
+  for (int k = 0; k < K; ++k) {
+    out.terms[k].nll = out.scratch[k * 4 + 0] / R;
+    out.terms[k].kl = out.scratch[k * 4 + 1] / R;
+    out.terms[k].loss = out.scratch[k * 4 + 2] / R;
+    out.terms[k].frames = int(out.scratch[k * 4 + 3]);
+    out.frames += int64_t(out.scratch[k * 4 + 3]);
+  }
+  out.loss = out.scratch[K * 4] / R;
+  // the averaged gradient is identical on every rank, so is its norm: every rank decides alike
+  out.grad_norm = nn::clip_grad_norm(p.grad(), p.size(), clip);
+  if (out.scratch[K * 4 + 1] != 0.0 || !std::isfinite(out.loss) || !std::isfinite(out.grad_norm)) return false;
+  adam.step(p.value(), p.grad());
+  return true;
+}
+
+uint64_t param_checksum(const model::Model& m) {
+  return crc32(m.params().value(), m.params().size() * sizeof(float));
+}
+
+namespace {
+
+volatile std::sig_atomic_t g_stop_signal = 0;
+void on_stop_signal(int sig) { g_stop_signal = sig; }
+
+void install_stop_handlers() {
+  struct sigaction sa = {};
+  sa.sa_handler = on_stop_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGTERM, &sa, nullptr);
+  sigaction(SIGINT, &sa, nullptr);
+}
+
+// runs `fn` on every rank; if it throws on any rank, every rank throws (no rank is left
+// waiting in a collective). the failing rank's own message is kept.
+template <class Fn>
+void on_all_ranks(const Dist& dist, const char* what, Fn&& fn) {
+  std::string err;
+  try {
+    fn();
+  } catch (const std::exception& e) {
+    err = e.what();
+  }
+  if (dist.any(!err.empty()))
+    throw std::runtime_error(err.empty() ? std::string(what) + " failed on another rank (see its log)" : err);
+}
+
+// test-only fault injection: MCIL_LEARN_TEST_NAN_AT_STEP=N makes rank 0's loss NaN at step N
+// (tests/learner checks that training stops with a message and keeps the last checkpoint).
+int64_t nan_injection_step() {
+  const char* s = std::getenv("MCIL_LEARN_TEST_NAN_AT_STEP");
+  return s && *s ? std::atoll(s) : -1;
+}
+// test-only: MCIL_LEARN_TEST_STEP_DELAY_MS=N sleeps N ms per step, so that a test can kill a
+// tiny run between two checkpoints.
+int step_delay_ms() {
+  const char* s = std::getenv("MCIL_LEARN_TEST_STEP_DELAY_MS");
+  return s && *s ? std::atoi(s) : 0;
+}
+
+}  // namespace
+}  // namespace mcil::learner
+
+namespace mcil {
+using namespace mcil::learner;
+
+// `mcil learn`: data-parallel MCIL training from the play shards and the annotation file.
+int cmd_learn(int argc, char** argv) {
+  Flags f("learn",
+          "Train the MCIL model on play shards (relabeled goal windows) and hindsight-language annotations. "
+          "Data parallel over MPI: `mpirun -np R mcil learn ...`; a single process without mpirun.");
+  f.add_config_flags("cpu");
+  f.add("play", "", "play shard directory (replay.play_dir)");
+  f.add("annotations", "", "annotation file from `mcil annotate` (replay.annotations)");
+  f.add("steps", "", "train until this step (train.steps)");
+  f.add("minutes", "", "stop after this wall time, 0 = no limit (train.minutes)");
+  f.add("checkpoint-dir", "", "where checkpoints go (train.checkpoint_dir)");
+  f.add("checkpoint-every", "", "checkpoint period in steps (train.checkpoint_every)");
+  f.add_bool("resume", "continue from the newest good checkpoint in the checkpoint directory");
+  f.add("keep", "3", "checkpoints kept (the newest)");
+  f.add("log-every", "50", "print loss terms, gradient norm and frames/s every N steps");
+  f.add("check-every", "100", "compare a parameter checksum across ranks every N steps");
+  f.add("threads", "0", "OpenMP threads per rank (0: cores / ranks)");
+  f.add("metrics", "", "loss curve as TSV (default: <checkpoint-dir>/metrics.tsv)");
+  if (!f.parse(argc, argv)) return 0;
+  proto::Config cfg = load_config(f.str("config"), f.overrides());
+  if (f.given("play")) cfg.mutable_replay()->set_play_dir(f.str("play"));
+  if (f.given("annotations")) cfg.mutable_replay()->set_annotations(f.str("annotations"));
+  if (f.given("steps")) cfg.mutable_train()->set_steps(f.i64("steps"));
+  if (f.given("minutes")) cfg.mutable_train()->set_minutes(float(f.f64("minutes")));
+  if (f.given("checkpoint-dir")) cfg.mutable_train()->set_checkpoint_dir(f.str("checkpoint-dir"));
+  if (f.given("checkpoint-every")) cfg.mutable_train()->set_checkpoint_every(int(f.i64("checkpoint-every")));
+  validate_config(cfg);
+  const proto::TrainConfig& tc = cfg.train();
+  if (tc.steps() <= 0) throw FlagError("--steps (train.steps) must be positive");
+  if (tc.checkpoint_every() <= 0) throw FlagError("--checkpoint-every (train.checkpoint_every) must be positive");
+  const int64_t log_every = std::max<int64_t>(1, f.i64("log-every"));
+  const int64_t check_every = std::max<int64_t>(1, f.i64("check-every"));
+  const int keep = int(std::max<int64_t>(1, f.i64("keep")));
+  const std::string dir = tc.checkpoint_dir();
+  const std::string metrics_path =
+      f.str("metrics").empty() ? (std::filesystem::path(dir) / "metrics.tsv").string() : f.str("metrics");
+
+  Dist dist(nullptr, nullptr);
+  const int rank = dist.rank(), R = dist.size();
+  set_log_tag(R > 1 ? "learner-" + std::to_string(rank) : "learner");
+  install_stop_handlers();
+  {
+    const int threads = f.i64("threads") > 0 ? int(f.i64("threads")) : std::max(1, omp_get_num_procs() / R);
+    omp_set_num_threads(threads);
+  }
+
+  // ---- setup: tokenizer, data, model, optimizer (identical construction on every rank)
+  const int B = tc.batch_sequences();
+  std::unique_ptr<lang::Tokenizer> tok;
+  std::unique_ptr<BatchBuilder> data;
+  std::unique_ptr<model::Model> m;
+  std::unique_ptr<nn::Adam> adam;
+  int64_t step = 0;
+  on_all_ranks(dist, "setup", [&] {
+    bool lang = false;
+    for (const auto& d : tc.datasets()) lang |= d.goal() == "lang_scratch";
+    const model::ModelDims dims = model::dims_from_config(cfg);
+    if (lang) {
+      tok = std::make_unique<lang::Tokenizer>(training_tokenizer(cfg));
+      if (tok->vocab_size() > dims.vocab)
+        throw std::invalid_argument("tokenizer has " + std::to_string(tok->vocab_size()) + " ids but the model's vocabulary is " +
+                                    std::to_string(dims.vocab) + " (model.vocab_size / lang.vocab_size)");
+    }
+    data = std::make_unique<BatchBuilder>(cfg, tok.get(), tc.seed(), uint64_t(rank));
+    m = std::make_unique<model::Model>(dims, cfg.model().seed());
+    adam = std::make_unique<nn::Adam>(m->params().size(), nn::AdamConfig{tc.lr()});
+  });
+  if (rank == 0) {
+    std::string ds;
+    for (int k = 0; k < data->num_datasets(); ++k)
+      ds += std::string(k ? ", " : "") + data->name(k) + " (" + model::goal_kind_name(data->goal(k)) + ", " +
+            std::to_string(data->num_windows(k)) + " windows)";
+    MCIL_LOG(info) << "config " << cfg.name() << ": " << m->params().summary() << "; " << R << " rank(s) x " << B
+                   << " sequences x " << tc.window_max() << " steps per dataset; datasets: " << ds;
+  }
+
+  // ---- initial state on rank 0 (fresh or resumed), then broadcast to every rank
+  on_all_ranks(dist, "resume", [&] {
+    if (rank != 0) return;
+    const std::vector<std::string> existing = list_checkpoints(dir);
+    if (f.on("resume")) {
+      const auto r = load_latest_checkpoint(dir, *m, *adam);
+      if (r) {
+        step = r->step;
+        for (const auto& s : r->skipped) std::fprintf(stderr, "mcil learn: skipped damaged checkpoint %s\n", s.c_str());
+        MCIL_LOG(info) << "resumed from " << r->path << " at step " << step;
+        return;
+      }
+      if (!existing.empty())
+        throw std::runtime_error("--resume: every checkpoint in " + dir + " is damaged (" +
+                                 std::to_string(existing.size()) + " tried); move them away to start afresh");
+      MCIL_LOG(info) << "--resume: no checkpoint in " << dir << ", starting from step 0";
+    } else if (!existing.empty()) {
+      throw std::runtime_error(dir + " already holds checkpoints (newest " + existing.front() +
+                               "); pass --resume to continue, or another --checkpoint-dir");
+    }
+    // fresh start: normalization statistics from the training shards
+    float mean[model::kStateDim], sd[model::kStateDim];
+    state_normalization(data->play_shards(), mean, sd);
+    m->set_normalization(mean, sd);
+  });
+  {
+    auto& p = m->params();
+    dist.broadcast(p.value(), p.size(), 0);
+    dist.broadcast(adam->m(), adam->size(), 0);
+    dist.broadcast(adam->v(), adam->size(), 0);
+    int64_t st[2] = {step, adam->t()};
+    dist.broadcast(st, sizeof st, 0);
+    step = st[0];
+    adam->set_t(st[1]);
+    if (!dist.all_equal(param_checksum(*m))) throw std::runtime_error("ranks disagree on the initial parameters");
+  }
+
+  std::FILE* metrics = nullptr;
+  if (rank == 0) {
+    std::filesystem::create_directories(std::filesystem::path(metrics_path).parent_path().empty()
+                                            ? std::filesystem::path(".")
+                                            : std::filesystem::path(metrics_path).parent_path());
+    const bool fresh = !std::filesystem::exists(metrics_path) || step == 0;
+    metrics = std::fopen(metrics_path.c_str(), fresh ? "w" : "a");
+    if (!metrics) throw std::runtime_error("cannot write the metrics file " + metrics_path);
+    if (fresh) {
+      std::fprintf(metrics, "step\tloss");
+      for (int k = 0; k < data->num_datasets(); ++k)
+        std::fprintf(metrics, "\tnll_%s\tkl_%s", data->name(k).c_str(), data->name(k).c_str());
+      std::fprintf(metrics, "\tgrad_norm\tframes_per_s\tseconds\n");
+    }
+  }
+
+  // ---- the training loop
+  const int K = data->num_datasets();
+  std::vector<model::Batch> batches(K);
+  std::vector<const model::Batch*> bp(K);
+  for (int k = 0; k < K; ++k) bp[k] = &batches[k];
+  StepStats stats;
+  nn::Rng plan_rng;
+  const int64_t nan_at = nan_injection_step();
+  const int delay_ms = step_delay_ms();
+  std::string last_ckpt = list_checkpoints(dir).empty() ? "" : list_checkpoints(dir).front();
+  int64_t last_written = step;
+  const auto t_start = std::chrono::steady_clock::now();
+  auto t_log = t_start;
+  int64_t frames_since_log = 0;
+  double smooth_loss = 0;
+  std::vector<double> mean_terms(size_t(K) * 2, 0.0);
+  int64_t since_log = 0;
+  const double minutes = tc.minutes();
+  auto save = [&] {
+    if (rank == 0) {
+      last_ckpt = write_checkpoint(dir, step, *m, *adam, cfg, tok.get(), R, keep);
+      MCIL_LOG(info) << "checkpoint " << last_ckpt;
+    }
+    last_written = step;
+  };
+
+  if (rank == 0)
+    std::printf("%8s %9s %s %9s %10s %8s\n", "step", "loss", "per-dataset nll / kl", "grad_norm", "frames/s", "min");
+  while (step < tc.steps()) {
+    data->set_step(step);
+    for (int k = 0; k < K; ++k) data->build(k, B, batches[k]);
+    plan_rng = nn::Rng(replay::derive_seed({tc.seed(), uint64_t(rank), uint64_t(step), 0x706c616eull}));
+    const bool ok = data_parallel_step(*m, *adam, dist, bp.data(), K, plan_rng, tc.grad_clip(), stats, nullptr,
+                                       step == nan_at && rank == 0);
+    if (!ok) {
+      if (rank == 0) {
+        std::string terms;
+        for (int k = 0; k < K; ++k)
+          terms += " " + data->name(k) + ": nll " + std::to_string(stats.terms[k].nll) + " kl " +
+                   std::to_string(stats.terms[k].kl) + ";";
+        std::fprintf(stderr,
+                     "mcil learn: non-finite loss or gradient at step %lld (loss %g, grad norm %g;%s); stopping without "
+                     "an update. last good checkpoint: %s\n",
+                     static_cast<long long>(step), stats.loss, stats.grad_norm, terms.c_str(),
+                     last_ckpt.empty() ? "(none yet)" : last_ckpt.c_str());
+      }
+      if (metrics) std::fclose(metrics);
+      return 3;
+    }
+    ++step;
+    if (delay_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+    frames_since_log += stats.frames;
+    ++since_log;
+    for (int k = 0; k < K; ++k) mean_terms[k * 2] += stats.terms[k].nll, mean_terms[k * 2 + 1] += stats.terms[k].kl;
+    smooth_loss += stats.loss;
+
+    if (step % check_every == 0 && !dist.all_equal(param_checksum(*m)))
+      throw std::runtime_error("replicas diverged: parameter checksums differ across ranks at step " +
+                               std::to_string(step));
+    const auto now = std::chrono::steady_clock::now();
+    const double elapsed_min = std::chrono::duration<double>(now - t_start).count() / 60.0;
+    if (step % log_every == 0 || step == tc.steps()) {
+      const double sec = std::chrono::duration<double>(now - t_log).count();
+      const double fps = sec > 0 ? frames_since_log / sec : 0;
+      if (rank == 0) {
+        std::string terms;
+        char buf[96];
+        for (int k = 0; k < K; ++k) {
+          std::snprintf(buf, sizeof buf, " %s %.3f / %.3f", data->name(k).c_str(), mean_terms[k * 2] / since_log,
+                        mean_terms[k * 2 + 1] / since_log);
+          terms += buf;
+        }
+        std::printf("%8lld %9.4f%s %9.3f %10.0f %8.2f\n", static_cast<long long>(step), smooth_loss / since_log,
+                    terms.c_str(), stats.grad_norm, fps, elapsed_min);
+        std::fflush(stdout);
+        std::fprintf(metrics, "%lld\t%.6f", static_cast<long long>(step), smooth_loss / since_log);
+        for (int k = 0; k < K; ++k)
+          std::fprintf(metrics, "\t%.6f\t%.6f", mean_terms[k * 2] / since_log, mean_terms[k * 2 + 1] / since_log);
+        std::fprintf(metrics, "\t%.6f\t%.1f\t%.1f\n", stats.grad_norm, fps, elapsed_min * 60);
+        std::fflush(metrics);
+      }
+      t_log = now;
+      frames_since_log = 0;
+      since_log = 0;
+      smooth_loss = 0;
+      std::fill(mean_terms.begin(), mean_terms.end(), 0.0);
+    }
+    // stop on a signal (any rank's) or when the wall-time budget is spent; every rank agrees
+    const bool stop = dist.any(g_stop_signal != 0 || (minutes > 0 && elapsed_min >= minutes));
+    if (step % tc.checkpoint_every() == 0 || stop) save();
+    if (stop) {
+      if (rank == 0)
+        MCIL_LOG(info) << (g_stop_signal ? "stop signal" : "time budget") << ": stopped at step " << step;
+      break;
+    }
+  }
+  if (last_written != step) save();
+  if (metrics) std::fclose(metrics);
+  if (rank == 0) std::printf("final checkpoint: %s (step %lld)\n", last_ckpt.c_str(), static_cast<long long>(step));
+  dist.barrier();
+  return 0;
+}
+
+}  // namespace mcil

@@ -1,0 +1,130 @@
+#include "model/policy.h"
+
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
+#include "model/workspace.h"
+#include "nn/layers.h"
+
+namespace mcil::model {
+
+Policy::Policy(const Model& model, const ActionQuantizer& quantizer, PolicyOptions opt)
+    : m_(model), q_(quantizer), opt_(opt), w_(std::make_unique<Workspace<float>>(model.dims())), rng_(opt.seed) {
+  const ModelDims& d = m_.dims();
+  if (opt_.replan_every < 1) throw std::invalid_argument("PolicyOptions.replan_every must be >= 1");
+  if (q_.bins != d.NB)
+    throw std::invalid_argument("ActionQuantizer has " + std::to_string(q_.bins) + " bins, the model " +
+                                std::to_string(d.NB));
+  w_->reserve(1, 1, 1);
+  z_.assign(d.G, 0.f);
+  s_.assign(d.S(), 0.f);
+  mu_.assign(d.P, 0.f);
+  sd_.assign(d.P, 0.f);
+  zp_.assign(d.P, 0.f);
+  x_.assign(d.S() + d.G + d.P, 0.f);
+  h_.assign(size_t(d.policy_layers) * d.Hr, 0.f);
+  c_.assign(size_t(d.policy_layers) * d.Hr, 0.f);
+  mix_.assign(size_t(kActionDim) * 3 * d.M, 0.f);
+  goal_.B = 1;
+  goal_.T = 2;
+}
+
+Policy::~Policy() = default;
+
+void Policy::reset() {
+  std::fill(h_.begin(), h_.end(), 0.f);
+  std::fill(c_.begin(), c_.end(), 0.f);
+  steps_ = 0;
+  since_plan_ = 0;
+  need_plan_ = true;
+}
+
+void Policy::set_goal_tokens(const int32_t* ids, int n) {
+  const ModelDims& d = m_.dims();
+  if (!d.has_goal[int(GoalKind::kLangScratch)]) throw std::invalid_argument("the model has no lang_scratch encoder");
+  if (n < 1) throw std::invalid_argument("set_goal_tokens: an instruction needs at least one token");
+  for (int i = 0; i < n; ++i)
+    if (ids[i] < 0 || ids[i] >= d.vocab)
+      throw std::invalid_argument("set_goal_tokens: token " + std::to_string(i) + " = " + std::to_string(ids[i]) +
+                                  " is outside the vocabulary 0.." + std::to_string(d.vocab - 1));
+  goal_.goal = GoalKind::kLangScratch;
+  goal_.L = n;
+  goal_.tokens.assign(ids, ids + n);
+  goal_.token_lengths.assign(1, n);
+  m_.encode_goal(*w_, goal_, nullptr, z_.data());
+  has_goal_ = true;
+  need_plan_ = true;
+}
+
+void Policy::set_goal_embedding(const float* v) {
+  const ModelDims& d = m_.dims();
+  if (!d.has_goal[int(GoalKind::kLangPretrained)]) throw std::invalid_argument("the model has no lang_pretrained encoder");
+  goal_.goal = GoalKind::kLangPretrained;
+  goal_.lang_embed.assign(v, v + d.Dpre);
+  m_.encode_goal(*w_, goal_, nullptr, z_.data());
+  has_goal_ = true;
+  need_plan_ = true;
+}
+
+void Policy::encode_obs_goal(const float* state19, const uint8_t* rgb, const float* proprio8) {
+  std::vector<float>& sg = s_;  // scratch: act() perceives again before using s_
+  m_.perceive(*w_, 1, state19, rgb, proprio8, sg.data());
+  goal_.goal = GoalKind::kObs;
+  m_.encode_goal(*w_, goal_, sg.data(), z_.data());
+  has_goal_ = true;
+  need_plan_ = true;
+}
+
+void Policy::set_goal_state(const float* state19) {
+  if (m_.dims().pixels) throw std::invalid_argument("set_goal_state: the model takes pixel observations (set_goal_image)");
+  encode_obs_goal(state19, nullptr, nullptr);
+}
+
+void Policy::set_goal_image(const uint8_t* rgb, const float* proprio8) {
+  if (!m_.dims().pixels) throw std::invalid_argument("set_goal_image: the model takes state observations (set_goal_state)");
+  encode_obs_goal(nullptr, rgb, proprio8);
+}
+
+void Policy::set_goal_task(int task_id) {
+  const ModelDims& d = m_.dims();
+  if (!d.has_goal[int(GoalKind::kTaskId)]) throw std::invalid_argument("the model has no task_id encoder");
+  if (task_id < 0 || task_id >= d.num_tasks)
+    throw std::invalid_argument("set_goal_task: task " + std::to_string(task_id) + " is not in 0.." +
+                                std::to_string(d.num_tasks - 1));
+  goal_.goal = GoalKind::kTaskId;
+  goal_.task_ids.assign(1, task_id);
+  m_.encode_goal(*w_, goal_, nullptr, z_.data());
+  has_goal_ = true;
+  need_plan_ = true;
+}
+
+void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8, float* action8) {
+  if (!has_goal_) throw std::logic_error("Policy::act: no goal set (set_goal_* first)");
+  const ModelDims& d = m_.dims();
+  if (d.pixels ? (!rgb || !proprio8) : !state19)
+    throw std::invalid_argument(d.pixels ? "Policy::act: pixel model needs rgb and proprio" : "Policy::act: state model needs state19");
+  m_.perceive(*w_, 1, state19, rgb, proprio8, s_.data());
+  if (need_plan_ || since_plan_ >= opt_.replan_every) {
+    m_.prior(*w_, 1, s_.data(), z_.data(), mu_.data(), sd_.data());
+    for (int i = 0; i < d.P; ++i) zp_[i] = opt_.sample_plan ? mu_[i] + sd_[i] * float(rng_.normal()) : mu_[i];
+    if (opt_.reset_on_replan) {
+      std::fill(h_.begin(), h_.end(), 0.f);
+      std::fill(c_.begin(), c_.end(), 0.f);
+    }
+    since_plan_ = 0;
+    need_plan_ = false;
+    ++plans_;
+  }
+  nn::concat_forward<float>(x_.data(), {{s_.data(), d.S()}, {z_.data(), d.G}, {zp_.data(), d.P}}, 1);
+  m_.policy_step(*w_, 1, x_.data(), h_.data(), c_.data(), mix_.data());
+  if (opt_.sample_action)
+    nn::logistic_mixture_sample(bins_, mix_.data(), rng_, 1, kActionDim, d.M, d.NB);
+  else
+    nn::logistic_mixture_mode(bins_, mix_.data(), 1, kActionDim, d.M, d.NB);
+  q_.dequantize(bins_, action8);
+  ++steps_;
+  ++since_plan_;
+}
+
+}  // namespace mcil::model

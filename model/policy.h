@@ -1,0 +1,73 @@
+// acting with a trained model (paper appendix "Test time details"): encode the instruction (or
+// goal) once, sample a plan from the prior, replan every k steps, keep the policy LSTM state,
+// and turn each observation into an 8-float action. A new goal can be set at any step: the
+// next act() replans with it, keeping the LSTM state (model/README.md §Acting).
+//
+// A Policy reads the model's parameters and owns its own workspace and state, so several
+// policies (one per environment or thread) can share one model that nobody writes to while
+// they act.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "model/batch.h"
+#include "model/model.h"
+#include "nn/params.h"
+
+namespace mcil::model {
+
+struct PolicyOptions {
+  int replan_every = 8;         // steps between plans sampled from the prior (>= 1)
+  bool sample_plan = true;      // sample z_p from the prior (false: its mean)
+  bool sample_action = true;    // sample the logistic mixture (false: its mode)
+  bool reset_on_replan = false; // zero the LSTM state at every replan (training windows start from zero)
+  uint64_t seed = 1;
+};
+
+template <class F>
+struct Workspace;
+
+class Policy {
+ public:
+  // `model` must outlive the policy; `quantizer` maps bins to the sim's action range.
+  Policy(const Model& model, const ActionQuantizer& quantizer, PolicyOptions opt = {});
+  ~Policy();
+
+  // goals; each replaces the current one and forces a replan at the next act().
+  void set_goal_tokens(const int32_t* ids, int n);   // scratch subword ids (< vocab), n >= 1
+  void set_goal_embedding(const float* v);           // pretrained sentence embedding [Dpre]
+  void set_goal_state(const float* state19);         // goal state (state obs)
+  void set_goal_image(const uint8_t* rgb, const float* proprio8);  // goal image (pixel obs)
+  void set_goal_task(int task_id);
+  bool has_goal() const { return has_goal_; }
+
+  // zero the LSTM state and the step counter (new episode); the goal is kept.
+  void reset();
+
+  // one control step: observation (state19 for state obs; rgb [S,S,3] + proprio8 for pixels;
+  // the other pointer may be null) → action8 in the quantizer's range. throws std::logic_error
+  // if no goal was set.
+  void act(const float* state19, const uint8_t* rgb, const float* proprio8, float* action8);
+  // the bins chosen at the last act() (for tests and logging).
+  const int32_t* last_bins() const { return bins_; }
+  int64_t steps() const { return steps_; }
+  int64_t plans() const { return plans_; }  // plans sampled so far
+  const float* latent_goal() const { return z_.data(); }  // [G]
+
+ private:
+  void encode_obs_goal(const float* state19, const uint8_t* rgb, const float* proprio8);
+
+  const Model& m_;
+  ActionQuantizer q_;
+  PolicyOptions opt_;
+  std::unique_ptr<Workspace<float>> w_;
+  nn::Rng rng_;
+  Batch goal_;                               // a one-row batch holding the goal fields
+  std::vector<float> z_, s_, mu_, sd_, zp_, x_, h_, c_, mix_;
+  int32_t bins_[kActionDim] = {};
+  bool has_goal_ = false, need_plan_ = true;
+  int64_t steps_ = 0, plans_ = 0, since_plan_ = 0;
+};
+
+}  // namespace mcil::model

@@ -1,0 +1,157 @@
+// batches from loaders to learner ranks, with credit-based flow control (net/README.md).
+//
+// Each learner rank binds a ROUTER on its own endpoint (net.batch_endpoint, port + rank); every
+// loader connects one DEALER to every rank. A rank grants each loader net.batch_credits credits
+// per context dataset when it first hears from it, and one more each time the learner takes a
+// batch of that loader and dataset. A loader sends a batch only against a credit, so a slow
+// learner blocks its loaders (bounded memory everywhere) and every batch goes to exactly one rank.
+//
+//   loader:  BatchSender sender(cfg, loader_id);  sender.send(view);   // blocks without credit
+//   learner: BatchReceiver rx(cfg, rank);  const BatchView* b = rx.next("play_goal", 1000);
+#pragma once
+#include <chrono>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+#include <zmq.hpp>
+
+#include "net/curve.h"
+#include "net/health.h"
+#include "net/wire.h"
+
+namespace mcil::net {
+
+// "tcp://host:5570" rank 2 -> "tcp://host:5572"; "ipc:///tmp/b" rank 2 -> "ipc:///tmp/b.2".
+// throws NetError if the port would leave 1..65535.
+std::string rank_endpoint(const std::string& base, int rank);
+
+// the context datasets of a config (train.datasets[].name), in order.
+std::vector<std::string> dataset_names(const proto::Config& cfg);
+
+struct SenderOptions {
+  std::vector<std::string> endpoints;  // empty: rank_endpoint(net.batch_endpoint, r), r < net.learner_ranks
+  std::vector<std::string> datasets;   // advertised in Hello (informational)
+  std::string role = "loader";
+};
+
+class BatchSender {
+ public:
+  BatchSender(const proto::Config& cfg, uint32_t loader_id, SenderOptions opt = {});
+  ~BatchSender();
+  BatchSender(const BatchSender&) = delete;
+  BatchSender& operator=(const BatchSender&) = delete;
+
+  // checks `b` (throws NetError naming what is wrong: a loader bug), waits until some rank has
+  // granted credit for b.dataset (timeout_ms < 0: as long as it takes), and sends it to that
+  // rank. Returns the rank, or -1 on timeout. b.loader_id is replaced by this sender's id.
+  // Heartbeats keep going while it waits.
+  int send(const BatchView& b, int timeout_ms = -1);
+  // takes credits and sends due heartbeats without sending a batch (call when idle).
+  void poll(int timeout_ms = 0);
+
+  int credits(std::string_view dataset) const;  // summed over ranks
+  uint64_t sent() const { return sent_; }
+  double blocked_seconds() const { return blocked_s_; }  // time spent in send() waiting for credit
+  const DropCounter& drops() const { return drops_; }
+  const std::string& name() const { return header_.sender; }
+
+ private:
+  struct Rank {
+    std::string endpoint;
+    zmq::socket_t sock;
+    std::map<std::string, int, std::less<>> credits;
+    bool ever_credited = false;
+    std::chrono::steady_clock::time_point next_beat{};
+  };
+  void handle(Rank& r, int rank_index);
+  void beat(std::chrono::steady_clock::time_point now, bool force);
+  bool send_msg(Rank& r, zmq::message_t& msg);
+
+  proto::Config cfg_;
+  uint32_t id_;
+  SenderOptions opt_;
+  BatchLimits limits_;
+  zmq::context_t ctx_{1};
+  std::vector<Rank> ranks_;
+  std::vector<zmq::pollitem_t> items_;
+  EnvelopeHeader header_;
+  proto::Batch scratch_;
+  proto::Credit credit_;
+  DropCounter drops_;
+  std::string status_;
+  uint64_t sent_ = 0;
+  double blocked_s_ = 0;
+  size_t next_rank_ = 0;
+  std::chrono::steady_clock::time_point last_wait_warn_{};
+};
+
+struct ReceiverOptions {
+  std::string endpoint;               // empty: rank_endpoint(net.batch_endpoint, rank)
+  std::vector<std::string> datasets;  // empty: dataset_names(cfg); batches of others are dropped
+};
+
+class BatchReceiver {
+ public:
+  BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions opt = {});
+  ~BatchReceiver();
+  BatchReceiver(const BatchReceiver&) = delete;
+  BatchReceiver& operator=(const BatchReceiver&) = delete;
+
+  // the next batch of `dataset` ("" = of any dataset), waiting up to timeout_ms (< 0: forever).
+  // nullptr on timeout. The view (and its arrays) stays valid until next() is called again with
+  // the same `dataset` argument, so a learner can hold one batch per dataset at once. Taking a
+  // batch grants its loader one more credit. Throws NetError for a dataset it was not built for.
+  const BatchView* next(std::string_view dataset, int timeout_ms);
+  // processes pending hellos, heartbeats and batches (stashed per dataset) without taking one.
+  void poll(int timeout_ms = 0);
+
+  uint64_t batches() const { return batches_; }  // taken by the caller
+  uint64_t bytes() const { return bytes_; }      // of taken batches
+  const DropCounter& drops() const { return drops_; }
+  std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }  // loaders as last heard
+  int alive_loaders() const { return health_.alive_count(); }
+  size_t stashed() const;
+  uint64_t auth_refused() const {
+    return curve_.refused();
+  }  // CURVE handshakes with unknown keys  // received, not yet taken (bounded by loaders x datasets x credits)
+  const std::string& endpoint() const { return endpoint_; }  // as bound (tcp://host:* resolved)
+  const std::vector<std::string>& datasets() const { return datasets_; }
+
+ private:
+  struct Item {
+    std::unique_ptr<proto::Batch> batch;
+    BatchView view;
+    std::string routing_id;
+    std::string sender;
+    size_t bytes = 0;
+  };
+  bool recv_one();  // false when nothing was waiting
+  void grant(const std::string& routing_id, const std::string* dataset);
+  const BatchView* take(std::string_view slot, size_t dataset_index);
+
+  proto::Config cfg_;
+  int rank_;
+  std::string endpoint_;
+  std::vector<std::string> datasets_;
+  BatchLimits limits_;
+  uint64_t hash_;
+  zmq::context_t ctx_{1};
+  CurveServer curve_;  // before router_: its ZAP handler must outlive the socket
+  zmq::socket_t router_;
+  EnvelopeHeader header_;
+  proto::Credit credit_;
+  DropCounter drops_;
+  PeerTable health_;
+  std::map<std::string, std::chrono::steady_clock::time_point, std::less<>> routes_;  // routing ids that got credit
+  std::vector<std::deque<Item>> stash_;                                               // per dataset, in arrival order
+  std::map<std::string, Item, std::less<>> slots_;                                    // handed out, per next() argument
+  std::vector<std::unique_ptr<proto::Batch>> free_;
+  size_t next_any_ = 0;
+  uint64_t batches_ = 0, bytes_ = 0;
+};
+
+}  // namespace mcil::net

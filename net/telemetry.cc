@@ -1,0 +1,159 @@
+#include "net/telemetry.h"
+
+#include <unistd.h>
+
+#include "net/socket_util.h"
+#include "proto/config.h"
+
+namespace mcil::net {
+
+namespace {
+const std::string& stream_endpoint(const proto::Config& cfg, Stream s) {
+  return s == Stream::kMetrics ? cfg.net().metrics_endpoint() : cfg.net().results_endpoint();
+}
+}  // namespace
+
+TelemetryPublisher::TelemetryPublisher(const proto::Config& cfg, Stream stream, std::string role, uint32_t id,
+                                       std::string endpoint)
+    : cfg_(cfg),
+      role_(std::move(role)),
+      name_(role_ + "-" + std::to_string(id)),
+      endpoint_(endpoint.empty() ? stream_endpoint(cfg, stream) : std::move(endpoint)),
+      id_(id),
+      pub_(ctx_, zmq::socket_type::pub) {
+  header_.config_hash = config_hash(cfg);
+  header_.sender = name_;
+  set_common_options(pub_, cfg.net());
+  pub_.set(zmq::sockopt::sndhwm, 1000);
+  curve_client(pub_, cfg.net());
+  connect_or_throw(pub_, endpoint_, "telemetry publisher");
+  beat_ = std::thread([this] { beat_loop(); });
+}
+
+TelemetryPublisher::~TelemetryPublisher() {
+  stop_ = true;
+  if (beat_.joinable()) beat_.join();
+}
+
+void TelemetryPublisher::send(const proto::Metrics& m) {
+  std::unique_lock lock(mu_);
+  zmq::message_t msg = make_message(header_, proto::METRICS, m);
+  if (pub_.send(msg, zmq::send_flags::dontwait)) ++sent_;
+}
+
+void TelemetryPublisher::send(const proto::EvalResult& r) {
+  std::unique_lock lock(mu_);
+  zmq::message_t msg = make_message(header_, proto::EVAL_RESULT, r);
+  if (pub_.send(msg, zmq::send_flags::dontwait)) ++sent_;
+}
+
+void TelemetryPublisher::set_status(std::string status) {
+  std::unique_lock lock(mu_);
+  status_ = std::move(status);
+}
+
+void TelemetryPublisher::beat_loop() {
+  // the heartbeat shares the socket under mu_ (sockets are not thread-safe); a tick is 20 ms so
+  // destruction is prompt.
+  const auto period = std::chrono::milliseconds(cfg_.net().heartbeat_ms());
+  auto next = std::chrono::steady_clock::now();
+  bool hello = true;
+  while (!stop_) {
+    if (std::chrono::steady_clock::now() >= next) {
+      next += period;
+      std::unique_lock lock(mu_);
+      zmq::message_t msg;
+      if (hello) {
+        proto::Hello h;
+        h.set_role(role_);
+        h.set_id(id_);
+        h.set_pid(getpid());
+        h.set_host(host_name());
+        h.set_started_unix_ms(unix_ms());
+        msg = make_message(header_, proto::HELLO, h);
+        hello = false;
+      } else {
+        proto::Heartbeat hb;
+        hb.set_role(role_);
+        hb.set_id(id_);
+        hb.set_unix_ms(unix_ms());
+        hb.set_status(status_);
+        hb.set_sent(sent_.load());
+        msg = make_message(header_, proto::HEARTBEAT, hb);
+      }
+      (void)pub_.send(msg, zmq::send_flags::dontwait);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
+TelemetryCollector::TelemetryCollector(const proto::Config& cfg, std::string metrics_endpoint,
+                                       std::string results_endpoint)
+    : hash_(config_hash(cfg)),
+      curve_(ctx_, cfg.net()),
+      sub_(ctx_, zmq::socket_type::sub),
+      drops_("telemetry collector"),
+      health_(cfg.net().peer_timeout_ms()) {
+  set_common_options(sub_, cfg.net());
+  sub_.set(zmq::sockopt::subscribe, "");
+  curve_.apply(sub_);
+  bind_or_throw(sub_, metrics_endpoint.empty() ? cfg.net().metrics_endpoint() : metrics_endpoint,
+                "telemetry collector");
+  bind_or_throw(sub_, results_endpoint.empty() ? cfg.net().results_endpoint() : results_endpoint,
+                "telemetry collector");
+}
+
+TelemetryCollector::~TelemetryCollector() = default;
+
+const Telemetry* TelemetryCollector::next(int timeout_ms) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(std::max(0, timeout_ms));
+  zmq::pollitem_t item{sub_.handle(), 0, ZMQ_POLLIN, 0};
+  while (true) {
+    zmq::message_t m;
+    while (sub_.recv(m, zmq::recv_flags::dontwait)) {
+      EnvelopeView env;
+      std::string what;
+      Drop d = read_envelope(bytes_of(m), hash_, proto::KIND_UNKNOWN, &env, &what);
+      if (d != Drop::kNone) {
+        drops_.add(d, what);
+        continue;
+      }
+      t_.kind = static_cast<proto::MessageKind>(env.kind);
+      t_.sender.assign(env.sender.substr(0, 128));
+      const void* p = env.payload.data();
+      const int n = static_cast<int>(env.payload.size());
+      bool ok = false;
+      switch (t_.kind) {
+        case proto::METRICS:
+          ok = t_.metrics.ParseFromArray(p, n);
+          break;
+        case proto::EVAL_RESULT:
+          ok = t_.result.ParseFromArray(p, n);
+          break;
+        case proto::HEARTBEAT:
+          ok = t_.heartbeat.ParseFromArray(p, n);
+          break;
+        case proto::HELLO:
+          ok = t_.hello.ParseFromArray(p, n);
+          break;
+        default:
+          drops_.add(Drop::kKind, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " on the telemetry socket");
+          continue;
+      }
+      if (!ok) {
+        drops_.add(Drop::kPayload, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " does not parse");
+        continue;
+      }
+      health_.heard(t_.sender);
+      if (t_.kind == proto::HEARTBEAT) health_.describe(t_.sender, t_.heartbeat.role(), t_.heartbeat.id());
+      if (t_.kind == proto::HELLO) health_.describe(t_.sender, t_.hello.role(), t_.hello.id());
+      return &t_;
+    }
+    const auto now = std::chrono::steady_clock::now();
+    if (timeout_ms >= 0 && now >= deadline) return nullptr;
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - now).count();
+    poll_items(&item, 1, timeout_ms < 0 ? 100 : std::max<int64_t>(1, std::min<int64_t>(100, left)));
+  }
+}
+
+}  // namespace mcil::net

@@ -1,0 +1,88 @@
+// metrics, eval results and heartbeats to the dashboard (net/README.md "Telemetry").
+//
+// The dashboard binds one SUB on net.metrics_endpoint and net.results_endpoint; the learner
+// (metrics) and evaluators (results) connect a PUB to it. Either side may start first; a
+// dashboard that joins late sees everything from then on, and every publisher's heartbeat thread
+// says "alive" every net.heartbeat_ms, so health shows up within a heartbeat.
+#pragma once
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+#include <zmq.hpp>
+
+#include "net/curve.h"
+#include "net/health.h"
+#include "net/wire.h"
+
+namespace mcil::net {
+
+enum class Stream { kMetrics, kResults };
+
+class TelemetryPublisher {
+ public:
+  // sender name is "<role>-<id>". `endpoint` empty: the stream's net.* endpoint.
+  TelemetryPublisher(const proto::Config& cfg, Stream stream, std::string role, uint32_t id, std::string endpoint = "");
+  ~TelemetryPublisher();
+  TelemetryPublisher(const TelemetryPublisher&) = delete;
+  TelemetryPublisher& operator=(const TelemetryPublisher&) = delete;
+
+  // never block: with no dashboard connected the message is dropped (it is a live view).
+  void send(const proto::Metrics& m);
+  void send(const proto::EvalResult& r);
+  void set_status(std::string status);  // shown with the next heartbeat
+  const std::string& name() const { return name_; }
+
+ private:
+  void beat_loop();
+
+  proto::Config cfg_;
+  std::string role_, name_, endpoint_;
+  uint32_t id_;
+  zmq::context_t ctx_{1};
+  zmq::socket_t pub_;
+  EnvelopeHeader header_;
+  std::thread beat_;
+  std::mutex mu_;
+  std::string status_;
+  std::atomic<uint64_t> sent_{0};
+  std::atomic<bool> stop_{false};
+};
+
+// one received telemetry message; only the field of `kind` is filled.
+struct Telemetry {
+  proto::MessageKind kind = proto::KIND_UNKNOWN;
+  std::string sender;
+  proto::Metrics metrics;
+  proto::EvalResult result;
+  proto::Heartbeat heartbeat;
+  proto::Hello hello;
+};
+
+class TelemetryCollector {
+ public:
+  // binds the metrics and results endpoints (override them with the two strings).
+  explicit TelemetryCollector(const proto::Config& cfg, std::string metrics_endpoint = "",
+                              std::string results_endpoint = "");
+  ~TelemetryCollector();
+
+  // the next message (metrics, result, hello or heartbeat), waiting up to timeout_ms (< 0:
+  // forever); nullptr on timeout. Valid until the next call.
+  const Telemetry* next(int timeout_ms);
+  std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }
+  int alive() const { return health_.alive_count(); }
+  const DropCounter& drops() const { return drops_; }
+
+ private:
+  uint64_t hash_;
+  zmq::context_t ctx_{1};
+  CurveServer curve_;
+  zmq::socket_t sub_;
+  Telemetry t_;
+  DropCounter drops_;
+  PeerTable health_;
+};
+
+}  // namespace mcil::net

@@ -1,0 +1,167 @@
+// the wire format between mcil processes: Envelope framing, Batch encode/decode with shape
+// checks, and drop accounting (proto/messages.proto, net/README.md "Versioning").
+#pragma once
+#include <array>
+#include <atomic>
+#include <bit>
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+
+#include "proto/config.pb.h"
+#include "proto/messages.pb.h"
+
+namespace mcil::net {
+
+static_assert(std::endian::native == std::endian::little, "bulk arrays are sent as host little-endian bytes");
+
+// bumped whenever a message's meaning changes; receivers refuse other versions.
+inline constexpr uint32_t kWireVersion = 1;
+inline constexpr int kStateDim = 19;   // DESIGN.md §2 state vector
+inline constexpr int kProprioDim = 8;  // gripper position 3, euler 3, fingers 2
+inline constexpr int kActionDim = 8;
+inline constexpr int kTaskCount = 18;
+
+// a local misuse (bad flag, bad view handed to a sender); messages from the wire never throw.
+struct NetError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// why a received message was dropped.
+enum class Drop : int {
+  kNone = 0,
+  kMalformed,   // not an Envelope, truncated, wrong frame count, too large
+  kVersion,     // Envelope.version != kWireVersion
+  kConfigHash,  // sender runs a different config (model/lang/window shapes)
+  kKind,        // a kind this socket does not take
+  kPayload,     // payload bytes do not parse as the message of `kind`
+  kShape,       // sizes inconsistent with B, T, dims, or values out of range
+  kDataset,     // a dataset this receiver was not told to take
+  kCount
+};
+const char* drop_name(Drop d);
+
+// counts drops by reason and logs them at most once a second per reason (with how many were
+// suppressed), so a flood of garbage cannot flood the log. thread-compatible, not thread-safe.
+class DropCounter {
+ public:
+  explicit DropCounter(std::string where) : where_(std::move(where)) {}
+  void add(Drop d, std::string_view what);
+  uint64_t count(Drop d) const { return counts_[static_cast<int>(d)]; }
+  uint64_t total() const;
+
+ private:
+  std::string where_;
+  std::array<uint64_t, static_cast<int>(Drop::kCount)> counts_{};
+  std::array<uint64_t, static_cast<int>(Drop::kCount)> suppressed_{};
+  std::array<std::chrono::steady_clock::time_point, static_cast<int>(Drop::kCount)> last_log_{};
+};
+
+// the envelope of a received message; sender and payload point into the received bytes.
+struct EnvelopeView {
+  uint32_t version = 0;
+  uint64_t config_hash = 0;
+  std::string_view sender;
+  uint64_t seq = 0;
+  uint32_t kind = 0;  // proto::MessageKind, raw (unknown kinds are reported, not mapped)
+  std::span<const uint8_t> payload;
+};
+
+// the sender's side of every envelope.
+struct EnvelopeHeader {
+  uint64_t config_hash = 0;
+  std::string sender;
+  uint64_t seq = 0;  // the next seq; write_envelope does not advance it
+};
+
+// sizes of an envelope around `payload` (computes and caches the payload's size).
+struct EnvelopeSizes {
+  size_t payload = 0, total = 0;
+};
+EnvelopeSizes envelope_sizes(const EnvelopeHeader& h, proto::MessageKind kind,
+                             const google::protobuf::MessageLite& payload);
+// writes the envelope into dst[0, sizes.total): one serialization, the payload in place (no
+// temporary string). `sizes` must come from envelope_sizes on the unchanged payload.
+void write_envelope(const EnvelopeHeader& h, proto::MessageKind kind, const google::protobuf::MessageLite& payload,
+                    const EnvelopeSizes& sizes, uint8_t* dst);
+// the same for a payload the caller writes itself (bulk bytes copied straight into the message):
+// size of the whole envelope for a payload of `payload_size` bytes, and writes the envelope
+// header into dst, returning where the payload's bytes go.
+size_t envelope_size_raw(const EnvelopeHeader& h, proto::MessageKind kind, size_t payload_size);
+uint8_t* write_envelope_header(const EnvelopeHeader& h, proto::MessageKind kind, size_t payload_size, uint8_t* dst);
+// convenience for tests and small messages.
+std::string encode_envelope(const EnvelopeHeader& h, proto::MessageKind kind,
+                            const google::protobuf::MessageLite& payload);
+
+// parses the envelope without copying and checks version and config hash. `expect_kind`
+// KIND_UNKNOWN accepts any known kind. Returns Drop::kNone or why (with `what` filled).
+Drop read_envelope(std::span<const uint8_t> bytes, uint64_t expect_hash, proto::MessageKind expect_kind,
+                   EnvelopeView* out, std::string* what);
+
+// one batch of one context dataset, as spans into someone else's memory: the loader's arrays
+// when sending, the received message when decoded. Spans not used by obs/goal stay empty.
+struct BatchView {
+  std::string_view dataset;
+  proto::GoalKind goal = proto::GOAL_UNKNOWN;
+  proto::ObsKind obs = proto::OBS_UNKNOWN;
+  int32_t B = 0, T = 0;
+  int32_t H = 0, W = 0;                    // pixels and goal images
+  int32_t L = 0;                           // token slots
+  int32_t E = 0;                           // embedding width
+  std::span<const int32_t> lengths;        // [B], 1..T
+  std::span<const float> states;           // [B,T,19]            OBS_STATE
+  std::span<const uint8_t> pixels;         // [B,T,H,W,3]         OBS_PIXELS
+  std::span<const float> proprio;          // [B,T,8]             OBS_PIXELS
+  std::span<const uint8_t> actions;        // [B,T,8] bins
+  std::span<const float> goal_state;       // [B,19]              GOAL_STATE
+  std::span<const uint8_t> goal_image;     // [B,H,W,3]           GOAL_IMAGE
+  std::span<const float> goal_proprio;     // [B,8] or empty      GOAL_IMAGE
+  std::span<const int32_t> tokens;         // [B,L]               GOAL_LANG_TOKENS
+  std::span<const int32_t> token_lengths;  // [B], 0..L           GOAL_LANG_TOKENS
+  std::span<const float> embeddings;       // [B,E]               GOAL_LANG_EMBEDDING
+  std::span<const int32_t> task_ids;       // [B], 0..17          GOAL_TASK_ID
+  uint32_t loader_id = 0;
+  uint64_t loader_seed = 0;
+  uint64_t batch_index = 0;
+  std::string_view sender;  // decoded only: Envelope.sender
+};
+
+// what a batch may look like under a config; shape checks use it on both ends.
+struct BatchLimits {
+  int32_t max_b = 4096;
+  int32_t max_t = 32;         // train.window_max
+  int32_t image_size = 64;    // sim.image_size; pixels and goal images are square
+  int32_t embed_dim = 512;    // model.pretrained_dim
+  int32_t vocab_size = 512;   // lang.vocab_size
+  int32_t max_tokens = 256;   // L
+  int32_t action_bins = 256;  // model.action_bins (<= 256: actions are uint8)
+};
+BatchLimits batch_limits(const proto::Config& cfg);
+
+// goal kind of a train.datasets[].goal name ("state", "image", "lang_scratch", ...).
+proto::GoalKind goal_kind_from_name(std::string_view name);
+const char* goal_kind_name(proto::GoalKind g);
+
+// checks every size and value range of `v`; returns "" or what is wrong ("states has 100 floats,
+// expected B*T*19 = 1216"). Used by senders (throwing) and receivers (dropping).
+std::string check_batch(const BatchView& v, const BatchLimits& lim);
+
+// copies the view's arrays into `out` (reusing its buffers). The view must pass check_batch.
+void batch_to_proto(const BatchView& v, proto::Batch* out);
+// points `out` into `b`'s strings and checks shapes; returns Drop::kNone or kShape with `what`.
+Drop batch_from_proto(const proto::Batch& b, const BatchLimits& lim, BatchView* out, std::string* what);
+
+// decodes one received message into a Batch. `scratch` is reused between calls (no allocation
+// once warm); `out` points into it and stays valid until scratch is next changed.
+Drop decode_batch(std::span<const uint8_t> bytes, uint64_t expect_hash, const BatchLimits& lim, proto::Batch* scratch,
+                  BatchView* out, std::string* what);
+
+// "host" name of this machine for Hello messages.
+std::string host_name();
+int64_t unix_ms();
+
+}  // namespace mcil::net

@@ -1,0 +1,175 @@
+#include "nn/checkpoint.h"
+
+#include <cstring>
+#include <sstream>
+
+#include "common/atomic_file.h"
+#include "common/checksum.h"
+#include "proto/checkpoint.pb.h"
+
+namespace mcil::nn {
+
+namespace {
+constexpr char kMagic[8] = {'M', 'C', 'I', 'L', 'C', 'K', 'P', 'T'};
+constexpr size_t kPrefix = sizeof(kMagic) + 2 * sizeof(uint32_t);
+
+std::string shape_str(const std::vector<int64_t>& s) {
+  std::ostringstream os;
+  os << "[";
+  for (size_t i = 0; i < s.size(); i++) os << (i ? "," : "") << s[i];
+  os << "]";
+  return os.str();
+}
+
+[[noreturn]] void fail(const std::string& path, const std::string& what) {
+  throw CheckpointError("checkpoint " + path + ": " + what);
+}
+
+void put_u32(std::string& out, uint32_t v) {
+  char b[4];
+  std::memcpy(b, &v, 4);  // little-endian hosts only (x86/arm64)
+  out.append(b, 4);
+}
+uint32_t get_u32(const char* p) {
+  uint32_t v;
+  std::memcpy(&v, p, 4);
+  return v;
+}
+}  // namespace
+
+void save_checkpoint(const std::string& path, const Params& params, const Adam* adam, const CheckpointState& state) {
+  if (!params.allocated()) fail(path, "save_checkpoint: params are not allocated");
+  const size_t n = params.size();
+  if (adam && adam->size() != n)
+    fail(path, "save_checkpoint: optimizer has " + std::to_string(adam->size()) + " values but params have " +
+                   std::to_string(n));
+  const size_t bytes = n * sizeof(float);
+  std::string payload;
+  payload.resize(bytes * (adam ? 3 : 1));
+  std::memcpy(payload.data(), params.value(), bytes);
+  if (adam) {
+    std::memcpy(payload.data() + bytes, adam->m(), bytes);
+    std::memcpy(payload.data() + 2 * bytes, adam->v(), bytes);
+  }
+
+  proto::CheckpointHeader h;
+  h.set_version(kCheckpointVersion);
+  h.set_dtype("float32");
+  h.set_num_values(n);
+  for (const auto& t : params.tensors()) {
+    auto* pt = h.add_tensors();
+    pt->set_name(t.name);
+    for (int64_t d : t.shape) pt->add_shape(d);
+    pt->set_offset(t.offset);
+  }
+  h.set_step(state.step);
+  h.set_has_adam(adam != nullptr);
+  if (adam) {
+    h.set_adam_t(adam->t());
+    h.set_adam_lr(adam->config().lr);
+    h.set_adam_beta1(adam->config().beta1);
+    h.set_adam_beta2(adam->config().beta2);
+    h.set_adam_eps(adam->config().eps);
+  }
+  h.set_payload_bytes(payload.size());
+  h.set_payload_crc32(crc32(payload));
+  for (const auto& [k, v] : state.extra) {
+    auto* e = h.add_extra();
+    e->set_key(k);
+    e->set_value(v);
+  }
+  std::string header;
+  if (!h.SerializeToString(&header)) fail(path, "could not serialize the header");
+
+  std::string file;
+  file.reserve(kPrefix + header.size() + payload.size());
+  file.append(kMagic, sizeof kMagic);
+  put_u32(file, static_cast<uint32_t>(header.size()));
+  put_u32(file, crc32(header));
+  file += header;
+  file += payload;
+  write_file_atomic(path, file);
+}
+
+CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* adam) {
+  if (!params.allocated()) fail(path, "load_checkpoint: params are not allocated");
+  std::string file;
+  try {
+    file = read_file(path);
+  } catch (const IoError& e) {
+    throw CheckpointError(std::string("checkpoint: ") + e.what());
+  }
+  if (file.size() < kPrefix || std::memcmp(file.data(), kMagic, sizeof kMagic) != 0)
+    fail(path, "not a checkpoint (bad magic or shorter than its prefix)");
+  const uint32_t hlen = get_u32(file.data() + 8), hcrc = get_u32(file.data() + 12);
+  if (file.size() - kPrefix < hlen)
+    fail(path,
+         "truncated: header of " + std::to_string(hlen) + " bytes, file has " + std::to_string(file.size()) + " bytes");
+  std::string_view header(file.data() + kPrefix, hlen);
+  if (crc32(header) != hcrc) fail(path, "header checksum mismatch (file is damaged)");
+  proto::CheckpointHeader h;
+  if (!h.ParseFromArray(header.data(), static_cast<int>(header.size()))) fail(path, "header does not parse");
+  if (h.version() != kCheckpointVersion)
+    fail(path, "unknown checkpoint version " + std::to_string(h.version()) + " (this build reads " +
+                   std::to_string(kCheckpointVersion) + ")");
+  if (h.dtype() != "float32") fail(path, "unsupported dtype \"" + h.dtype() + "\"");
+  std::string_view payload(file.data() + kPrefix + hlen, file.size() - kPrefix - hlen);
+  if (payload.size() != h.payload_bytes())
+    fail(path, "truncated payload: expected " + std::to_string(h.payload_bytes()) + " bytes, found " +
+                   std::to_string(payload.size()));
+  if (crc32(payload) != h.payload_crc32()) fail(path, "payload checksum mismatch (file is damaged)");
+
+  // tensors: same names, shapes and offsets as the registered params.
+  std::ostringstream diff;
+  int ndiff = 0;
+  auto note = [&](const std::string& s) {
+    if (ndiff++ < 8) diff << "\n  " << s;
+  };
+  std::vector<bool> seen(params.count(), false);
+  for (const auto& pt : h.tensors()) {
+    int id = params.find(pt.name());
+    std::vector<int64_t> shape(pt.shape().begin(), pt.shape().end());
+    if (id < 0) {
+      note("tensor \"" + pt.name() + "\" " + shape_str(shape) + " is in the file but not in the model");
+      continue;
+    }
+    seen[id] = true;
+    const auto& t = params.info(id);
+    if (t.shape != shape)
+      note("tensor \"" + pt.name() + "\": file has shape " + shape_str(shape) + ", model has " + shape_str(t.shape));
+    else if (t.offset != pt.offset())
+      note("tensor \"" + pt.name() + "\": file offset " + std::to_string(pt.offset()) + ", model offset " +
+           std::to_string(t.offset) + " (tensors registered in another order)");
+  }
+  for (int i = 0; i < params.count(); i++)
+    if (!seen[i])
+      note("tensor \"" + params.info(i).name + "\" " + shape_str(params.info(i).shape) +
+           " is in the model but not in the file");
+  if (ndiff)
+    fail(path,
+         std::to_string(ndiff) + " tensor mismatch(es) with the model:" + diff.str() + (ndiff > 8 ? "\n  ..." : ""));
+  const size_t n = params.size();
+  if (h.num_values() != n)
+    fail(path, "file has " + std::to_string(h.num_values()) + " values, model has " + std::to_string(n));
+  const size_t bytes = n * sizeof(float);
+  if (h.payload_bytes() != bytes * (h.has_adam() ? 3 : 1))
+    fail(path, "payload size " + std::to_string(h.payload_bytes()) + " does not match " + std::to_string(n) +
+                   " values" + (h.has_adam() ? " with optimizer state" : ""));
+  if (adam && !h.has_adam()) fail(path, "no optimizer state in the file, but one was asked for");
+  if (adam && adam->size() != n)
+    fail(path, "optimizer has " + std::to_string(adam->size()) + " values, model has " + std::to_string(n));
+
+  // all checks passed: now modify.
+  std::memcpy(params.value(), payload.data(), bytes);
+  if (adam) {
+    std::memcpy(adam->m(), payload.data() + bytes, bytes);
+    std::memcpy(adam->v(), payload.data() + 2 * bytes, bytes);
+    adam->set_t(h.adam_t());
+  }
+  CheckpointState st;
+  st.step = h.step();
+  for (const auto& e : h.extra()) st.extra[e.key()] = e.value();
+  return st;
+}
+
+}  // namespace mcil::nn

@@ -1,0 +1,45 @@
+// checkpoints: parameters + Adam state + step (+ caller's extra state such as data cursors and
+// rng state) in one file, written atomically.
+//
+// file layout (little-endian):
+//   "MCILCKPT"            8 bytes magic
+//   uint32 header_len     length of the header message
+//   uint32 header_crc     crc32 of the header bytes
+//   header                proto/checkpoint.proto CheckpointHeader (version, tensors, step, crcs)
+//   payload               values [n] then, if present, adam m [n] and adam v [n], as float32
+//                         (n = Params::size()); its crc32 is in the header.
+#pragma once
+#include <cstdint>
+#include <map>
+#include <stdexcept>
+#include <string>
+
+#include "nn/params.h"
+
+namespace mcil::nn {
+
+struct CheckpointError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// current CheckpointHeader.version; readers refuse other versions.
+inline constexpr uint32_t kCheckpointVersion = 1;
+
+struct CheckpointState {
+  int64_t step = 0;                          // training step of the caller
+  std::map<std::string, std::string> extra;  // opaque caller state (bytes), e.g. "rng", "cursor"
+};
+
+// writes params (values only, not grads), the optimizer (may be null) and state to `path`
+// with write_file_atomic. throws CheckpointError / IoError naming the path.
+void save_checkpoint(const std::string& path, const Params& params, const Adam* adam,
+                     const CheckpointState& state = {});
+
+// reads `path` into params (already registered and allocated with the same tensors) and adam
+// (may be null: its state in the file is then ignored; if non-null and the file has none, it
+// is an error). throws CheckpointError naming the file and what is wrong: bad magic, truncated,
+// checksum mismatch, unknown version, missing/extra tensor names, shape differences.
+// nothing is modified unless the whole file checks out.
+CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* adam);
+
+}  // namespace mcil::nn

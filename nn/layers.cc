@@ -1,0 +1,933 @@
+#include "nn/layers.h"
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+
+namespace mcil::nn {
+
+namespace {
+template <class F>
+using Mat = Eigen::Matrix<F, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+template <class F>
+using RowVec = Eigen::Matrix<F, 1, Eigen::Dynamic>;
+template <class F>
+using MapM = Eigen::Map<Mat<F>>;
+template <class F>
+using CMapM = Eigen::Map<const Mat<F>>;
+template <class F>
+using MapV = Eigen::Map<RowVec<F>>;
+template <class F>
+using CMapV = Eigen::Map<const RowVec<F>>;
+template <class F>
+using ArrMap = Eigen::Map<Eigen::Array<F, Eigen::Dynamic, 1>>;
+template <class F>
+using CArrMap = Eigen::Map<const Eigen::Array<F, Eigen::Dynamic, 1>>;
+
+// elementwise loops go parallel only when the work pays for waking threads.
+constexpr size_t kParN = 1 << 15;
+
+template <class F>
+inline F sigm(F x) {
+  // stable for large |x|
+  if (x >= 0) return F(1) / (F(1) + std::exp(-x));
+  F e = std::exp(x);
+  return e / (F(1) + e);
+}
+template <class F>
+inline F softplus(F x) {
+  return x > 0 ? x + std::log1p(std::exp(-x)) : std::log1p(std::exp(x));
+}
+}  // namespace
+
+// ============================================================================= linear
+template <class F>
+void linear_forward(F* out, const F* inp, const F* w, nd<const F*> b, int B, int C, int OC) {
+  MapM<F> O(out, B, OC);
+  CMapM<F> X(inp, B, C), W(w, OC, C);
+  if (b) {
+    O.rowwise() = CMapV<F>(b, OC);  // bias first, then the GEMM accumulates: no temporary
+    O.noalias() += X * W.transpose();
+  } else {
+    O.noalias() = X * W.transpose();
+  }
+}
+
+template <class F>
+void linear_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, const F* dout, const F* inp, const F* w, int B, int C, int OC) {
+  CMapM<F> D(dout, B, OC);
+  if (dinp) MapM<F>(dinp, B, C).noalias() += D * CMapM<F>(w, OC, C);
+  if (dw) MapM<F>(dw, OC, C).noalias() += D.transpose() * CMapM<F>(inp, B, C);
+  if (db) {  // row by row: contiguous, vectorised, no temporary
+    MapV<F> dbv(db, OC);
+    for (int r = 0; r < B; r++) dbv += D.row(r);
+  }
+}
+
+// ============================================================================= activations
+template <class F>
+void relu_forward(F* out, const F* inp, size_t N) {
+#pragma omp parallel for simd if (N > kParN)
+  for (size_t i = 0; i < N; i++) out[i] = inp[i] > F(0) ? inp[i] : F(0);
+}
+template <class F>
+void relu_backward(F* dinp, const F* out, const F* dout, size_t N) {
+#pragma omp parallel for simd if (N > kParN)
+  for (size_t i = 0; i < N; i++) dinp[i] += out[i] > F(0) ? dout[i] : F(0);
+}
+template <class F>
+void tanh_forward(F* out, const F* inp, size_t N) {
+#pragma omp parallel for if (N > kParN)
+  for (size_t i = 0; i < N; i++) out[i] = std::tanh(inp[i]);
+}
+template <class F>
+void tanh_backward(F* dinp, const F* out, const F* dout, size_t N) {
+#pragma omp parallel for simd if (N > kParN)
+  for (size_t i = 0; i < N; i++) dinp[i] += (F(1) - out[i] * out[i]) * dout[i];
+}
+template <class F>
+void sigmoid_forward(F* out, const F* inp, size_t N) {
+#pragma omp parallel for if (N > kParN)
+  for (size_t i = 0; i < N; i++) out[i] = sigm(inp[i]);
+}
+template <class F>
+void sigmoid_backward(F* dinp, const F* out, const F* dout, size_t N) {
+#pragma omp parallel for simd if (N > kParN)
+  for (size_t i = 0; i < N; i++) dinp[i] += out[i] * (F(1) - out[i]) * dout[i];
+}
+template <class F>
+void softplus_forward(F* out, const F* inp, size_t N) {
+#pragma omp parallel for if (N > kParN)
+  for (size_t i = 0; i < N; i++) out[i] = softplus(inp[i]);
+}
+template <class F>
+void softplus_backward(F* dinp, const F* inp, const F* dout, size_t N) {
+#pragma omp parallel for if (N > kParN)
+  for (size_t i = 0; i < N; i++) dinp[i] += sigm(inp[i]) * dout[i];
+}
+
+// ============================================================================= concat
+namespace {
+template <class Blk>
+int concat_width(const Blk* blocks, int n, int B) {
+  int W = 0;
+  for (int j = 0; j < n; j++) {
+    if (blocks[j].repeat < 1 || B % blocks[j].repeat != 0)
+      throw std::invalid_argument("concat: block " + std::to_string(j) + " repeat " + std::to_string(blocks[j].repeat) +
+                                  " does not divide rows " + std::to_string(B));
+    W += blocks[j].width;
+  }
+  return W;
+}
+}  // namespace
+
+template <class F>
+void concat_forward(F* out, const Cols<F>* blocks, int n, int B) {
+  const int W = concat_width(blocks, n, B);
+#pragma omp parallel for if (size_t(B) * W > kParN)
+  for (int r = 0; r < B; r++) {
+    F* o = out + size_t(r) * W;
+    for (int j = 0; j < n; j++) {
+      const auto& k = blocks[j];
+      std::memcpy(o, k.x + size_t(r / k.repeat) * k.width, sizeof(F) * k.width);
+      o += k.width;
+    }
+  }
+}
+
+template <class F>
+void concat_backward(const DCols<F>* blocks, int n, const F* dout, int B) {
+  const int W = concat_width(blocks, n, B);
+  int off = 0;
+  for (int j = 0; j < n; j++) {
+    const auto& k = blocks[j];
+    if (k.dx) {
+      const int rows = B / k.repeat;
+      // one input row per iteration: repeated output rows sum into it without races.
+#pragma omp parallel for if (size_t(B) * k.width > kParN)
+      for (int ri = 0; ri < rows; ri++) {
+        F* d = k.dx + size_t(ri) * k.width;
+        for (int r = ri * k.repeat; r < (ri + 1) * k.repeat; r++) {
+          const F* g = dout + size_t(r) * W + off;
+          for (int c = 0; c < k.width; c++) d[c] += g[c];
+        }
+      }
+    }
+    off += k.width;
+  }
+}
+
+// ============================================================================= conv2d (NHWC)
+namespace {
+void check_conv(const Conv2dShape& s) {
+  if (s.B < 0 || s.H <= 0 || s.W <= 0 || s.C <= 0 || s.OC <= 0 || s.KH <= 0 || s.KW <= 0 || s.stride <= 0 ||
+      s.pad < 0 || s.OH() <= 0 || s.OW() <= 0)
+    throw std::invalid_argument(
+        "conv2d: bad shape B=" + std::to_string(s.B) + " H=" + std::to_string(s.H) + " W=" + std::to_string(s.W) +
+        " C=" + std::to_string(s.C) + " OC=" + std::to_string(s.OC) + " K=" + std::to_string(s.KH) + "x" +
+        std::to_string(s.KW) + " stride=" + std::to_string(s.stride) + " pad=" + std::to_string(s.pad));
+}
+}  // namespace
+
+template <class F>
+void conv2d_forward(F* out, F* col, const F* inp, const F* w, nd<const F*> b, const Conv2dShape& s) {
+  check_conv(s);
+  const int OH = s.OH(), OW = s.OW(), C = s.C;
+  const int KK = s.KH * s.KW * C;
+  const int R = s.B * OH * OW;
+  // im2col: row (b,oh,ow), columns (kh,kw,c); each (kh,kw) is one contiguous copy of C channels.
+#pragma omp parallel for if (size_t(R) * KK > kParN)
+  for (int r = 0; r < R; r++) {
+    const int bb = r / (OH * OW), oh = (r / OW) % OH, ow = r % OW;
+    F* dst = col + size_t(r) * KK;
+    const int iw0 = ow * s.stride - s.pad;
+    const bool cols_inside = iw0 >= 0 && iw0 + s.KW <= s.W;
+    for (int kh = 0; kh < s.KH; kh++) {
+      const int ih = oh * s.stride - s.pad + kh;
+      if (cols_inside && ih >= 0 && ih < s.H) {  // the KW*C values of this patch row are contiguous
+        std::memcpy(dst, inp + ((size_t(bb) * s.H + ih) * s.W + iw0) * C, sizeof(F) * s.KW * C);
+        dst += s.KW * C;
+        continue;
+      }
+      for (int kw = 0; kw < s.KW; kw++, dst += C) {
+        const int iw = ow * s.stride - s.pad + kw;
+        if (ih < 0 || ih >= s.H || iw < 0 || iw >= s.W)
+          std::fill(dst, dst + C, F(0));
+        else
+          std::memcpy(dst, inp + ((size_t(bb) * s.H + ih) * s.W + iw) * C, sizeof(F) * C);
+      }
+    }
+  }
+  linear_forward(out, col, w, b, R, KK, s.OC);
+}
+
+template <class F>
+void conv2d_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, nd<F*> dcol, const F* dout, const F* col, const F* w,
+                     const Conv2dShape& s) {
+  check_conv(s);
+  const int OH = s.OH(), OW = s.OW(), C = s.C;
+  const int KK = s.KH * s.KW * C;
+  const int R = s.B * OH * OW;
+  linear_backward<F>(nullptr, dw, db, dout, col, w, R, KK, s.OC);
+  if (!dinp) return;
+  // dcol = dout w (assigned, not accumulated: it is scratch), then scattered back onto dinp
+  MapM<F>(dcol, R, KK).noalias() = CMapM<F>(dout, R, s.OC) * CMapM<F>(w, s.OC, KK);
+  // col2im: patches of one image overlap, images do not, so parallelise over the batch.
+#pragma omp parallel for if (size_t(R) * KK > kParN)
+  for (int bb = 0; bb < s.B; bb++) {
+    for (int oh = 0; oh < OH; oh++)
+      for (int ow = 0; ow < OW; ow++) {
+        const F* src = dcol + ((size_t(bb) * OH + oh) * OW + ow) * KK;
+        const int iw0 = ow * s.stride - s.pad;
+        const bool cols_inside = iw0 >= 0 && iw0 + s.KW <= s.W;
+        for (int kh = 0; kh < s.KH; kh++) {
+          const int ih = oh * s.stride - s.pad + kh;
+          if (cols_inside && ih >= 0 && ih < s.H) {  // contiguous KW*C run
+            F* d = dinp + ((size_t(bb) * s.H + ih) * s.W + iw0) * C;
+            for (int c = 0; c < s.KW * C; c++) d[c] += src[c];
+            src += s.KW * C;
+            continue;
+          }
+          for (int kw = 0; kw < s.KW; kw++, src += C) {
+            const int iw = ow * s.stride - s.pad + kw;
+            if (ih < 0 || ih >= s.H || iw < 0 || iw >= s.W) continue;
+            F* d = dinp + ((size_t(bb) * s.H + ih) * s.W + iw) * C;
+            for (int c = 0; c < C; c++) d[c] += src[c];
+          }
+        }
+      }
+  }
+}
+
+// ============================================================================= spatial softmax
+namespace {
+template <class F>
+inline F coord(int i, int n) {
+  return n > 1 ? F(-1) + F(2) * F(i) / F(n - 1) : F(0);
+}
+}  // namespace
+
+template <class F>
+void spatial_softmax_forward(F* out, F* probs, const F* inp, int B, int H, int W, int C) {
+  const int HW = H * W;
+#pragma omp parallel for if (size_t(B) * HW * C > kParN)
+  for (int b = 0; b < B; b++) {
+    const F* x = inp + size_t(b) * HW * C;
+    F* p = probs + size_t(b) * HW * C;
+    for (int c = 0; c < C; c++) {
+      F m = x[c];
+      for (int i = 1; i < HW; i++) m = std::max(m, x[size_t(i) * C + c]);
+      F sum = 0;
+      for (int i = 0; i < HW; i++) {
+        F e = std::exp(x[size_t(i) * C + c] - m);
+        p[size_t(i) * C + c] = e;
+        sum += e;
+      }
+      const F inv = F(1) / sum;
+      F ex = 0, ey = 0;
+      for (int h = 0; h < H; h++)
+        for (int w = 0; w < W; w++) {
+          F& pi = p[size_t(h * W + w) * C + c];
+          pi *= inv;
+          ex += pi * coord<F>(w, W);
+          ey += pi * coord<F>(h, H);
+        }
+      out[size_t(b) * 2 * C + 2 * c] = ex;
+      out[size_t(b) * 2 * C + 2 * c + 1] = ey;
+    }
+  }
+}
+
+template <class F>
+void spatial_softmax_backward(F* dinp, const F* dout, const F* probs, int B, int H, int W, int C) {
+  const int HW = H * W;
+#pragma omp parallel for if (size_t(B) * HW * C > kParN)
+  for (int b = 0; b < B; b++) {
+    const F* p = probs + size_t(b) * HW * C;
+    F* dx = dinp + size_t(b) * HW * C;
+    for (int c = 0; c < C; c++) {
+      F ex = 0, ey = 0;
+      for (int h = 0; h < H; h++)
+        for (int w = 0; w < W; w++) {
+          const F pi = p[size_t(h * W + w) * C + c];
+          ex += pi * coord<F>(w, W);
+          ey += pi * coord<F>(h, H);
+        }
+      const F gx = dout[size_t(b) * 2 * C + 2 * c], gy = dout[size_t(b) * 2 * C + 2 * c + 1];
+      // d E[x] / d logit_i = p_i (x_i - E[x])
+      for (int h = 0; h < H; h++)
+        for (int w = 0; w < W; w++) {
+          const size_t i = size_t(h * W + w) * C + c;
+          dx[i] += p[i] * (gx * (coord<F>(w, W) - ex) + gy * (coord<F>(h, H) - ey));
+        }
+    }
+  }
+}
+
+// ============================================================================= embedding mean
+namespace {
+void check_tokens(const int32_t* tokens, const int32_t* lens, int B, int L, int V) {
+  for (int b = 0; b < B; b++) {
+    if (lens[b] < 0 || lens[b] > L)
+      throw std::out_of_range("embedding_mean: row " + std::to_string(b) + " has length " + std::to_string(lens[b]) +
+                              ", outside [0," + std::to_string(L) + "]");
+    for (int l = 0; l < lens[b]; l++) {
+      int32_t t = tokens[size_t(b) * L + l];
+      if (t < 0 || t >= V)
+        throw std::out_of_range("embedding_mean: token " + std::to_string(t) + " at row " + std::to_string(b) +
+                                " position " + std::to_string(l) + " is outside the vocabulary [0," +
+                                std::to_string(V) + ")");
+    }
+  }
+}
+}  // namespace
+
+template <class F>
+void embedding_mean_forward(F* out, const int32_t* tokens, const int32_t* lens, const F* table, int B, int L, int V,
+                            int E) {
+  check_tokens(tokens, lens, B, L, V);
+  for (int b = 0; b < B; b++) {
+    F* o = out + size_t(b) * E;
+    std::fill(o, o + E, F(0));
+    const int n = lens[b];
+    for (int l = 0; l < n; l++) {
+      const F* row = table + size_t(tokens[size_t(b) * L + l]) * E;
+      for (int e = 0; e < E; e++) o[e] += row[e];
+    }
+    if (n > 0) {
+      const F inv = F(1) / F(n);
+      for (int e = 0; e < E; e++) o[e] *= inv;
+    }
+  }
+}
+
+template <class F>
+void embedding_mean_backward(F* dtable, const F* dout, const int32_t* tokens, const int32_t* lens, int B, int L, int V,
+                             int E) {
+  check_tokens(tokens, lens, B, L, V);
+  // serial: rows share table entries, and the work is tiny.
+  for (int b = 0; b < B; b++) {
+    const int n = lens[b];
+    if (n == 0) continue;
+    const F inv = F(1) / F(n);
+    const F* g = dout + size_t(b) * E;
+    for (int l = 0; l < n; l++) {
+      F* d = dtable + size_t(tokens[size_t(b) * L + l]) * E;
+      for (int e = 0; e < E; e++) d[e] += g[e] * inv;
+    }
+  }
+}
+
+// ============================================================================= LSTM
+template <class F>
+void LstmWork<F>::resize(const LstmDims& dd) {
+  d = dd;
+  const size_t BT = size_t(dd.B) * dd.T, H = dd.H, C = dd.C;
+  auto grow = [](auto& v, size_t n) {
+    if (v.size() < n) v.resize(n);
+  };
+  grow(order, size_t(dd.B));
+  grow(nact, size_t(dd.T));
+  grow(off, size_t(dd.T) + 1);
+  grow(count, size_t(dd.T) + 1);
+  grow(xp, BT * C);
+  grow(gates, BT * 4 * H);
+  grow(h, BT * H);
+  grow(c, BT * H);
+  grow(tanh_c, BT * H);
+  grow(h0s, size_t(dd.B) * H);
+  grow(c0s, size_t(dd.B) * H);
+  grow(dgates, BT * 4 * H);
+  grow(hprev, BT * H);
+  grow(dxp, BT * C);
+  grow(dh, size_t(dd.B) * H);
+  grow(dc, size_t(dd.B) * H);
+}
+
+namespace {
+void check_lstm(const LstmDims& d, const int32_t* lens) {
+  if (d.B < 0 || d.T < 0 || d.C <= 0 || d.H <= 0)
+    throw std::invalid_argument("lstm: bad dims B=" + std::to_string(d.B) + " T=" + std::to_string(d.T) +
+                                " C=" + std::to_string(d.C) + " H=" + std::to_string(d.H));
+  if (lens)
+    for (int b = 0; b < d.B; b++)
+      if (lens[b] < 0 || lens[b] > d.T)
+        throw std::out_of_range("lstm: row " + std::to_string(b) + " has length " + std::to_string(lens[b]) +
+                                ", outside [0," + std::to_string(d.T) + "]");
+}
+inline int row_len(const int32_t* lens, int b, int T) { return lens ? lens[b] : T; }
+// the input position processed by row b at step s (s < len).
+inline int step_pos(int s, int len, bool reverse) { return reverse ? len - 1 - s : s; }
+
+// rows sorted by length, longest first (stable counting sort), and the packed step layout.
+template <class F>
+void lstm_plan(LstmWork<F>& wk, const int32_t* lens, const LstmDims& d) {
+  const int B = d.B, T = d.T;
+  int32_t* cnt = wk.count.data();
+  std::fill(cnt, cnt + T + 1, 0);
+  for (int b = 0; b < B; b++) cnt[row_len(lens, b, T)]++;
+  // start index of each length when lengths run from T down to 0
+  int pos = 0;
+  for (int l = T; l >= 0; l--) {
+    const int n = cnt[l];
+    cnt[l] = pos;
+    pos += n;
+  }
+  for (int b = 0; b < B; b++) wk.order[cnt[row_len(lens, b, T)]++] = b;
+  wk.off[0] = 0;
+  int n = B;
+  for (int s = 0; s < T; s++) {
+    while (n > 0 && row_len(lens, wk.order[n - 1], T) <= s) n--;
+    wk.nact[s] = n;
+    wk.off[s + 1] = wk.off[s] + n;
+  }
+}
+}  // namespace
+
+template <class F>
+void lstm_forward(F* out, nd<F*> hn, nd<F*> cn, LstmWork<F>& wk, const F* x, const int32_t* lens, nd<const F*> h0,
+                  nd<const F*> c0, const F* w_ih, const F* w_hh, const F* b, const LstmDims& d) {
+  check_lstm(d, lens);
+  wk.resize(d);
+  lstm_plan(wk, lens, d);
+  const int B = d.B, T = d.T, C = d.C, H = d.H, G4 = 4 * H;
+  const int N = wk.off[T];
+  const int32_t* order = wk.order.data();
+  // gather the valid positions, then the input projection of all of them as one GEMM
+  for (int s = 0; s < T; s++)
+    for (int i = 0; i < wk.nact[s]; i++) {
+      const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
+      std::memcpy(wk.xp.data() + size_t(wk.off[s] + i) * C, x + (size_t(bb) * T + t) * C, sizeof(F) * C);
+    }
+  linear_forward(wk.gates.data(), wk.xp.data(), w_ih, b, N, C, G4);
+  for (int i = 0; i < B; i++) {
+    F* hs = wk.h0s.data() + size_t(i) * H;
+    F* cs = wk.c0s.data() + size_t(i) * H;
+    if (h0)
+      std::memcpy(hs, h0 + size_t(order[i]) * H, sizeof(F) * H);
+    else
+      std::fill(hs, hs + H, F(0));
+    if (c0)
+      std::memcpy(cs, c0 + size_t(order[i]) * H, sizeof(F) * H);
+    else
+      std::fill(cs, cs + H, F(0));
+  }
+  CMapM<F> Whh(w_hh, G4, H);
+  for (int s = 0; s < T; s++) {
+    const int n = wk.nact[s];
+    if (n == 0) break;  // lengths are sorted: nothing runs from here on
+    // the rows still running are a prefix of the previous step's block
+    const F* hp = s == 0 ? wk.h0s.data() : wk.h.data() + size_t(wk.off[s - 1]) * H;
+    const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
+    F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
+    MapM<F>(G, n, G4).noalias() += CMapM<F>(hp, n, H) * Whh.transpose();
+#pragma omp parallel for if (size_t(n) * H * 4 > kParN)
+    for (int i = 0; i < n; i++) {
+      const size_t row = size_t(wk.off[s] + i);
+      // vectorised gate math (Eigen's packet logistic/tanh)
+      ArrMap<F> g(G + size_t(i) * G4, G4);
+      g.head(2 * H) = g.head(2 * H).logistic();  // i, f
+      g.segment(2 * H, H) = g.segment(2 * H, H).tanh();
+      g.tail(H) = g.tail(H).logistic();  // o
+      ArrMap<F> cc(wk.c.data() + row * H, H), tc(wk.tanh_c.data() + row * H, H), hh(wk.h.data() + row * H, H);
+      cc = g.segment(H, H) * CArrMap<F>(cp + size_t(i) * H, H) + g.head(H) * g.segment(2 * H, H);
+      tc = cc.tanh();
+      hh = g.tail(H) * tc;
+      const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
+      std::memcpy(out + (size_t(bb) * T + t) * H, hh.data(), sizeof(F) * H);
+    }
+  }
+  // zero the padding positions of the output; the final state is the one after the last step
+  for (int bb = 0; bb < B; bb++)
+    for (int t = row_len(lens, bb, T); t < T; t++)
+      std::fill(out + (size_t(bb) * T + t) * H, out + (size_t(bb) * T + t + 1) * H, F(0));
+  for (int i = 0; i < B; i++) {
+    const int len = row_len(lens, order[i], T);
+    const size_t src = len == 0 ? 0 : size_t(wk.off[len - 1] + i) * H;
+    if (hn)
+      std::memcpy(hn + size_t(order[i]) * H, (len ? wk.h.data() + src : wk.h0s.data() + size_t(i) * H), sizeof(F) * H);
+    if (cn)
+      std::memcpy(cn + size_t(order[i]) * H, (len ? wk.c.data() + src : wk.c0s.data() + size_t(i) * H), sizeof(F) * H);
+  }
+}
+
+template <class F>
+void lstm_backward(nd<F*> dx, nd<F*> dh0, nd<F*> dc0, nd<F*> dw_ih, nd<F*> dw_hh, nd<F*> db, LstmWork<F>& wk,
+                   nd<const F*> dout, nd<const F*> dhn, nd<const F*> dcn, const F* x, const int32_t* lens,
+                   const F* w_ih, const F* w_hh, const LstmDims& d) {
+  check_lstm(d, lens);
+  if (wk.d.B != d.B || wk.d.T != d.T || wk.d.C != d.C || wk.d.H != d.H || wk.d.reverse != d.reverse)
+    throw std::invalid_argument("lstm_backward: work does not hold a forward of these dims");
+  const int B = d.B, T = d.T, C = d.C, H = d.H, G4 = 4 * H;
+  const int N = wk.off[T];
+  const int32_t* order = wk.order.data();
+  F* dh = wk.dh.data();
+  F* dc = wk.dc.data();
+  // gradients wrt each row's final state wait (sorted) until that row's last step
+  for (int i = 0; i < B; i++) {
+    F* a = dh + size_t(i) * H;
+    F* e = dc + size_t(i) * H;
+    if (dhn)
+      std::memcpy(a, dhn + size_t(order[i]) * H, sizeof(F) * H);
+    else
+      std::fill(a, a + H, F(0));
+    if (dcn)
+      std::memcpy(e, dcn + size_t(order[i]) * H, sizeof(F) * H);
+    else
+      std::fill(e, e + H, F(0));
+  }
+  CMapM<F> Whh(w_hh, G4, H);
+  for (int s = T - 1; s >= 0; s--) {
+    const int n = wk.nact[s];
+    if (n == 0) continue;
+    const F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
+    F* DG = wk.dgates.data() + size_t(wk.off[s]) * G4;
+    const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
+#pragma omp parallel for if (size_t(n) * H * 4 > kParN)
+    for (int i = 0; i < n; i++) {
+      const size_t row = size_t(wk.off[s] + i);
+      CArrMap<F> g(G + size_t(i) * G4, G4);
+      const auto ig = g.head(H), fg = g.segment(H, H), gg = g.segment(2 * H, H), og = g.tail(H);
+      CArrMap<F> cprev(cp + size_t(i) * H, H);
+      CArrMap<F> tc(wk.tanh_c.data() + row * H, H);
+      ArrMap<F> dhr(dh + size_t(i) * H, H), dcr(dc + size_t(i) * H, H);
+      ArrMap<F> dgr(DG + size_t(i) * G4, G4);
+      if (dout) {
+        const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
+        dhr += CArrMap<F>(dout + (size_t(bb) * T + t) * H, H);
+      }
+      dcr += dhr * og * (F(1) - tc * tc);  // dc_t
+      dgr.head(H) = dcr * gg * ig * (F(1) - ig);
+      dgr.segment(H, H) = dcr * cprev * fg * (F(1) - fg);
+      dgr.segment(2 * H, H) = dcr * ig * (F(1) - gg * gg);
+      dgr.tail(H) = dhr * tc * og * (F(1) - og);
+      dcr *= fg;  // dc_{t-1}
+    }
+    // dh_{s-1} of the running rows; the others keep their pending final-state gradient
+    MapM<F>(dh, n, H).noalias() = CMapM<F>(DG, n, G4) * Whh;
+  }
+  for (int i = 0; i < B; i++) {
+    if (dh0) MapV<F>(dh0 + size_t(order[i]) * H, H) += CMapV<F>(dh + size_t(i) * H, H);
+    if (dc0) MapV<F>(dc0 + size_t(order[i]) * H, H) += CMapV<F>(dc + size_t(i) * H, H);
+  }
+  if (N == 0) return;
+  // weight gradients as single GEMMs over all packed positions
+  if (dw_hh) {
+    for (int s = 0; s < T; s++) {
+      const F* hp = s == 0 ? wk.h0s.data() : wk.h.data() + size_t(wk.off[s - 1]) * H;
+      std::memcpy(wk.hprev.data() + size_t(wk.off[s]) * H, hp, sizeof(F) * size_t(wk.nact[s]) * H);
+    }
+    MapM<F>(dw_hh, G4, H).noalias() += CMapM<F>(wk.dgates.data(), N, G4).transpose() * CMapM<F>(wk.hprev.data(), N, H);
+  }
+  linear_backward<F>(nullptr, dw_ih, db, wk.dgates.data(), wk.xp.data(), w_ih, N, C, G4);
+  if (dx) {
+    MapM<F>(wk.dxp.data(), N, C).noalias() = CMapM<F>(wk.dgates.data(), N, G4) * CMapM<F>(w_ih, G4, C);
+    for (int s = 0; s < T; s++)
+      for (int i = 0; i < wk.nact[s]; i++) {
+        const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
+        MapV<F>(dx + (size_t(bb) * T + t) * C, C) += CMapV<F>(wk.dxp.data() + size_t(wk.off[s] + i) * C, C);
+      }
+  }
+}
+
+// ============================================================================= gaussian
+template <class F>
+void gaussian_params_forward(F* mu, F* sigma, const F* raw, int B, int D) {
+  for (int b = 0; b < B; b++)
+    for (int j = 0; j < D; j++) {
+      mu[size_t(b) * D + j] = raw[size_t(b) * 2 * D + j];
+      sigma[size_t(b) * D + j] = softplus(raw[size_t(b) * 2 * D + D + j]) + F(kSigmaMin);
+    }
+}
+template <class F>
+void gaussian_params_backward(F* draw, nd<const F*> dmu, nd<const F*> dsigma, const F* raw, int B, int D) {
+  for (int b = 0; b < B; b++)
+    for (int j = 0; j < D; j++) {
+      if (dmu) draw[size_t(b) * 2 * D + j] += dmu[size_t(b) * D + j];
+      if (dsigma) draw[size_t(b) * 2 * D + D + j] += dsigma[size_t(b) * D + j] * sigm(raw[size_t(b) * 2 * D + D + j]);
+    }
+}
+template <class F>
+void gaussian_sample_forward(F* z, const F* mu, const F* sigma, const F* eps, size_t N) {
+  for (size_t i = 0; i < N; i++) z[i] = mu[i] + sigma[i] * eps[i];
+}
+template <class F>
+void gaussian_sample_backward(nd<F*> dmu, nd<F*> dsigma, const F* dz, const F* eps, size_t N) {
+  for (size_t i = 0; i < N; i++) {
+    if (dmu) dmu[i] += dz[i];
+    if (dsigma) dsigma[i] += dz[i] * eps[i];
+  }
+}
+template <class F>
+void gaussian_kl_forward(F* kl, const F* mu_q, const F* s_q, const F* mu_p, const F* s_p, int B, int D) {
+  for (int b = 0; b < B; b++) {
+    F sum = 0;
+    for (int j = 0; j < D; j++) {
+      const size_t i = size_t(b) * D + j;
+      const F dm = mu_q[i] - mu_p[i];
+      sum += std::log(s_p[i] / s_q[i]) + (s_q[i] * s_q[i] + dm * dm) / (F(2) * s_p[i] * s_p[i]) - F(0.5);
+    }
+    kl[b] = sum;
+  }
+}
+template <class F>
+void gaussian_kl_backward(nd<F*> dmu_q, nd<F*> ds_q, nd<F*> dmu_p, nd<F*> ds_p, const F* dkl, const F* mu_q,
+                          const F* s_q, const F* mu_p, const F* s_p, int B, int D) {
+  for (int b = 0; b < B; b++) {
+    const F g = dkl[b];
+    for (int j = 0; j < D; j++) {
+      const size_t i = size_t(b) * D + j;
+      const F dm = mu_q[i] - mu_p[i];
+      const F ivp2 = F(1) / (s_p[i] * s_p[i]);
+      if (dmu_q) dmu_q[i] += g * dm * ivp2;
+      if (dmu_p) dmu_p[i] -= g * dm * ivp2;
+      if (ds_q) ds_q[i] += g * (s_q[i] * ivp2 - F(1) / s_q[i]);
+      if (ds_p) ds_p[i] += g * (F(1) / s_p[i] - (s_q[i] * s_q[i] + dm * dm) * ivp2 / s_p[i]);
+    }
+  }
+}
+
+// ============================================================================= logistic mixture
+namespace {
+constexpr int kMaxMix = 64;
+
+void check_mix(const int32_t* target, int B, int A, int K, int NB) {
+  if (K < 1 || K > kMaxMix)
+    throw std::invalid_argument("logistic_mixture: " + std::to_string(K) + " components, supported 1.." +
+                                std::to_string(kMaxMix));
+  if (NB < 2) throw std::invalid_argument("logistic_mixture: needs at least 2 bins");
+  if (target)
+    for (size_t i = 0; i < size_t(B) * A; i++)
+      if (target[i] < 0 || target[i] >= NB)
+        throw std::out_of_range("logistic_mixture: target bin " + std::to_string(target[i]) + " at row " +
+                                std::to_string(i / A) + " dim " + std::to_string(i % A) + " is outside [0," +
+                                std::to_string(NB) + ")");
+}
+
+// log P_k(bin i) of one logistic component and its derivatives wrt the mean and the raw log-scale.
+template <class F>
+F comp_logprob(int i, int NB, F mu, F ls_raw, F* dmu, F* dls) {
+  const bool clamped = ls_raw < F(kLogScaleMin);
+  const F ls = clamped ? F(kLogScaleMin) : ls_raw;
+  const F inv_s = std::exp(-ls);
+  const F hw = F(1) / F(NB - 1);
+  const F cen = F(bin_center(i, NB)) - mu;
+  const F p = inv_s * (cen + hw), m = inv_s * (cen - hw);
+  F lp, a, gls;  // a: d lp / d(shift of both scaled inputs); gls: d lp / d log-scale
+  if (i == 0) {  // integrates from -inf: log sigmoid(p)
+    lp = p - softplus(p);
+    const F dp = sigm(-p);
+    a = dp;
+    gls = -p * dp;
+  } else if (i == NB - 1) {  // integrates to +inf: log(1 - sigmoid(m))
+    lp = -softplus(m);
+    const F dm = -sigm(m);
+    a = dm;
+    gls = -m * dm;
+  } else {
+    // the difference of the two cdfs, taken on the side where it does not cancel
+    const F delta = m > 0 ? sigm(-m) - sigm(-p) : sigm(p) - sigm(m);
+    if (delta > F(1e-5)) {
+      lp = std::log(delta);
+      const F dp = sigm(p) * sigm(-p) / delta, dm = -sigm(m) * sigm(-m) / delta;
+      a = dp + dm;
+      gls = -(p * dp + m * dm);
+    } else {  // tiny mass: density at the centre times the bin width
+      const F z = inv_s * cen;
+      lp = z - ls - F(2) * softplus(z) - std::log(F(NB - 1) / F(2));
+      const F dz = F(1) - F(2) * sigm(z);
+      a = dz;
+      gls = F(-1) - z * dz;
+    }
+  }
+  *dmu = -inv_s * a;
+  *dls = clamped ? F(0) : gls;
+  return lp;
+}
+
+// log-likelihood of bin i for one (row, dim); fills per-component terms L[k], dmu[k], dls[k]
+// and returns logp. lse is the log-sum-exp of the logits.
+template <class F>
+F mix_logprob(const F* P, int K, int i, int NB, F* L, F* dmu, F* dls, F* lse_out) {
+  const F* logits = P;
+  const F* means = P + K;
+  const F* lss = P + 2 * K;
+  F mx = logits[0];
+  for (int k = 1; k < K; k++) mx = std::max(mx, logits[k]);
+  F se = 0;
+  for (int k = 0; k < K; k++) se += std::exp(logits[k] - mx);
+  const F lse = mx + std::log(se);
+  F lm = -INFINITY;
+  for (int k = 0; k < K; k++) {
+    L[k] = logits[k] - lse + comp_logprob(i, NB, means[k], lss[k], &dmu[k], &dls[k]);
+    lm = std::max(lm, L[k]);
+  }
+  F s = 0;
+  for (int k = 0; k < K; k++) s += std::exp(L[k] - lm);
+  *lse_out = lse;
+  return lm + std::log(s);
+}
+}  // namespace
+
+namespace {
+// rows of (row, action dim) pairs evaluated together so the component math runs on flat
+// arrays of rows*K values with Eigen's vectorised exp/log/logistic. fills logp[rows] and, when
+// dparams is given, accumulates the backward for dlogp.
+constexpr int kMixChunk = 512;  // values (rows * K) per chunk, on the stack
+
+template <class F>
+void mix_chunk(F* logp, F* dparams, const F* dlogp, const F* params, const int32_t* target, int rows, int K, int NB) {
+  using A = Eigen::Array<F, Eigen::Dynamic, 1>;
+  using M = Eigen::Map<A>;
+  const int n = rows * K;
+  alignas(64) F mu_[kMixChunk], lsr_[kMixChunk], x_[kMixChunk], lg_[kMixChunk], lp_[kMixChunk], dmu_[kMixChunk],
+      dls_[kMixChunk], e_[kMixChunk];
+  alignas(64) F edge_lo_[kMixChunk], edge_hi_[kMixChunk];
+  const F hw = F(1) / F(NB - 1);
+  for (int r = 0; r < rows; r++) {
+    const F* P = params + size_t(r) * 3 * K;
+    const int t = target[r];
+    const F xc = F(bin_center(t, NB));
+    for (int k = 0; k < K; k++) {
+      const int e = r * K + k;
+      lg_[e] = P[k];
+      mu_[e] = P[K + k];
+      lsr_[e] = P[2 * K + k];
+      x_[e] = xc;
+      edge_lo_[e] = t == 0 ? F(1) : F(0);
+      edge_hi_[e] = t == NB - 1 ? F(1) : F(0);
+    }
+  }
+  M mu(mu_, n), lsr(lsr_, n), x(x_, n), lg(lg_, n), lp(lp_, n), dmu(dmu_, n), dls(dls_, n), ex(e_, n);
+  M lo(edge_lo_, n), hi(edge_hi_, n);
+  const auto softplus_v = [](const auto& v) { return v.cwiseMax(F(0)) + (-v.abs()).exp().log1p(); };
+  // component log-probabilities and their derivatives (see comp_logprob, the scalar twin).
+  // temporaries live in stack buffers (Maps), so nothing is allocated.
+  {
+    alignas(64) F buf[15][kMixChunk];
+    int nb = 0;
+    auto tmp = [&]() { return M(buf[nb++], n); };
+    M ls = tmp(), inv = tmp(), cen = tmp(), p = tmp(), m = tmp(), sp = tmp(), sm = tmp(), snp = tmp(), snm = tmp(),
+      delta = tmp(), dpm = tmp(), dmm = tmp(), z = tmp(), dz = tmp(), a = tmp();
+    ls = lsr.cwiseMax(F(kLogScaleMin));
+    inv = (-ls).exp();
+    cen = x - mu;
+    p = inv * (cen + hw);
+    m = inv * (cen - hw);
+    // 1/(1+e^-x) through Eigen's exp: its packet logistic<float> has relative errors up to
+    // ~5e-5 in the tails, which matter for the cdf differences and logs here.
+    sp = F(1) / (F(1) + (-p).exp());
+    sm = F(1) / (F(1) + (-m).exp());
+    snp = F(1) / (F(1) + p.exp());
+    snm = F(1) / (F(1) + m.exp());
+    delta = (m > F(0)).select(snm - snp, sp - sm);
+    dpm = sp * snp / delta;
+    dmm = -sm * snm / delta;
+    z = inv * cen;
+    dz = F(1) - F(2) / (F(1) + (-z).exp());
+    // middle bins (mass above 1e-5: log of the cdf difference; else density times bin width),
+    // then edge bins: log sigmoid(p) at bin 0, log(1 - sigmoid(m)) at bin NB-1
+    const F log_half_bins = F(std::log((NB - 1) / 2.0));
+    lp = (delta > F(1e-5)).select(delta.log(), z - ls - F(2) * softplus_v(z) - log_half_bins);
+    a = (delta > F(1e-5)).select(dpm + dmm, dz);
+    dls = (delta > F(1e-5)).select(-(p * dpm + m * dmm), F(-1) - z * dz);
+    lp = (lo > F(0)).select(p - softplus_v(p), (hi > F(0)).select(-softplus_v(m), lp));
+    a = (lo > F(0)).select(snp, (hi > F(0)).select(-sm, a));
+    dls = (lo > F(0)).select(-p * snp, (hi > F(0)).select(m * sm, dls));
+    dmu = -inv * a;
+    dls = (lsr < F(kLogScaleMin)).select(F(0), dls);
+  }
+  // mixture: logp = logsumexp_k(log_softmax(logits)_k + lp_k), per row
+  alignas(64) F lse_[kMixChunk];  // per row (rows <= kMixChunk)
+  for (int r = 0; r < rows; r++) {
+    F mx = lg_[r * K];
+    for (int k = 1; k < K; k++) mx = std::max(mx, lg_[r * K + k]);
+    lse_[r] = mx;
+    for (int k = 0; k < K; k++) e_[r * K + k] = lg_[r * K + k] - mx;
+  }
+  ex = ex.exp();  // exp(logit - max)
+  for (int r = 0; r < rows; r++) {
+    F sum = 0;
+    for (int k = 0; k < K; k++) sum += e_[r * K + k];
+    const F inv_sum = F(1) / sum;
+    lse_[r] += std::log(sum);
+    for (int k = 0; k < K; k++) {
+      e_[r * K + k] *= inv_sum;                    // softmax(logits)_k
+      lp_[r * K + k] += lg_[r * K + k] - lse_[r];  // L_k
+    }
+  }
+  // L_k -> logp per row, and responsibilities exp(L_k - logp) into lg_ (logits no longer needed)
+  for (int r = 0; r < rows; r++) {
+    F lm = lp_[r * K];
+    for (int k = 1; k < K; k++) lm = std::max(lm, lp_[r * K + k]);
+    lse_[r] = lm;
+    for (int k = 0; k < K; k++) lg_[r * K + k] = lp_[r * K + k] - lm;
+  }
+  lg = lg.exp();
+  for (int r = 0; r < rows; r++) {
+    F sum = 0;
+    for (int k = 0; k < K; k++) sum += lg_[r * K + k];
+    const F l = lse_[r] + std::log(sum);
+    if (logp) logp[r] = l;
+    if (dparams) {
+      const F gr = dlogp[r], inv_sum = F(1) / sum;
+      F* D = dparams + size_t(r) * 3 * K;
+      for (int k = 0; k < K; k++) {
+        const int e = r * K + k;
+        const F resp = lg_[e] * inv_sum;  // posterior weight of component k
+        D[k] += gr * (resp - e_[e]);
+        D[K + k] += gr * resp * dmu_[e];
+        D[2 * K + k] += gr * resp * dls_[e];
+      }
+    }
+  }
+}
+
+template <class F>
+void mix_all(F* logp, F* dparams, const F* dlogp, const F* params, const int32_t* target, int N, int K, int NB) {
+  const int rows = std::max(1, kMixChunk / K);
+  const int chunks = (N + rows - 1) / rows;
+#pragma omp parallel for schedule(static) if (chunks > 8)
+  for (int c = 0; c < chunks; c++) {
+    const int r0 = c * rows, nr = std::min(rows, N - r0);
+    mix_chunk<F>(logp ? logp + r0 : nullptr, dparams ? dparams + size_t(r0) * 3 * K : nullptr,
+                 dlogp ? dlogp + r0 : nullptr, params + size_t(r0) * 3 * K, target + r0, nr, K, NB);
+  }
+}
+}  // namespace
+
+template <class F>
+void logistic_mixture_forward(F* logp, const F* params, const int32_t* target, int B, int A, int K, int NB) {
+  check_mix(target, B, A, K, NB);
+  mix_all<F>(logp, nullptr, nullptr, params, target, B * A, K, NB);
+}
+
+template <class F>
+void logistic_mixture_backward(F* dparams, const F* dlogp, const F* params, const int32_t* target, int B, int A, int K,
+                               int NB) {
+  check_mix(target, B, A, K, NB);
+  mix_all<F>(nullptr, dparams, dlogp, params, target, B * A, K, NB);
+}
+
+template <class F>
+void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, int A, int K, int NB) {
+  check_mix(nullptr, B, A, K, NB);
+  for (int r = 0; r < B * A; r++) {
+    const F* P = params + size_t(r) * 3 * K;
+    F mx = P[0];
+    for (int k = 1; k < K; k++) mx = std::max(mx, P[k]);
+    double tot = 0;
+    for (int k = 0; k < K; k++) tot += std::exp(double(P[k] - mx));
+    double u = rng.uniform() * tot;
+    int k = 0;
+    for (; k < K - 1; k++) {
+      u -= std::exp(double(P[k] - mx));
+      if (u <= 0) break;
+    }
+    const double ls = std::max(double(P[2 * K + k]), kLogScaleMin);
+    const double v = rng.uniform();
+    double x = double(P[K + k]) + std::exp(ls) * (std::log(v) - std::log1p(-v));
+    x = std::clamp(x, -1.0, 1.0);
+    bins[r] = value_to_bin(x, NB);
+  }
+}
+
+template <class F>
+void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, int NB) {
+  check_mix(nullptr, B, A, K, NB);
+  for (int r = 0; r < B * A; r++) {
+    const F* P = params + size_t(r) * 3 * K;
+    F L[kMaxMix], dmu[kMaxMix], dls[kMaxMix], lse;
+    int best = 0;
+    F best_lp = -INFINITY;
+    for (int i = 0; i < NB; i++) {
+      const F lp = mix_logprob(P, K, i, NB, L, dmu, dls, &lse);
+      if (lp > best_lp) best_lp = lp, best = i;
+    }
+    bins[r] = best;
+  }
+}
+
+// ============================================================================= instantiations
+#define MCIL_NN_INSTANTIATE(F)                                                                                       \
+  template void linear_forward<F>(F*, const F*, const F*, const F*, int, int, int);                                  \
+  template void linear_backward<F>(F*, F*, F*, const F*, const F*, const F*, int, int, int);                         \
+  template void relu_forward<F>(F*, const F*, size_t);                                                               \
+  template void relu_backward<F>(F*, const F*, const F*, size_t);                                                    \
+  template void tanh_forward<F>(F*, const F*, size_t);                                                               \
+  template void tanh_backward<F>(F*, const F*, const F*, size_t);                                                    \
+  template void sigmoid_forward<F>(F*, const F*, size_t);                                                            \
+  template void sigmoid_backward<F>(F*, const F*, const F*, size_t);                                                 \
+  template void softplus_forward<F>(F*, const F*, size_t);                                                           \
+  template void softplus_backward<F>(F*, const F*, const F*, size_t);                                                \
+  template void concat_forward<F>(F*, const Cols<F>*, int, int);                                                     \
+  template void concat_backward<F>(const DCols<F>*, int, const F*, int);                                             \
+  template void conv2d_forward<F>(F*, F*, const F*, const F*, const F*, const Conv2dShape&);                         \
+  template void conv2d_backward<F>(F*, F*, F*, F*, const F*, const F*, const F*, const Conv2dShape&);                \
+  template void spatial_softmax_forward<F>(F*, F*, const F*, int, int, int, int);                                    \
+  template void spatial_softmax_backward<F>(F*, const F*, const F*, int, int, int, int);                             \
+  template void embedding_mean_forward<F>(F*, const int32_t*, const int32_t*, const F*, int, int, int, int);         \
+  template void embedding_mean_backward<F>(F*, const F*, const int32_t*, const int32_t*, int, int, int, int);        \
+  template struct LstmWork<F>;                                                                                       \
+  template void lstm_forward<F>(F*, F*, F*, LstmWork<F>&, const F*, const int32_t*, const F*, const F*, const F*,    \
+                                const F*, const F*, const LstmDims&);                                                \
+  template void lstm_backward<F>(F*, F*, F*, F*, F*, F*, LstmWork<F>&, const F*, const F*, const F*, const F*,       \
+                                 const int32_t*, const F*, const F*, const LstmDims&);                               \
+  template void gaussian_params_forward<F>(F*, F*, const F*, int, int);                                              \
+  template void gaussian_params_backward<F>(F*, const F*, const F*, const F*, int, int);                             \
+  template void gaussian_sample_forward<F>(F*, const F*, const F*, const F*, size_t);                                \
+  template void gaussian_sample_backward<F>(F*, F*, const F*, const F*, size_t);                                     \
+  template void gaussian_kl_forward<F>(F*, const F*, const F*, const F*, const F*, int, int);                        \
+  template void gaussian_kl_backward<F>(F*, F*, F*, F*, const F*, const F*, const F*, const F*, const F*, int, int); \
+  template void logistic_mixture_forward<F>(F*, const F*, const int32_t*, int, int, int, int);                       \
+  template void logistic_mixture_backward<F>(F*, const F*, const F*, const int32_t*, int, int, int, int);            \
+  template void logistic_mixture_sample<F>(int32_t*, const F*, Rng&, int, int, int, int);                            \
+  template void logistic_mixture_mode<F>(int32_t*, const F*, int, int, int, int);
+
+MCIL_NN_INSTANTIATE(float)
+MCIL_NN_INSTANTIATE(double)
+
+}  // namespace mcil::nn

@@ -1,0 +1,96 @@
+// every scripted skill solves its task from sampled valid starts; demos are deterministic.
+// (the 50-start table is `mcil skills --starts 50`, see sim/README.md.)
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "actors/play_agent.h"
+
+namespace mcil::actors {
+namespace {
+
+class SkillTest : public ::testing::TestWithParam<int> {};
+
+TEST_P(SkillTest, SolvesItsTaskFromValidStarts) {
+  const sim::Task task = static_cast<sim::Task>(GetParam());
+  proto::SimConfig cfg;
+  sim::Env env(sim::Scene::load(cfg), cfg);
+  std::vector<float> states, actions;
+  int ok = 0;
+  const int kSeeds = 4;
+  for (int k = 0; k < kSeeds; ++k) {
+    bool s = run_demo(env, task, 7000 + 13 * k, states, actions);
+    ok += s;
+    EXPECT_EQ(states.size() / sim::kStateDim, actions.size() / sim::kActionDim);
+    EXPECT_GT(actions.size(), 0u);
+    EXPECT_LE(actions.size() / sim::kActionDim, 300u);
+  }
+  // the skills succeed >= 95% over 50 starts; on 4 fixed seeds allow one miss at most.
+  EXPECT_GE(ok, kSeeds - 1) << sim::task_name(task);
+}
+
+INSTANTIATE_TEST_SUITE_P(AllTasks, SkillTest, ::testing::Range(0, sim::kNumTasks),
+                         [](const ::testing::TestParamInfo<int>& i) {
+                           return std::string(sim::task_name(static_cast<sim::Task>(i.param)));
+                         });
+
+TEST(Demo, SameSeedSameEpisodeBitForBit) {
+  proto::SimConfig cfg;
+  auto scene = sim::Scene::load(cfg);
+  sim::Env e1(scene, cfg), e2(scene, cfg);
+  std::vector<float> s1, a1, s2, a2;
+  run_demo(e1, sim::Task::kPutInShelf, 99, s1, a1);
+  run_demo(e2, sim::Task::kPutInShelf, 99, s2, a2);
+  ASSERT_EQ(s1.size(), s2.size());
+  ASSERT_EQ(a1.size(), a2.size());
+  EXPECT_EQ(0, std::memcmp(s1.data(), s2.data(), s1.size() * sizeof(float)));
+  EXPECT_EQ(0, std::memcmp(a1.data(), a2.data(), a1.size() * sizeof(float)));
+  std::vector<float> s3, a3;
+  run_demo(e1, sim::Task::kPutInShelf, 100, s3, a3);
+  EXPECT_NE(s1, s3) << "another seed should give another episode";
+}
+
+TEST(Skills, ActionsStayInsideTheBoundsAndMoveSmoothly) {
+  proto::SimConfig cfg;
+  sim::Env env(sim::Scene::load(cfg), cfg);
+  std::vector<float> states, actions;
+  const sim::ActionBounds& b = sim::action_bounds();
+  for (int i = 0; i < sim::kNumTasks; ++i) {
+    run_demo(env, static_cast<sim::Task>(i), 500 + i, states, actions);
+    const size_t T = actions.size() / sim::kActionDim;
+    for (size_t t = 0; t < T; ++t) {
+      const float* a = &actions[t * sim::kActionDim];
+      for (int d = 0; d < sim::kActionDim; ++d) {
+        EXPECT_GE(a[d], b.lo[d]);
+        EXPECT_LE(a[d], b.hi[d]);
+      }
+      if (t == 0) continue;
+      const float* p = a - sim::kActionDim;
+      // no chattering: the position target moves at most 2 cm per step.
+      for (int d = 0; d < 3; ++d) EXPECT_LE(std::abs(a[d] - p[d]), 0.02f) << sim::task_name(static_cast<sim::Task>(i));
+    }
+  }
+}
+
+TEST(Skills, MotionsRunAndFinish) {
+  proto::SimConfig cfg;
+  sim::Env env(sim::Scene::load(cfg), cfg);
+  float s[sim::kStateDim], a[sim::kActionDim];
+  for (int kind = 0; kind < kNumMotions; ++kind) {
+    env.reset(kind);
+    env.state(s);
+    auto m = make_motion(kind, 3, s);
+    int t = 0;
+    for (; t < 400; ++t) {
+      env.state(s);
+      if (!m->act(s, a)) break;
+      env.step(a);
+    }
+    EXPECT_LT(t, 400) << motion_name(kind);
+    EXPECT_GT(t, 0) << motion_name(kind);
+  }
+  EXPECT_THROW(make_motion(kNumMotions, 1, s), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace mcil::actors

@@ -1,0 +1,85 @@
+// `mcil eval` and `mcil results` end to end through the binary: the scripted oracle over two
+// evaluators, the results file and table, and a damaged checkpoint's error.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <set>
+
+#include "common/atomic_file.h"
+#include "evaluator/results.h"
+
+namespace {
+
+struct CmdOut {
+  int rc;
+  std::string out;
+};
+CmdOut run(const std::string& args) {
+  const std::string cmd = std::string(MCIL_BINARY_DIR) + "/mcil " + args + " 2>&1";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int st = ::pclose(p);
+  return {WEXITSTATUS(st), out};
+}
+
+std::string tmp(const std::string& name) {
+  auto dir = std::filesystem::temp_directory_path() / ("mcil_eval_cli_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  return (dir / name).string();
+}
+
+TEST(EvalCli, ScriptedTwoEvaluatorsWritesResultsAndTable) {
+  const std::string res = tmp("scripted.jsonl");
+  const CmdOut r =
+      run("eval --method scripted --evaluators 2 --episodes-per-task 3 --tasks open_drawer,push_red,close_sliding "
+          "--chains 2 --chain-samples 4 --results " +
+          res);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("Multi-18"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Chain-2"), std::string::npos) << r.out;
+  const auto recs = mcil::eval::read_results(res);
+  ASSERT_EQ(recs.size(), 9u + 4u);
+  std::set<int> episodes, evaluators;
+  int ok = 0;
+  for (const auto& e : recs) {
+    EXPECT_TRUE(episodes.insert(e.episode).second) << "episode " << e.episode << " twice";
+    evaluators.insert(e.evaluator);
+    EXPECT_EQ(e.evaluator, e.episode % 2);
+    EXPECT_EQ(e.method, "scripted");
+    for (bool b : e.success) ok += b;
+  }
+  EXPECT_EQ(evaluators.size(), 2u);
+  EXPECT_GE(ok, 15);  // of 9 + 8 stages
+  const std::string png = tmp("chart.png");
+  const CmdOut t = run("results " + res + " --png " + png);
+  ASSERT_EQ(t.rc, 0) << t.out;
+  EXPECT_NE(t.out.find("open_drawer"), std::string::npos) << t.out;
+  EXPECT_TRUE(std::filesystem::exists(png));
+}
+
+TEST(EvalCli, BadInputsGiveClearErrors) {
+  const std::string bad = tmp("bad.ckpt");
+  mcil::write_file_atomic(bad, "MCILCKPT garbage");
+  CmdOut r = run("eval --checkpoint " + bad + " --episodes-per-task 1 --results " + tmp("x.jsonl"));
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.out.find(bad), std::string::npos) << r.out;
+  r = run("eval --method scripted --chains 7 --results " + tmp("y.jsonl"));
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.out.find("--chains"), std::string::npos) << r.out;
+  r = run("eval --method flying --checkpoint " + bad);
+  EXPECT_NE(r.rc, 0);
+  const std::string junk = tmp("junk.jsonl");
+  mcil::write_file_atomic(junk, "{\"format\":1}\n");
+  r = run("results " + junk);
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.out.find(junk + ":1"), std::string::npos) << r.out;
+}
+
+}  // namespace

@@ -1,0 +1,411 @@
+// the evaluator library: trained-model files, the episode runner (scripted oracle, chains, an
+// untrained policy), results and table arithmetic, and the forked evaluators.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+
+#include "common/atomic_file.h"
+#include "evaluator/episode.h"
+#include "evaluator/parallel.h"
+#include "evaluator/results.h"
+#include "evaluator/trained_model.h"
+#include "nn/checkpoint.h"
+#include "proto/config.h"
+
+namespace mcil::eval {
+namespace {
+
+using sim::Task;
+
+std::string tmp_path(const std::string& name) {
+  auto dir = std::filesystem::temp_directory_path() / ("mcil_eval_test_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  return (dir / name).string();
+}
+
+// a small config so that the untrained model is quick to build and run.
+proto::Config small_config() {
+  return load_config("cpu", {"model.mlp_hidden=16", "model.rnn_hidden=16", "model.plan_dim=4", "model.goal_dim=4"});
+}
+
+std::string write_untrained(const std::string& name) {
+  const proto::Config cfg = small_config();
+  model::Model m(model::dims_from_config(cfg), 3);
+  const lang::Tokenizer tok = lang::Tokenizer::from_phrasebook(cfg.lang().vocab_size());
+  const std::string p = tmp_path(name);
+  nn::CheckpointState st;
+  st.step = 42;
+  save_trained_model(p, m, cfg, &tok, nullptr, st);
+  return p;
+}
+
+TEST(TrainedModel, RoundTripRebuildsModelAndTokenizer) {
+  const proto::Config cfg = small_config();
+  model::Model m(model::dims_from_config(cfg), 3);
+  const lang::Tokenizer tok = lang::Tokenizer::from_phrasebook(cfg.lang().vocab_size());
+  const std::string p = tmp_path("rt.ckpt");
+  nn::CheckpointState st;
+  st.step = 42;
+  save_trained_model(p, m, cfg, &tok, nullptr, st);
+  const TrainedModel tm = load_trained_model(p);
+  EXPECT_EQ(tm.step, 42);
+  ASSERT_EQ(tm.model->params().size(), m.params().size());
+  for (size_t i = 0; i < m.params().size(); ++i) ASSERT_EQ(tm.model->params().value()[i], m.params().value()[i]) << i;
+  EXPECT_EQ(tm.model->dims().Hm, 16);
+  ASSERT_TRUE(tm.tokenizer.has_value());
+  EXPECT_EQ(tm.tokenizer->encode("open the drawer"), tok.encode("open the drawer"));
+  EXPECT_EQ(default_method(tm.model->dims()), Method::kLang);
+}
+
+void expect_error(const std::string& path, const std::string& what) {
+  try {
+    load_trained_model(path);
+    FAIL() << "no error for " << path;
+  } catch (const ModelFileError& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+  }
+}
+
+TEST(TrainedModel, DamagedFilesGiveClearErrors) {
+  const std::string good = write_untrained("good.ckpt");
+  std::string bytes = read_file(good);
+
+  std::string flipped = bytes;
+  flipped[flipped.size() - 5] ^= 0x5a;  // in the parameter payload
+  const std::string p1 = tmp_path("flipped.ckpt");
+  write_file_atomic(p1, flipped);
+  expect_error(p1, "checksum");
+
+  const std::string p2 = tmp_path("truncated.ckpt");
+  write_file_atomic(p2, bytes.substr(0, 40));
+  expect_error(p2, "truncated");
+
+  const std::string p3 = tmp_path("garbage.ckpt");
+  write_file_atomic(p3, "this is not a checkpoint at all");
+  expect_error(p3, "bad magic");
+
+  expect_error(tmp_path("missing.ckpt"), "cannot read");
+
+  // a bare parameter checkpoint (no config) says what is missing.
+  const proto::Config cfg = small_config();
+  model::Model m(model::dims_from_config(cfg), 3);
+  const std::string p4 = tmp_path("bare.ckpt");
+  nn::save_checkpoint(p4, m.params(), nullptr);
+  expect_error(p4, "no stored config");
+}
+
+TEST(Instructions, SetsAndFiles) {
+  const Instructions test = load_instructions("test");
+  for (const auto& v : test.per_task) EXPECT_FALSE(v.empty());
+  const std::string p = tmp_path("ins.tsv");
+  write_file_atomic(p, "# comment\nopen_drawer\tpull the drawer\n\npush_red\tpress red\n");
+  const Instructions f = load_instructions(p);
+  EXPECT_EQ(f.per_task[int(Task::kOpenDrawer)], std::vector<std::string>{"pull the drawer"});
+  BenchmarkOptions bo;
+  bo.episodes_per_task = 1;
+  EXPECT_THROW(make_work_list(bo, f), std::runtime_error);  // 16 tasks have no instruction
+  bo.tasks = {Task::kOpenDrawer, Task::kPushRed};
+  EXPECT_EQ(make_work_list(bo, f).size(), 2u);
+  write_file_atomic(p, "open_drawer\tok\nfly_away\tup\n");
+  try {
+    load_instructions(p);
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(":2: unknown task 'fly_away'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(WorkList, DeterministicAndChainsSampled) {
+  const Instructions ins = load_instructions("test");
+  BenchmarkOptions bo;
+  bo.episodes_per_task = 2;
+  bo.chains = {2, 3};
+  bo.chain_samples = 5;
+  const auto a = make_work_list(bo, ins), b = make_work_list(bo, ins);
+  ASSERT_EQ(a.size(), 36u + 10u);
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].seed, b[i].seed);
+    EXPECT_EQ(a[i].tasks, b[i].tasks);
+    EXPECT_EQ(a[i].instructions, b[i].instructions);
+    EXPECT_EQ(a[i].index, int(i));
+    EXPECT_EQ(a[i].instructions.size(), a[i].tasks.size());
+  }
+  EXPECT_EQ(a[40].tasks.size(), 2u);
+  EXPECT_EQ(a[45].tasks.size(), 3u);
+}
+
+TEST(Runner, ScriptedOracleSucceedsOnMostOfMulti18) {
+  auto scene = sim::Scene::load_default();
+  proto::SimConfig sc;
+  sim::Env env(scene, sc);
+  BenchmarkOptions bo;
+  bo.episodes_per_task = 2;
+  const auto work = make_work_list(bo, load_instructions("test"));
+  auto agent = make_scripted_agent();
+  std::vector<StageResult> st;
+  int ok = 0;
+  for (const auto& e : work) {
+    run_episode(env, *agent, e, {}, st);
+    ASSERT_EQ(st.size(), 1u);
+    EXPECT_TRUE(st[0].valid);
+    ok += st[0].success;
+    if (st[0].success) {
+      EXPECT_LE(st[0].steps, 240);
+    }
+  }
+  EXPECT_GE(ok, int(0.85 * work.size())) << ok << "/" << work.size();
+}
+
+// scripted for the stages in `solve`, holding still in the others.
+class PartialAgent : public Agent {
+ public:
+  explicit PartialAgent(std::set<int> solve) : solve_(std::move(solve)), inner_(make_scripted_agent()) {}
+  void begin_episode(uint64_t seed) override {
+    stage_ = -1;
+    inner_->begin_episode(seed);
+  }
+  void begin_stage(Task t, const std::string& s, const float* start) override {
+    ++stage_;
+    inner_->begin_stage(t, s, start);
+  }
+  void act(sim::Env& env, const float* s, float* a) override {
+    if (solve_.count(stage_)) return inner_->act(env, s, a);
+    std::copy(s, s + sim::kActionDim, a);
+  }
+
+ private:
+  std::set<int> solve_;
+  std::unique_ptr<Agent> inner_;
+  int stage_ = -1;
+};
+
+TEST(Runner, ChainStagesScoredAgainstTheirOwnStart) {
+  auto scene = sim::Scene::load_default();
+  proto::SimConfig sc;
+  sim::Env env(scene, sc);
+  EpisodeSpec ep;
+  ep.kind = EpisodeKind::kChain;
+  ep.tasks = {Task::kOpenDrawer, Task::kPushRed, Task::kCloseDrawer};
+  ep.instructions = {"open the drawer", "push the red button", "close the drawer"};
+  ep.seed = 5;
+  std::vector<StageResult> st;
+  PartialAgent all({0, 1, 2});
+  run_episode(env, all, ep, {}, st);
+  ASSERT_EQ(st.size(), 3u);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_TRUE(st[k].valid) << k;
+    EXPECT_TRUE(st[k].success) << k;
+  }
+  // doing nothing in stage 1 fails it; stage 2 (close the drawer opened in stage 0) still counts.
+  PartialAgent skip({0, 2});
+  run_episode(env, skip, ep, {}, st);
+  EXPECT_TRUE(st[0].success);
+  EXPECT_FALSE(st[1].success);
+  EXPECT_EQ(st[1].steps, 240);
+  EXPECT_TRUE(st[2].success);
+  // with stage 0 skipped the drawer stays closed: close_drawer is then invalid and fails.
+  PartialAgent late({1, 2});
+  run_episode(env, late, ep, {}, st);
+  EXPECT_FALSE(st[0].success);
+  EXPECT_TRUE(st[1].success);
+  EXPECT_FALSE(st[2].valid);
+  EXPECT_FALSE(st[2].success);
+  // the record and summary: stage share per sequence.
+  std::vector<EpisodeRecord> recs = {make_record(ep, st, Method::kScripted, 0, "x", 0)};
+  const auto sum = summarize(recs);
+  ASSERT_EQ(sum.size(), 1u);
+  EXPECT_NEAR(sum[0].chains.at(3).mean(), 1.0 / 3.0, 1e-12);
+}
+
+TEST(Runner, UntrainedPolicyRunsAndScoresLow) {
+  const TrainedModel tm = load_trained_model(write_untrained("untrained.ckpt"));
+  auto scene = sim::Scene::load(tm.cfg.sim());
+  sim::Env env(scene, tm.cfg.sim());
+  BenchmarkOptions bo;
+  bo.episodes_per_task = 1;
+  bo.tasks = {Task::kOpenDrawer, Task::kGraspLift, Task::kRotateLeft, Task::kPushBlue};
+  const auto work = make_work_list(bo, load_instructions("test"));
+  std::vector<StageResult> st;
+  int ok = 0;
+  for (Method m : {Method::kLang, Method::kGoalState}) {
+    auto agent = make_policy_agent(tm, m, scene, nullptr);
+    for (const auto& e : work) {
+      run_episode(env, *agent, e, {60, 5}, st);
+      ok += st[0].success;
+    }
+  }
+  EXPECT_LE(ok, 2);
+  EXPECT_THROW(make_policy_agent(tm, Method::kPretrained, scene, nullptr), std::invalid_argument);
+}
+
+TEST(Results, JsonRoundTripAndBadLines) {
+  EpisodeRecord r;
+  r.method = "lang";
+  r.param_step = 7;
+  r.param_version = "ck";
+  r.kind = EpisodeKind::kChain;
+  r.tasks = {"open_drawer", "push_red"};
+  r.instructions = {"a", "b \"quoted\""};
+  r.success = {true, false};
+  r.valid = {true, true};
+  r.steps = {100, 240};
+  r.seed = 123456789012345ull;
+  r.episode = 9;
+  r.evaluator = 1;
+  const EpisodeRecord q = record_from_json(record_to_json(r), "t");
+  EXPECT_EQ(q.method, r.method);
+  EXPECT_EQ(q.param_step, 7);
+  EXPECT_EQ(q.tasks, r.tasks);
+  EXPECT_EQ(q.instructions, r.instructions);
+  EXPECT_EQ(q.success, r.success);
+  EXPECT_EQ(q.steps, r.steps);
+  EXPECT_EQ(q.seed, r.seed);
+  EXPECT_EQ(q.kind, EpisodeKind::kChain);
+  EXPECT_THROW(record_from_json("{", "f:1"), std::runtime_error);
+  EXPECT_THROW(record_from_json(
+                   R"({"format":1,"episode":0,"method":"x","kind":"multi","tasks":["nope"],"success":[true]})", "f:2"),
+               std::runtime_error);
+  EXPECT_THROW(record_from_json(R"({"format":2})", "f:3"), std::runtime_error);
+  try {
+    record_from_json(R"({"format":1,"episode":0,"method":"x","kind":"multi","tasks":["push_red"]})", "f:4");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("f:4"), std::string::npos);
+  }
+}
+
+TEST(Results, WilsonAndTableArithmetic) {
+  // reference values of the 95% Wilson interval.
+  Interval a = wilson95(8, 10);
+  EXPECT_NEAR(a.lo, 0.4902, 5e-4);
+  EXPECT_NEAR(a.hi, 0.9433, 5e-4);
+  Interval b = wilson95(0, 20);
+  EXPECT_NEAR(b.lo, 0.0, 1e-12);
+  EXPECT_NEAR(b.hi, 0.1611, 5e-4);
+  Interval c = wilson95(50, 50);
+  EXPECT_NEAR(c.hi, 1.0, 1e-12);
+  EXPECT_NEAR(c.lo, 0.9287, 5e-4);
+  // bootstrap of a constant is that constant; of a spread it covers the mean.
+  Interval d = bootstrap95({0.5, 0.5, 0.5});
+  EXPECT_DOUBLE_EQ(d.lo, 0.5);
+  EXPECT_DOUBLE_EQ(d.hi, 0.5);
+  Interval e = bootstrap95({0, 1, 0, 1, 1, 0, 1, 1});
+  EXPECT_LT(e.lo, 0.625);
+  EXPECT_GT(e.hi, 0.625);
+
+  std::vector<EpisodeRecord> recs;
+  auto multi = [&](const char* task, bool ok) {
+    EpisodeRecord r;
+    r.method = "lang";
+    r.tasks = {task};
+    r.success = {ok};
+    recs.push_back(r);
+  };
+  for (int i = 0; i < 10; ++i) multi("open_drawer", i < 8);
+  for (int i = 0; i < 4; ++i) multi("push_red", i < 1);
+  EpisodeRecord ch;
+  ch.method = "lang";
+  ch.kind = EpisodeKind::kChain;
+  ch.tasks = {"open_drawer", "push_red"};
+  ch.success = {true, false};
+  recs.push_back(ch);
+  ch.success = {true, true};
+  recs.push_back(ch);
+  EpisodeRecord lost = ch;
+  lost.lost = true;
+  recs.push_back(lost);
+  EpisodeRecord other = ch;
+  other.param_step = 5;  // another parameter version: its own table
+  recs.push_back(other);
+  const auto s = summarize(recs);
+  ASSERT_EQ(s.size(), 2u);
+  EXPECT_EQ(s[0].tasks.at("open_drawer").ok, 8);
+  EXPECT_EQ(s[0].tasks.at("push_red").n, 4);
+  EXPECT_NEAR(s[0].chains.at(2).mean(), 0.75, 1e-12);
+  EXPECT_EQ(s[0].chains.at(2).stages_ok, 3);
+  EXPECT_EQ(s[0].lost, 1);
+  const std::string t = format_table(s[0]);
+  EXPECT_NE(t.find("open_drawer         80.0%    8/10   [ 49.0,  94.3]"), std::string::npos) << t;
+  EXPECT_NE(t.find("Multi-18            52.5%"), std::string::npos) << t;  // mean of 80% and 25%
+  EXPECT_NE(t.find("Chain-2             75.0%"), std::string::npos) << t;
+  EXPECT_NE(t.find("lost episodes: 1"), std::string::npos) << t;
+  const std::string png = tmp_path("chart.png");
+  write_bar_chart(png, s[0]);
+  const std::string bytes = read_file(png);
+  ASSERT_GT(bytes.size(), 8u);
+  EXPECT_EQ(bytes.substr(1, 3), "PNG");
+}
+
+TEST(Parallel, TwoEvaluatorsSplitWithoutOverlap) {
+  std::map<int, int> seen;  // item -> evaluator
+  std::map<int, std::string> lines;
+  const ParallelReport rep = run_parallel(
+      11, 2,
+      [](int e) {
+        return [e](int i) { return std::to_string(i) + ":" + std::to_string(e) + ":" + std::to_string(::getpid()); };
+      },
+      [&](int item, int e, const std::string& line) {
+        EXPECT_EQ(seen.count(item), 0u) << "item " << item << " twice";
+        seen[item] = e;
+        lines[item] = line;
+      });
+  EXPECT_EQ(rep.done, 11);
+  EXPECT_TRUE(rep.lost.empty());
+  EXPECT_EQ(rep.deaths, 0);
+  ASSERT_EQ(seen.size(), 11u);
+  std::set<std::string> pids[2];
+  for (auto& [i, e] : seen) {
+    EXPECT_EQ(e, i % 2);
+    EXPECT_EQ(lines[i].substr(0, lines[i].find(':')), std::to_string(i));
+    pids[e].insert(lines[i].substr(lines[i].rfind(':') + 1));
+  }
+  // two separate processes, neither of them this one.
+  ASSERT_EQ(pids[0].size(), 1u);
+  ASSERT_EQ(pids[1].size(), 1u);
+  EXPECT_NE(*pids[0].begin(), *pids[1].begin());
+  EXPECT_NE(*pids[0].begin(), std::to_string(::getpid()));
+}
+
+TEST(Parallel, KilledEvaluatorLosesOnlyItsInFlightEpisode) {
+  std::map<int, int> count;
+  const ParallelReport rep = run_parallel(
+      12, 2,
+      [](int e) {
+        return [](int i) {
+          if (i == 5) ::raise(SIGKILL);  // evaluator 1 dies while running item 5
+          return std::string("ok");
+        };
+      },
+      [&](int item, int, const std::string& line) {
+        EXPECT_EQ(line, "ok");
+        ++count[item];
+      });
+  EXPECT_EQ(rep.deaths, 1);
+  ASSERT_EQ(rep.lost.size(), 1u);
+  EXPECT_EQ(rep.lost[0], 5);
+  EXPECT_EQ(rep.done, 11);
+  for (int i = 0; i < 12; ++i) EXPECT_EQ(count[i], i == 5 ? 0 : 1) << i;  // 7, 9, 11 went to its replacement
+}
+
+TEST(Parallel, EvaluatorThatCannotStartIsReported) {
+  const ParallelReport rep = run_parallel(
+      4, 2,
+      [](int e) -> std::function<std::string(int)> {
+        if (e == 1) throw std::runtime_error("no scene");
+        return [](int) { return std::string("ok"); };
+      },
+      [](int, int, const std::string&) {});
+  EXPECT_EQ(rep.done, 2);
+  std::set<int> lost(rep.lost.begin(), rep.lost.end());
+  EXPECT_EQ(lost, (std::set<int>{1, 3}));
+}
+
+}  // namespace
+}  // namespace mcil::eval

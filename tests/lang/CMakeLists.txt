@@ -1,0 +1,12 @@
+mcil_add_test(test_lang_grammar SOURCES grammar_test.cc LIBS mcil_lang)
+mcil_add_test(test_lang_phrases SOURCES phrases_test.cc LIBS mcil_lang)
+mcil_add_test(test_lang_tokenizer SOURCES tokenizer_test.cc LIBS mcil_lang)
+mcil_add_test(test_lang_annotator SOURCES annotator_test.cc LIBS mcil_lang)
+mcil_add_test(test_lang_cli SOURCES cli_test.cc LIBS mcil_lang)
+if(TARGET mcil)
+  add_dependencies(test_lang_cli mcil)
+endif()
+# physics episodes need the scripted skills (actors/).
+if(TARGET mcil_actors)
+  mcil_add_test(test_lang_episodes SOURCES episodes_test.cc LIBS mcil_lang mcil_actors)
+endif()

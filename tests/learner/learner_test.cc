@@ -1,0 +1,314 @@
+// the learner end to end on a tiny collected play set: batches from the shards, 2 ranks vs 1
+// rank with the full batch, replicas identical, checkpoints (SIGKILL + resume gives the same
+// parameters as an uninterrupted run, damaged checkpoints skipped, SIGTERM checkpoints and
+// exits), NaN stops with a message.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "learner/batch_builder.h"
+#include "learner/checkpoints.h"
+#include "model/model.h"
+#include "proto/config.h"
+#include "replay/shard.h"
+#include "sim/env.h"
+
+namespace fs = std::filesystem;
+using namespace mcil;
+
+namespace {
+
+const std::string kMcil = MCIL_BINARY_DIR "/mcil";
+const std::string kMpi =
+    "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 mpirun "
+    "--oversubscribe ";
+
+std::string slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+// runs a shell command, output (stdout + stderr) into *out; returns the exit status.
+int sh(const std::string& cmd, std::string* out = nullptr) {
+  const std::string log = (fs::temp_directory_path() / ("mcil-learner-test-" + std::to_string(getpid()) + ".log")).string();
+  const int rc = std::system((cmd + " > " + log + " 2>&1").c_str());
+  if (out) *out = slurp(log);
+  fs::remove(log);
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128 + (WIFSIGNALED(rc) ? WTERMSIG(rc) : 0);
+}
+
+// a tiny play set and annotation file, made once for the whole suite.
+class Learner : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() / ("mcil-learner-" + std::to_string(getpid()));
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+    std::string out;
+    ASSERT_EQ(sh(kMcil + " collect --out " + play() + " --hours 0.01 --actors 1 --seed 3", &out), 0) << out;
+    ASSERT_EQ(sh(kMcil + " annotate --play " + play() + " --out " + ann() + " --count 40", &out), 0) << out;
+  }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+  static std::string play() { return (root_ / "play").string(); }
+  static std::string ann() { return (root_ / "ann.bin").string(); }
+  static std::string dir(const std::string& name) { return (root_ / name).string(); }
+  // the tiny model every run here trains
+  static std::vector<std::string> sets() {
+    return {"model.mlp_hidden=32", "model.rnn_hidden=32", "train.batch_sequences=4"};
+  }
+  static std::string learn(const std::string& ckdir, int steps, const std::string& extra = "") {
+    std::string c = kMcil + " learn --play " + play() + " --annotations " + ann() + " --checkpoint-dir " + ckdir +
+                    " --steps " + std::to_string(steps) + " --checkpoint-every 10 --log-every 5 --threads 1";
+    for (const auto& s : sets()) c += " --set " + s;
+    return c + " " + extra;
+  }
+  static proto::Config config() {
+    proto::Config cfg = load_config("cpu", sets());
+    cfg.mutable_replay()->set_play_dir(play());
+    cfg.mutable_replay()->set_annotations(ann());
+    return cfg;
+  }
+  struct Loaded {
+    std::vector<float> values, m, v;
+    int64_t step = 0;
+  };
+  static Loaded load(const std::string& path) {
+    const proto::Config cfg = config();
+    model::Model m(model::dims_from_config(cfg), 1);
+    nn::Adam adam(m.params().size());
+    Loaded l;
+    l.step = nn::load_checkpoint(path, m.params(), &adam).step;
+    l.values.assign(m.params().value(), m.params().value() + m.params().size());
+    l.m.assign(adam.m(), adam.m() + adam.size());
+    l.v.assign(adam.v(), adam.v() + adam.size());
+    return l;
+  }
+  static fs::path root_;
+};
+fs::path Learner::root_;
+
+TEST_F(Learner, BatchesComeFromTheShardsAndAreSeededPerStepAndStream) {
+  const proto::Config cfg = config();
+  const lang::Tokenizer tok = learner::training_tokenizer(cfg);
+  learner::BatchBuilder a(cfg, &tok, 7, 0), b(cfg, &tok, 7, 0), c(cfg, &tok, 7, 1);
+  ASSERT_EQ(a.num_datasets(), 2);
+  EXPECT_EQ(a.goal(0), model::GoalKind::kObs);
+  EXPECT_EQ(a.goal(1), model::GoalKind::kLangScratch);
+  EXPECT_EQ(a.num_windows(1), 40u);
+  const model::Model m(model::dims_from_config(cfg), 1);
+  const sim::ActionBounds& ab = sim::action_bounds();
+  const model::ActionQuantizer q(ab.lo, ab.hi, cfg.model().action_bins());
+  const replay::ShardSet& set = a.play_shards();
+  model::Batch x, y, z;
+  for (int k = 0; k < 2; ++k) {
+    a.set_step(5), b.set_step(5), c.set_step(5);
+    a.build(k, 6, x), b.build(k, 6, y), c.build(k, 6, z);
+    EXPECT_NO_THROW(model::check_batch(x, m.batch_shape()));
+    EXPECT_EQ(x.B, 6);
+    EXPECT_EQ(x.T, cfg.train().window_max());
+    EXPECT_EQ(x.states, y.states) << "same seed, stream and step: same batch";
+    EXPECT_NE(x.states, z.states) << "another rank (stream) draws other windows";
+    for (int i = 0; i < x.B; ++i) {
+      EXPECT_GE(x.lengths[i], k == 0 ? cfg.train().window_min() : 2);
+      EXPECT_LE(x.lengths[i], cfg.train().window_max());
+      if (k == 0)  // goal = last valid state
+        for (int j = 0; j < 19; ++j)
+          EXPECT_EQ(x.goal_states[i * 19 + j], x.states[(size_t(i) * x.T + x.lengths[i] - 1) * 19 + j]);
+      else
+        EXPECT_GE(x.token_lengths[i], 1);
+    }
+    // every window is a run of consecutive shard frames whose actions quantize to the batch's bins
+    int found = 0;
+    for (int i = 0; i < x.B; ++i) {
+      const float* s0 = &x.states[size_t(i) * x.T * 19];
+      for (size_t e = 0; e < set.num_episodes() && !found; ++e) {
+        const replay::FrameSpan f = set.frames(e, 0, set.episode(e).frames);
+        for (int t = 0; t + x.lengths[i] <= f.count; ++t) {
+          if (!std::equal(s0, s0 + 19, f.states + size_t(t) * 19)) continue;
+          bool ok = std::equal(s0, s0 + size_t(x.lengths[i]) * 19, f.states + size_t(t) * 19);
+          for (int u = 0; u < x.lengths[i] && ok; ++u) {
+            int32_t bins[8];
+            q.quantize(f.actions + size_t(t + u) * 8, bins);
+            ok = std::equal(bins, bins + 8, &x.actions[(size_t(i) * x.T + u) * 8]);
+          }
+          found += ok;
+          break;
+        }
+      }
+    }
+    EXPECT_GT(found, 0);
+  }
+  a.set_step(6);
+  a.build(0, 6, y);
+  a.set_step(5);
+  a.build(0, 6, z);
+  EXPECT_NE(x.states, y.states) << "another step: other windows";
+}
+
+TEST_F(Learner, TwoRanksWithHalfBatchesMatchOneRankWithTheFullBatch) {
+  const std::string step_main = MCIL_BINARY_DIR "/tests/learner/step_main";
+  const std::string one = dir("r1"), two = dir("r2");
+  std::string out;
+  ASSERT_EQ(sh(step_main + " " + one + " 3", &out), 0) << out;
+  ASSERT_EQ(sh(kMpi + "-np 2 " + step_main + " " + two + " 3", &out), 0) << out;
+  auto read = [](const std::string& p) {
+    const std::string s = slurp(p);
+    std::vector<float> r(s.size() / sizeof(float));
+    std::memcpy(r.data(), s.data(), r.size() * sizeof(float));
+    return r;
+  };
+  const std::vector<float> g1 = read(one + ".grad"), g2 = read(two + ".grad");
+  const std::vector<float> p1 = read(one + ".params"), p2 = read(two + ".params");
+  ASSERT_EQ(g1.size(), g2.size());
+  ASSERT_GT(g1.size(), 1000u);
+  double gmax = 0, gdiff = 0, pdiff = 0;
+  for (size_t i = 0; i < g1.size(); ++i) {
+    gmax = std::max(gmax, double(std::fabs(g1[i])));
+    gdiff = std::max(gdiff, double(std::fabs(g1[i] - g2[i])));
+    pdiff = std::max(pdiff, double(std::fabs(p1[i] - p2[i])));
+  }
+  EXPECT_GT(gmax, 1e-3);
+  // float summation order differs (two halves vs one batch): 1e-4 of the largest gradient entry
+  EXPECT_LT(gdiff, 1e-4 * gmax) << "averaged half-batch gradients differ from the full batch's";
+  // 3 Adam steps of lr 2e-4: parameters agree far below one step's size
+  EXPECT_LT(pdiff, 2e-5);
+}
+
+TEST_F(Learner, TwoRanksStayIdenticalAndCheckpoint) {
+  std::string out;
+  const std::string d = dir("mpi2");
+  ASSERT_EQ(sh(kMpi + "-np 2 " + learn(d, 12, "--check-every 1"), &out), 0) << out;
+  EXPECT_NE(out.find("2 rank(s)"), std::string::npos) << out;
+  const auto ck = learner::list_checkpoints(d);
+  ASSERT_FALSE(ck.empty());
+  EXPECT_EQ(load(ck.front()).step, 12);
+}
+
+TEST_F(Learner, SigkillThenResumeGivesTheUninterruptedParameters) {
+  std::string out;
+  const std::string a = dir("straight"), b = dir("killed");
+  ASSERT_EQ(sh(learn(a, 30), &out), 0) << out;
+  const Loaded ref = load(learner::checkpoint_path(a, 30));
+  EXPECT_EQ(ref.step, 30);
+
+  // a slowed-down run, SIGKILLed once its first checkpoint is on disk
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    setenv("MCIL_LEARN_TEST_STEP_DELAY_MS", "100", 1);
+    const std::string c = "exec " + learn(b, 30) + " > " + dir("killed.log") + " 2>&1";
+    execl("/bin/sh", "sh", "-c", c.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (learner::list_checkpoints(b).empty() && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before it was killed: " << slurp(dir("killed.log"));
+  const auto left = learner::list_checkpoints(b);
+  ASSERT_EQ(left.size(), 1u) << "killed after its first checkpoint";
+  const int64_t at = load(left.front()).step;
+  EXPECT_EQ(at, 10);
+
+  ASSERT_EQ(sh(learn(b, 30, "--resume"), &out), 0) << out;
+  EXPECT_NE(out.find("at step " + std::to_string(at)), std::string::npos) << out;
+  const Loaded res = load(learner::checkpoint_path(b, 30));
+  EXPECT_EQ(res.step, 30);
+  EXPECT_EQ(res.values, ref.values) << "resumed parameters differ from the uninterrupted run";
+  EXPECT_EQ(res.m, ref.m);
+  EXPECT_EQ(res.v, ref.v);
+
+  // without --resume an existing checkpoint directory is refused
+  EXPECT_EQ(sh(learn(b, 40), &out), 1);
+  EXPECT_NE(out.find("--resume"), std::string::npos) << out;
+
+  // the newest checkpoint damaged: resume skips it with a message and redoes the steps from the one before
+  const std::string d = dir("damaged");
+  fs::copy(a, d);
+  {
+    const std::string p = learner::checkpoint_path(d, 30);
+    std::fstream f(p, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(-100, std::ios::end);
+    f.put('\x5a');
+  }
+  ASSERT_EQ(sh(learn(d, 30, "--resume"), &out), 0) << out;
+  EXPECT_NE(out.find("skipped damaged checkpoint " + learner::checkpoint_path(d, 30)), std::string::npos) << out;
+  EXPECT_NE(out.find("at step 20"), std::string::npos) << out;
+  EXPECT_EQ(load(learner::checkpoint_path(d, 30)).values, ref.values);
+}
+
+TEST_F(Learner, SigtermWritesACheckpointAndExitsCleanly) {
+  const std::string d = dir("term");
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    setenv("MCIL_LEARN_TEST_STEP_DELAY_MS", "100", 1);
+    const std::string c = "exec " + learn(d, 1000) + " > " + dir("term.log") + " 2>&1";
+    execl("/bin/sh", "sh", "-c", c.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (learner::list_checkpoints(d).empty() && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  kill(pid, SIGTERM);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  const std::string log = slurp(dir("term.log"));
+  ASSERT_TRUE(WIFEXITED(status)) << log;
+  EXPECT_EQ(WEXITSTATUS(status), 0) << log;
+  EXPECT_NE(log.find("stop signal"), std::string::npos) << log;
+  const auto ck = learner::list_checkpoints(d);
+  ASSERT_FALSE(ck.empty());
+  const int64_t step = load(ck.front()).step;
+  EXPECT_GT(step, 10) << "the stop checkpoint is newer than the periodic one";
+  EXPECT_LT(step, 1000);
+  EXPECT_NE(log.find("final checkpoint: " + ck.front()), std::string::npos) << log;
+}
+
+TEST_F(Learner, NonFiniteLossStopsWithAMessageAndKeepsTheLastGoodCheckpoint) {
+  std::string out;
+  const std::string d = dir("nan");
+  EXPECT_EQ(sh("MCIL_LEARN_TEST_NAN_AT_STEP=15 " + learn(d, 30), &out), 3) << out;
+  EXPECT_NE(out.find("non-finite loss"), std::string::npos) << out;
+  EXPECT_NE(out.find("step 15"), std::string::npos) << out;
+  EXPECT_NE(out.find("last good checkpoint: " + learner::checkpoint_path(d, 10)), std::string::npos) << out;
+  const auto ck = learner::list_checkpoints(d);
+  ASSERT_EQ(ck.size(), 1u);
+  EXPECT_EQ(ck.front(), learner::checkpoint_path(d, 10));
+  for (float x : load(ck.front()).values) ASSERT_TRUE(std::isfinite(x));
+}
+
+TEST_F(Learner, BadInputIsRefusedWithAMessage) {
+  std::string out;
+  EXPECT_EQ(sh(learn(dir("bad1"), 0), &out), 1);
+  EXPECT_NE(out.find("train.steps"), std::string::npos) << out;
+  EXPECT_EQ(sh(kMcil + " learn --play " + dir("nowhere") + " --annotations " + ann() + " --checkpoint-dir " +
+                   dir("bad2") + " --steps 5",
+               &out),
+            1);
+  EXPECT_NE(out.find(dir("nowhere")), std::string::npos) << out;
+  EXPECT_EQ(sh(kMcil + " learn --play " + play() + " --annotations " + dir("nowhere.bin") + " --checkpoint-dir " +
+                   dir("bad3") + " --steps 5",
+               &out),
+            1);
+  EXPECT_NE(out.find("nowhere.bin"), std::string::npos) << out;
+}
+
+}  // namespace

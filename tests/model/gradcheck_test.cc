@@ -1,0 +1,141 @@
+// finite-difference check of the gradient of the WHOLE MCIL loss (every encoder, two layers in
+// every stack, state and pixel perception), in double precision with fixed plan noise.
+//
+// tolerance: per checked entry |fd - analytic| <= 1e-6 + 1e-5 * max(|fd|, |analytic|), with a
+// central difference of step 1e-5 (1e-7 for an entry whose 1e-5 step crosses a ReLU kink).
+// sampled entries per tensor (all of a small tensor's).
+#include <gtest/gtest.h>
+
+#include <omp.h>
+
+#include <cmath>
+#include <vector>
+
+#include "model/model.h"
+#include "tests/model/test_util.h"
+
+namespace mcil::model {
+namespace {
+
+using testing::random_batch;
+using testing::tiny_dims;
+
+struct Fixture {
+  std::vector<Batch> batches;
+  std::vector<std::vector<double>> eps;
+  std::vector<const Batch*> bp;
+  std::vector<const double*> ep;
+};
+
+Fixture make_fixture(const ModelDims& d, const std::vector<GoalKind>& kinds, uint64_t seed) {
+  nn::Rng rng(seed);
+  Fixture f;
+  for (GoalKind k : kinds) f.batches.push_back(random_batch(d, k, 3, 5, 4, rng));
+  for (auto& b : f.batches) {
+    f.eps.emplace_back(size_t(b.B) * d.P);
+    rng.fill_normal(f.eps.back().data(), f.eps.back().size());
+  }
+  for (auto& b : f.batches) f.bp.push_back(&b);
+  for (auto& e : f.eps) f.ep.push_back(e.data());
+  return f;
+}
+
+void check_gradients(const ModelDims& d, const std::vector<GoalKind>& kinds, int per_tensor) {
+  ModelT<double> m(d, 3);
+  // non-trivial normalization so that it is part of what is checked
+  std::vector<float> mean(d.norm_dim()), sd(d.norm_dim());
+  for (int i = 0; i < d.norm_dim(); ++i) mean[i] = 0.1f * i - 0.5f, sd[i] = 0.5f + 0.1f * i;
+  m.set_normalization(mean.data(), sd.data());
+  // the default init scaled up, so that gradients are not all tiny, yet no unit saturates
+  // (a saturated loss is too large for its finite differences to resolve)
+  auto& p = m.params();
+  for (int id = 0; id < p.count(); ++id)
+    if (!m.is_frozen(id))
+      for (size_t i = 0; i < p.info(id).size; ++i) p.value(id)[i] *= 1.5;
+
+  Fixture f = make_fixture(d, kinds, 5);
+  const int K = int(f.bp.size());
+  std::vector<LossTerms> terms(K);
+  const double loss = m.loss_and_grad_eps(f.bp.data(), K, f.ep.data(), terms.data());
+  ASSERT_TRUE(std::isfinite(loss));
+  double sum = 0;
+  for (auto& t : terms) sum += t.nll + d.beta * t.kl;
+  EXPECT_NEAR(loss, sum / K, 1e-12);
+  std::vector<double> g(p.grad(), p.grad() + p.size());
+
+  const double h = 1e-5;
+  nn::Rng pick(7);
+  int checked = 0, tensors = 0;
+  for (int id = 0; id < p.count(); ++id) {
+    const auto& info = p.info(id);
+    if (m.is_frozen(id)) {
+      for (size_t i = 0; i < info.size; ++i) EXPECT_EQ(g[info.offset + i], 0.0) << info.name << " must get no gradient";
+      continue;
+    }
+    ++tensors;
+    double max_abs = 0;
+    const int n = int(std::min<size_t>(info.size, per_tensor));
+    for (int j = 0; j < n; ++j) {
+      const size_t i = info.size <= size_t(per_tensor) ? size_t(j) : size_t(pick.next_u64() % info.size);
+      double* x = p.value(id) + i;
+      const double x0 = *x, an = g[info.offset + i];
+      auto central = [&](double step) {
+        *x = x0 + step;
+        const double lp = m.loss_and_grad_eps(f.bp.data(), K, f.ep.data(), nullptr, false);
+        *x = x0 - step;
+        const double lm = m.loss_and_grad_eps(f.bp.data(), K, f.ep.data(), nullptr, false);
+        *x = x0;
+        return (lp - lm) / (2 * step);
+      };
+      auto close = [&](double fd, double rel) { return std::abs(fd - an) <= 1e-6 + rel * std::max(std::abs(fd), std::abs(an)); };
+      double fd = central(h);
+      // a step across a ReLU kink (thousands of them in the vision net) spoils one difference:
+      // such an entry is checked again with a 100x smaller step.
+      if (!close(fd, 1e-5)) fd = central(h / 100);
+      max_abs = std::max({max_abs, std::abs(fd), std::abs(an)});
+      EXPECT_TRUE(close(fd, 1e-5))
+          << info.name << "[" << i << "]: finite difference " << fd << " vs analytic " << an;
+      ++checked;
+    }
+    // a tensor whose checked gradients are all zero would pass vacuously
+    EXPECT_GT(max_abs, 1e-9) << info.name << ": every checked gradient entry is zero";
+  }
+  std::printf("loss %.6f: checked %d entries of %d tensors\n", loss, checked, tensors);
+}
+
+// single-threaded: the check is small, and spinning OpenMP threads on a busy machine are slow
+class ModelGradcheck : public ::testing::Test {
+ protected:
+  void SetUp() override { omp_set_num_threads(1); }
+};
+
+TEST_F(ModelGradcheck, StateObsAllEncoders) {
+  ModelDims d = tiny_dims(false);
+  check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch, GoalKind::kLangPretrained, GoalKind::kTaskId}, 40);
+}
+
+TEST_F(ModelGradcheck, PixelObs) {
+  ModelDims d = tiny_dims(true);
+  d.has_goal[int(GoalKind::kLangPretrained)] = false;
+  d.has_goal[int(GoalKind::kTaskId)] = false;
+  check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch}, 16);
+}
+
+TEST_F(ModelGradcheck, LossIgnoresPadding) {
+  // frames past a sequence's length must not change the loss
+  ModelDims d = tiny_dims(false);
+  ModelT<double> m(d, 1);
+  Fixture f = make_fixture(d, {GoalKind::kObs, GoalKind::kLangScratch}, 9);
+  const double before = m.loss_and_grad_eps(f.bp.data(), 2, f.ep.data(), nullptr, false);
+  for (auto& b : f.batches)
+    for (int i = 0; i < b.B; ++i)
+      for (int t = b.lengths[i]; t < b.T; ++t) {
+        for (int j = 0; j < kStateDim; ++j) b.states[(size_t(i) * b.T + t) * kStateDim + j] = 1e3f;
+        for (int a = 0; a < kActionDim; ++a) b.actions[(size_t(i) * b.T + t) * kActionDim + a] = 255;
+      }
+  const double after = m.loss_and_grad_eps(f.bp.data(), 2, f.ep.data(), nullptr, false);
+  EXPECT_DOUBLE_EQ(before, after);
+}
+
+}  // namespace
+}  // namespace mcil::model

@@ -1,0 +1,208 @@
+// the trainer fits a small synthetic dataset; the acting policy behaves (goals, replanning,
+// swapping instructions, determinism); batches and configs with errors are refused clearly.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <cmath>
+#include <vector>
+
+#include "model/model.h"
+#include "model/policy.h"
+#include "model/synthetic.h"
+#include "model/trainer.h"
+#include "proto/config.h"
+#include "tests/model/test_util.h"
+
+namespace mcil::model {
+namespace {
+
+class ModelTrain : public ::testing::Test {
+ protected:
+  void SetUp() override { omp_set_num_threads(1); }
+};
+
+ModelDims small_dims(int vocab) {
+  ModelDims d;
+  d.Hm = 64, d.Hr = 64, d.P = 8, d.G = 16, d.M = 4;
+  d.has_goal[int(GoalKind::kLangScratch)] = true;
+  d.vocab = vocab;
+  return d;
+}
+
+// mean |bin error| of the acting policy's mode actions against the data, with language goals,
+// on `n` windows of `play`.
+double policy_bin_error(const Model& m, const SyntheticPlay& play, int n, uint64_t seed) {
+  PolicyOptions po;
+  po.sample_action = false, po.sample_plan = false;
+  Policy pol(m, SyntheticPlay::quantizer(m.dims().NB), po);
+  nn::Rng rng(seed);
+  Batch l;
+  play.sample_lang_batch(l, n, rng);
+  double err = 0;
+  int count = 0;
+  for (int i = 0; i < l.B; ++i) {
+    pol.reset();
+    pol.set_goal_tokens(&l.tokens[size_t(i) * 2], 2);
+    for (int t = 0; t < l.lengths[i]; ++t) {
+      float a[kActionDim];
+      const size_t r = size_t(i) * l.T + t;
+      pol.act(&l.states[r * kStateDim], nullptr, nullptr, a);
+      for (int k = 0; k < kActionDim; ++k) err += std::abs(pol.last_bins()[k] - l.actions[r * kActionDim + k]);
+      count += kActionDim;
+    }
+  }
+  return err / count;
+}
+
+// 300 steps on a fixed dataset of 16 episodes (6 tasks): the loss (near 8 ln 256 = 44 nats per
+// frame at the start) must fall at least 1.4x (measured: 46 -> 29, 1.6x; the rest of the way,
+// exact bins, takes thousands of steps), and the acting policy's mode actions must be at least
+// 2x closer to the data than before training (measured: 133 -> 11 bins).
+TEST_F(ModelTrain, FitsSmallSyntheticDataset) {
+  SyntheticOptions so;
+  so.episodes = 16;
+  so.window_min = 8, so.window_max = 16, so.episode_steps = 24;
+  SyntheticPlay play(so);
+  ModelDims d = small_dims(play.vocab());
+  Model m(d, 1);
+  proto::TrainConfig tc;
+  tc.set_lr(1e-2f);
+  Trainer tr(m, tc);
+  nn::Rng rng(2);
+  Batch g, l;
+  play.sample_goal_batch(g, 128, rng);
+  const Batch* all[1] = {&g};
+  float mean[kStateDim], sd[kStateDim];
+  normalization_from_batches(all, 1, false, mean, sd);
+  m.set_normalization(mean, sd);
+  const double err0 = policy_bin_error(m, play, 8, 77);
+  double first = 0, last = 0;
+  for (int s = 0; s < 300; ++s) {
+    play.sample_goal_batch(g, 16, rng);
+    play.sample_lang_batch(l, 16, rng);
+    const Batch* bs[2] = {&g, &l};
+    const StepResult& r = tr.step(bs, 2);
+    ASSERT_TRUE(std::isfinite(r.loss)) << "step " << s;
+    if (s < 10) first += r.loss / 10;
+    if (s >= 290) last += r.loss / 10;
+  }
+  const double err1 = policy_bin_error(m, play, 8, 77);
+  std::printf("loss %.3f -> %.3f; policy mean |bin error| %.2f -> %.2f\n", first, last, err0, err1);
+  EXPECT_GT(first, 30.0);
+  EXPECT_LT(last, first / 1.4);
+  EXPECT_LT(err1, err0 / 2);
+  EXPECT_EQ(tr.steps(), 300);
+  // the normalization is carried in the parameters and not trained
+  const auto& p = m.params();
+  EXPECT_FLOAT_EQ(p.value(p.id("norm.std"))[3], sd[3]);
+  EXPECT_FLOAT_EQ(p.value(p.id("norm.mean"))[5], mean[5]);
+}
+
+TEST_F(ModelTrain, PolicyGoalsReplanAndSwap) {
+  ModelDims d = small_dims(20);
+  for (bool& h : d.has_goal) h = true;
+  Model m(d, 4);
+  PolicyOptions po;
+  po.replan_every = 3;
+  po.seed = 9;
+  const ActionQuantizer q = SyntheticPlay::quantizer(d.NB);
+  Policy a(m, q, po), b(m, q, po);
+  float s[kStateDim] = {};
+  float act[kActionDim];
+  EXPECT_THROW(a.act(s, nullptr, nullptr, act), std::logic_error);
+  const int32_t ids1[3] = {1, 2, 3}, ids2[2] = {7, 8};
+  a.set_goal_tokens(ids1, 3);
+  b.set_goal_tokens(ids1, 3);
+  std::vector<float> z1(a.latent_goal(), a.latent_goal() + d.G);
+  for (int t = 0; t < 7; ++t) {
+    float x[kActionDim], y[kActionDim];
+    a.act(s, nullptr, nullptr, x);
+    b.act(s, nullptr, nullptr, y);
+    for (int k = 0; k < kActionDim; ++k) {
+      EXPECT_EQ(x[k], y[k]) << "same seed, same inputs: same actions";
+      EXPECT_GE(x[k], -1.f);
+      EXPECT_LE(x[k], 1.f);
+    }
+  }
+  EXPECT_EQ(a.plans(), 3);  // steps 0, 3, 6
+  a.set_goal_tokens(ids2, 2);  // a new instruction mid-episode: new latent goal, immediate replan
+  EXPECT_NE(std::vector<float>(a.latent_goal(), a.latent_goal() + d.G), z1);
+  a.act(s, nullptr, nullptr, act);
+  EXPECT_EQ(a.plans(), 4);
+  EXPECT_EQ(a.steps(), 8);
+  // every goal kind
+  std::vector<float> emb(d.Dpre, 0.5f);
+  a.set_goal_embedding(emb.data());
+  a.act(s, nullptr, nullptr, act);
+  a.set_goal_state(s);
+  a.act(s, nullptr, nullptr, act);
+  a.set_goal_task(3);
+  a.act(s, nullptr, nullptr, act);
+  EXPECT_THROW(a.set_goal_task(d.num_tasks), std::invalid_argument);
+  const int32_t bad[1] = {d.vocab};
+  EXPECT_THROW(a.set_goal_tokens(bad, 1), std::invalid_argument);
+  EXPECT_THROW(a.set_goal_image(nullptr, nullptr), std::invalid_argument);
+}
+
+TEST(ModelBatch, BadBatchesAreRefusedByName) {
+  ModelDims d = testing::tiny_dims(false);
+  ModelT<double> m(d, 1);
+  nn::Rng rng(1);
+  Batch b = testing::random_batch(d, GoalKind::kLangScratch, 2, 4, 3, rng);
+  std::vector<double> eps(size_t(2) * d.P, 0.0);
+  const double* ep[1] = {eps.data()};
+  auto expect_error = [&](Batch x, const std::string& what) {
+    const Batch* bp[1] = {&x};
+    try {
+      m.loss_and_grad_eps(bp, 1, ep, nullptr, false);
+      ADD_FAILURE() << "accepted a batch with a bad " << what;
+    } catch (const BatchError& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  Batch x = b;
+  x.actions[3] = 256;
+  expect_error(x, "actions[0,0,3]");
+  x = b;
+  x.lengths[1] = 1;
+  expect_error(x, "lengths[1]");
+  x = b;
+  x.tokens[0] = d.vocab;
+  x.token_lengths[0] = 3;
+  expect_error(x, "tokens[0,0]");
+  x = b;
+  x.states.pop_back();
+  expect_error(x, "states");
+  x = b;
+  x.states[5] = NAN;
+  expect_error(x, "non-finite");
+  x = b;
+  x.goal = GoalKind::kTaskId;
+  expect_error(x, "task_ids");
+}
+
+TEST(ModelConfig, DimsFromConfigs) {
+  const proto::Config cpu = load_config("cpu");
+  const ModelDims c = dims_from_config(cpu);
+  EXPECT_FALSE(c.pixels);
+  EXPECT_TRUE(c.has_goal[int(GoalKind::kObs)]);
+  EXPECT_TRUE(c.has_goal[int(GoalKind::kLangScratch)]);
+  EXPECT_FALSE(c.has_goal[int(GoalKind::kTaskId)]);
+  const proto::Config paper = load_config("paper");
+  const ModelDims p = dims_from_config(paper);
+  EXPECT_TRUE(p.pixels);
+  EXPECT_EQ(p.Hr, 2048);
+  EXPECT_EQ(p.P, 256);
+  EXPECT_EQ(p.post_layers, 2);
+  EXPECT_EQ(p.prior_layers, 4);
+  EXPECT_EQ(p.policy_layers, 2);
+  EXPECT_EQ(p.max_B, 64);
+  // a state goal with pixel observations is refused by name
+  proto::Config bad = paper;
+  bad.mutable_train()->mutable_datasets(0)->set_goal("state");
+  EXPECT_THROW(dims_from_config(bad), std::invalid_argument);
+  EXPECT_THROW(load_config("cpu", {"model.policy_layers=0"}), ConfigError);
+}
+
+}  // namespace
+}  // namespace mcil::model

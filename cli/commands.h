@@ -17,5 +17,6 @@ int cmd_net_keygen(int argc, char** argv);    // net/: CURVE key pairs for net.c
 int cmd_train_synthetic(int argc, char** argv);  // model/: train on in-memory synthetic play, print the loss curve
 int cmd_eval(int argc, char** argv);     // evaluator/: Multi-18 and Chain-N from a checkpoint in parallel evaluators
 int cmd_results(int argc, char** argv);  // evaluator/: paper-style table (and PNG) of a results file
+int cmd_run(int argc, char** argv);    // deploy/: collect, annotate, learn, eval on one machine
 int cmd_learn(int argc, char** argv);  // learner/: data-parallel MCIL training from shards (mpirun -np R)
 }  // namespace mcil

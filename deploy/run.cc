@@ -1,0 +1,136 @@
+// `mcil run`: the main job on one machine. collects play if none exists, annotates it, trains
+// (`mcil learn`, MPI ranks when --ranks > 1), then evaluates the final checkpoint on Multi-18 and
+// prints the results table. Each stage is a child `mcil` process, so a stage's failure is
+// reported with its exit status and the stages already done are kept (a rerun resumes).
+// Ctrl-C reaches the learner (same process group), which writes a final checkpoint; the run then
+// goes on to evaluate it.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <csignal>
+#include <cstdlib>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "common/flags.h"
+#include "common/log.h"
+#include "learner/checkpoints.h"
+#include "proto/config.h"
+
+namespace mcil {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+volatile std::sig_atomic_t g_interrupted = 0;
+void on_sigint(int) { g_interrupted = 1; }
+
+std::string self_exe() {
+  std::error_code ec;
+  fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) throw std::runtime_error("cannot find the mcil binary (/proc/self/exe): " + ec.message());
+  return p.string();
+}
+
+// runs argv (argv[0] = program) and waits; returns the exit status (128+signal if killed).
+int run_child(const std::vector<std::string>& argv) {
+  std::string line;
+  for (const auto& a : argv) line += (line.empty() ? "" : " ") + a;
+  MCIL_LOG(info) << "run: " << line;
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    std::signal(SIGINT, SIG_DFL);
+    std::vector<char*> args;
+    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    ::execvp(args[0], args.data());
+    std::perror(args[0]);
+    _exit(127);
+  }
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  }
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  return 128 + WTERMSIG(status);
+}
+
+bool has_shards(const std::string& dir) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return false;
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    if (e.path().extension() == ".shard") return true;
+  return false;
+}
+
+}  // namespace
+
+int cmd_run(int argc, char** argv) {
+  Flags f("run",
+          "The main job on one machine: collect play if none exists, annotate it, train a LangLfP policy,\n"
+          "evaluate it on Multi-18 and print the results table. Reruns reuse data and resume training.");
+  f.add_config_flags();
+  f.add("dir", "runs/default", "run directory (checkpoints, metrics, results)");
+  f.add("minutes", "45", "training wall time in minutes");
+  f.add("ranks", "1", "learner ranks (mpirun -np N when N > 1)");
+  f.add("episodes-per-task", "", "evaluation episodes per task (eval.episodes_per_task)");
+  if (!f.parse(argc, argv)) return 0;
+  const proto::Config cfg = load_config(f.str("config"), f.overrides());
+  const std::string exe = self_exe(), dir = f.str("dir");
+  const std::string play = cfg.replay().play_dir(), ann = cfg.replay().annotations(), ckpt = dir + "/ckpt";
+  const int ranks = static_cast<int>(f.i64("ranks"));
+  if (ranks < 1 || ranks > 64) throw FlagError("run: --ranks must be in 1..64");
+  if (f.f64("minutes") <= 0) throw FlagError("run: --minutes must be positive");
+  std::vector<std::string> common = {"--config", f.str("config")};
+  for (const auto& s : f.overrides()) common.insert(common.end(), {"--set", s});
+  auto with_common = [&](std::vector<std::string> v) {
+    v.insert(v.begin() + 2, common.begin(), common.end());
+    return v;
+  };
+  std::signal(SIGINT, on_sigint);  // the children handle Ctrl-C; we carry on to the next stage
+
+  if (!has_shards(play)) {
+    const int rc = run_child(with_common({exe, "collect", "--out", play}));
+    if (rc != 0) throw std::runtime_error("collect failed (exit " + std::to_string(rc) + "); shards so far are kept in " + play);
+  } else {
+    MCIL_LOG(info) << "run: using the play shards in " << play;
+  }
+  if (g_interrupted) return 130;
+  if (!fs::exists(ann)) {
+    const int rc = run_child(with_common({exe, "annotate", "--play", play, "--out", ann}));
+    if (rc != 0) throw std::runtime_error("annotate failed (exit " + std::to_string(rc) + ")");
+  } else {
+    MCIL_LOG(info) << "run: using the annotations in " << ann;
+  }
+  if (g_interrupted) return 130;
+
+  std::vector<std::string> learn = with_common({exe, "learn", "--play", play, "--annotations", ann, "--checkpoint-dir",
+                                                ckpt, "--minutes", f.str("minutes")});
+  if (!learner::list_checkpoints(ckpt).empty()) learn.push_back("--resume");
+  if (ranks > 1) {
+    learn.insert(learn.begin(), {"mpirun", "--oversubscribe", "-np", std::to_string(ranks)});
+    if (::geteuid() == 0) {  // Open MPI refuses root unless told
+      ::setenv("OMPI_ALLOW_RUN_AS_ROOT", "1", 0);
+      ::setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 0);
+    }
+  }
+  const int lrc = run_child(learn);
+  if (lrc != 0 && !g_interrupted) throw std::runtime_error("learn failed (exit " + std::to_string(lrc) + ")");
+
+  const auto ckpts = learner::list_checkpoints(ckpt);
+  if (ckpts.empty()) throw std::runtime_error("no checkpoint in " + ckpt + " to evaluate");
+  g_interrupted = 0;
+  std::vector<std::string> eval = with_common({exe, "eval", "--checkpoint", ckpts.front(), "--results", dir + "/results.jsonl"});
+  if (!f.str("episodes-per-task").empty()) eval.insert(eval.end(), {"--episodes-per-task", f.str("episodes-per-task")});
+  const int erc = run_child(eval);
+  if (erc != 0) MCIL_LOG(warn) << "run: eval exited " << erc;
+  std::printf("run: checkpoint %s, results %s/results.jsonl\n", ckpts.front().c_str(), dir.c_str());
+  return erc;
+}
+
+}  // namespace mcil

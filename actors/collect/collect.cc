@@ -314,7 +314,7 @@ int cmd_collect(int argc, char** argv) {
   }
 
   const auto plan = collect::plan_collection(cfg.collect(), cfg.sim());
-  std::map<int, std::vector<ShardJob>> todo;
+  std::map<int, std::vector<ShardJob>> jobs_by_actor;
   int64_t done = 0, done_frames = 0;
   for (const auto& j : plan) {
     const std::string path = out + "/" + j.name;
@@ -332,10 +332,10 @@ int cmd_collect(int argc, char** argv) {
         MCIL_LOG(warn) << e.what() << "; collecting it again";
       }
     }
-    todo[j.actor].push_back(j);
+    jobs_by_actor[j.actor].push_back(j);
   }
   size_t pending = 0;
-  for (auto& [a, v] : todo) pending += v.size();
+  for (auto& [a, v] : jobs_by_actor) pending += v.size();
   MCIL_LOG(info) << "plan: " << plan.size() << " shards (" << cfg.collect().mode() << ", " << cfg.collect().actors()
                  << " actors" << (cfg.sim().pixels() ? ", pixels " + std::to_string(cfg.sim().image_size()) : "")
                  << "); " << done << " already whole (" << done_frames << " frames), " << pending << " to collect in "
@@ -344,12 +344,12 @@ int cmd_collect(int argc, char** argv) {
 
   const auto t0 = std::chrono::steady_clock::now();
   int failed = 0;
-  if (todo.size() == 1 && cfg.collect().actors() == 1) {
-    failed = run_actor(todo.begin()->first, todo.begin()->second, cfg, out) != 0;
+  if (jobs_by_actor.size() == 1 && cfg.collect().actors() == 1) {
+    failed = run_actor(jobs_by_actor.begin()->first, jobs_by_actor.begin()->second, cfg, out) != 0;
   } else {
     std::map<pid_t, int> children;
     const pid_t parent = ::getpid();
-    for (auto& [a, jobs] : todo) {
+    for (auto& [a, jobs] : jobs_by_actor) {
       std::fflush(nullptr);
       const pid_t pid = ::fork();
       if (pid < 0) throw std::runtime_error("fork failed");

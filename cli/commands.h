@@ -16,7 +16,8 @@ int cmd_batch_source(int argc, char** argv);  // net/: stand-in loader, sends sy
 int cmd_net_keygen(int argc, char** argv);    // net/: CURVE key pairs for net.curve_key_dir
 int cmd_train_synthetic(int argc, char** argv);  // model/: train on in-memory synthetic play, print the loss curve
 int cmd_eval(int argc, char** argv);     // evaluator/: Multi-18 and Chain-N from a checkpoint in parallel evaluators
-int cmd_results(int argc, char** argv);  // evaluator/: paper-style table (and PNG) of a results file
+int cmd_results(int argc, char** argv);
+int cmd_fit_check(int argc, char** argv);  // evaluator/: teacher-forced and closed-loop checks on play windows  // evaluator/: paper-style table (and PNG) of a results file
 int cmd_run(int argc, char** argv);    // deploy/: collect, annotate, learn, eval on one machine
 int cmd_learn(int argc, char** argv);  // learner/: data-parallel MCIL training from shards (mpirun -np R)
 }  // namespace mcil

@@ -48,6 +48,7 @@ const Command kCommands[] = {
     {"learn", cmd_learn, "train the model on play shards + annotations (data parallel with mpirun -np R)"},
     {"train-synthetic", cmd_train_synthetic, "train the model on in-memory synthetic play; print the loss curve"},
     {"eval", cmd_eval, "run Multi-18 and Chain-N from a checkpoint (or --method scripted) in parallel evaluators"},
+    {"fit-check", cmd_fit_check, "teacher-forced and closed-loop checks of a checkpoint on relabeled play windows"},
     {"results", cmd_results, "paper-style table (and --png bar chart) of an eval results file"},
     {"skills", cmd_skills, "scripted skill success table (and --chains counts)"},
     {"embed", cmd_embed, "embed texts with the pretrained sentence encoder (TransferLangLfP)"},

@@ -138,7 +138,7 @@ class PolicyAgent : public Agent {
         method_(method),
         emb_(emb),
         policy_(*tm.model,
-                model::ActionQuantizer(sim::action_bounds().lo, sim::action_bounds().hi, tm.model->dims().NB),
+                model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
                 model::PolicyOptions{.replan_every = std::max(1, tm.cfg.eval().replan_every())}) {
     const auto& d = tm.model->dims();
     auto need = [&](model::GoalKind k, const char* what) {

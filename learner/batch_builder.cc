@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "common/log.h"
+#include "model/model.h"
 #include "replay/annotations.h"
 #include "sim/env.h"
 
@@ -57,7 +58,7 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
     throw std::invalid_argument("learner batch builder: model.obs \"" + cfg.model().obs() +
                                 "\" is not supported yet (state observations only)");
   const sim::ActionBounds& ab = sim::action_bounds();
-  quant_ = std::make_unique<model::ActionQuantizer>(ab.lo, ab.hi, cfg.model().action_bins());
+  quant_ = std::make_unique<model::ActionQuantizer>(model::action_quantizer(cfg.model(), ab.lo, ab.hi));
   if (cfg.train().datasets_size() == 0) throw std::invalid_argument("train.datasets is empty: nothing to train on");
   for (const auto& dc : cfg.train().datasets()) {
     auto d = std::make_unique<Dataset>();
@@ -164,7 +165,8 @@ void BatchBuilder::build(int k, int B, model::Batch& out) {
     float* st = &out.states[size_t(b) * T_ * model::kStateDim];
     int32_t* ac = &out.actions[size_t(b) * T_ * model::kActionDim];
     std::copy_n(f.states, size_t(w.length) * model::kStateDim, st);
-    for (int t = 0; t < w.length; ++t) quant_->quantize(f.actions + size_t(t) * model::kActionDim, ac + size_t(t) * model::kActionDim);
+    for (int t = 0; t < w.length; ++t) quant_->quantize(f.actions + size_t(t) * model::kActionDim, f.states + size_t(t) * model::kStateDim,
+                                                    ac + size_t(t) * model::kActionDim);
     // padding past the length is ignored by the model; repeat the last frame to keep it finite.
     for (int t = w.length; t < T_; ++t) {
       std::copy_n(st + size_t(w.length - 1) * model::kStateDim, model::kStateDim, st + size_t(t) * model::kStateDim);

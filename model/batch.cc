@@ -151,16 +151,48 @@ ActionQuantizer::ActionQuantizer(const float* lo8, const float* hi8, int nbins) 
   }
 }
 
-void ActionQuantizer::quantize(const float* a8, int32_t* out) const {
+ActionQuantizer ActionQuantizer::make_relative(const float* range8, const float* clip_lo8, const float* clip_hi8,
+                                               int nbins) {
+  float lo8[kActionDim], hi8[kActionDim];
   for (int d = 0; d < kActionDim; ++d) {
-    const double u = (double(a8[d]) - lo[d]) / (double(hi[d]) - lo[d]) * (bins - 1);
+    if (!(range8[d] > 0) || !std::isfinite(range8[d]))
+      throw std::invalid_argument("ActionQuantizer: relative range of dimension " + std::to_string(d) +
+                                  " must be positive");
+    lo8[d] = -range8[d];
+    hi8[d] = range8[d];
+  }
+  ActionQuantizer q(lo8, hi8, nbins);
+  q.relative = true;
+  for (int d = 0; d < kActionDim; ++d) q.clip_lo[d] = clip_lo8[d], q.clip_hi[d] = clip_hi8[d];
+  return q;
+}
+
+void ActionQuantizer::quantize(const float* a8, const float* pose8, int32_t* out) const {
+  if (relative && !pose8) throw std::invalid_argument("ActionQuantizer: relative coding needs the pose");
+  for (int d = 0; d < kActionDim; ++d) {
+    const double v = relative ? double(a8[d]) - pose8[d] : double(a8[d]);
+    const double u = (v - lo[d]) / (double(hi[d]) - lo[d]) * (bins - 1);
     const double r = std::nearbyint(std::clamp(std::isfinite(u) ? u : 0.0, 0.0, double(bins - 1)));
     out[d] = static_cast<int32_t>(r);
   }
 }
 
+void ActionQuantizer::dequantize(const int32_t* b8, const float* pose8, float* a8) const {
+  if (relative && !pose8) throw std::invalid_argument("ActionQuantizer: relative coding needs the pose");
+  for (int d = 0; d < kActionDim; ++d) {
+    a8[d] = dequantize(d, b8[d]);
+    if (relative) a8[d] = std::clamp(pose8[d] + a8[d], clip_lo[d], clip_hi[d]);
+  }
+}
+
+void ActionQuantizer::quantize(const float* a8, int32_t* out) const {
+  if (relative) throw std::logic_error("ActionQuantizer: relative coding needs the pose");
+  quantize(a8, nullptr, out);
+}
+
 void ActionQuantizer::dequantize(const int32_t* b8, float* a8) const {
-  for (int d = 0; d < kActionDim; ++d) a8[d] = dequantize(d, b8[d]);
+  if (relative) throw std::logic_error("ActionQuantizer: relative coding needs the pose");
+  dequantize(b8, nullptr, a8);
 }
 
 float ActionQuantizer::dequantize(int d, double bin) const {

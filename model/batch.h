@@ -79,15 +79,31 @@ struct BatchShape {
 // throws BatchError naming the field and the index that is wrong.
 void check_batch(const Batch& b, const BatchShape& shape);
 
-// 8-d continuous actions <-> bins: `bins` uniform levels per dimension over [lo, hi]
-// (the sim's action bounds); bin k decodes to lo + (hi - lo) * k / (bins - 1).
+// 8-d continuous actions <-> bins: `bins` uniform levels per dimension over [lo, hi]; bin k
+// decodes to lo + (hi - lo) * k / (bins - 1). Absolute coding: [lo, hi] is the sim's action
+// range and the action itself is coded. Relative coding (`relative`): the coded value is
+// action - pose (the current gripper position, euler and fingers, state[0,8) or proprio), so
+// [lo, hi] = [-range, +range] and a bin is a fraction of a millimetre instead of ~4.5 mm; the
+// decoded action is pose + value, clipped to `clip_lo/clip_hi` (the sim's range).
 struct ActionQuantizer {
   float lo[kActionDim], hi[kActionDim];
   int bins = 256;
+  bool relative = false;
+  float clip_lo[kActionDim], clip_hi[kActionDim];
   ActionQuantizer(const float* lo8, const float* hi8, int bins);
-  void quantize(const float* a8, int32_t* bins8) const;     // clipped to range, rounded
+  // relative coding over +-range8, decoded actions clipped to [clip_lo8, clip_hi8].
+  static ActionQuantizer make_relative(const float* range8, const float* clip_lo8, const float* clip_hi8, int bins);
+  // pose8 is needed (non-null) with relative coding and ignored with absolute coding.
+  void quantize(const float* a8, const float* pose8, int32_t* bins8) const;  // clipped to range, rounded
+  void dequantize(const int32_t* bins8, const float* pose8, float* a8) const;
+  // absolute coding only (throws std::logic_error on a relative quantizer).
+  void quantize(const float* a8, int32_t* bins8) const;
   void dequantize(const int32_t* bins8, float* a8) const;
-  float dequantize(int d, double bin) const;                 // fractional bins allowed
+  float dequantize(int d, double bin) const;                 // the coded value; fractional bins allowed
 };
+
+// the default relative half-ranges (m, m, m, rad, rad, rad, m, m): the 99.9th percentile of
+// |action - pose| in scripted play is 3.2 cm, 5.7 cm (z), 0.18 rad and 2.7 cm (fingers).
+inline constexpr float kDefaultRelativeRange[kActionDim] = {0.04f, 0.04f, 0.06f, 0.25f, 0.15f, 0.25f, 0.05f, 0.05f};
 
 }  // namespace mcil::model

@@ -31,6 +31,18 @@ constexpr int kVisionFc1 = 512, kVisionOut = 64;
 
 }  // namespace
 
+ActionQuantizer action_quantizer(const proto::ModelConfig& m, const float* sim_lo8, const float* sim_hi8) {
+  if (m.action_coding() == "absolute") return ActionQuantizer(sim_lo8, sim_hi8, m.action_bins());
+  if (m.action_coding() != "relative")
+    throw std::invalid_argument("model.action_coding \"" + m.action_coding() + "\": expected relative or absolute");
+  if (m.relative_range_size() != 0 && m.relative_range_size() != kActionDim)
+    throw std::invalid_argument("model.relative_range has " + std::to_string(m.relative_range_size()) +
+                                " values; expected 8 (or none for the defaults)");
+  float r[kActionDim];
+  for (int d = 0; d < kActionDim; ++d) r[d] = m.relative_range_size() ? m.relative_range(d) : kDefaultRelativeRange[d];
+  return ActionQuantizer::make_relative(r, sim_lo8, sim_hi8, m.action_bins());
+}
+
 ModelDims dims_from_config(const proto::Config& cfg) {
   const auto& m = cfg.model();
   ModelDims d;

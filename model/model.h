@@ -43,6 +43,11 @@ struct ModelDims {
 // does not match cfg.model.obs ("image" with state obs, "state" with pixels).
 ModelDims dims_from_config(const proto::Config& cfg);
 
+// the action coding of cfg.model (action_coding, relative_range, action_bins) over the sim's
+// action range [sim_lo8, sim_hi8]: what the batch producers quantize with and the Policy
+// decodes with. throws std::invalid_argument on an unknown coding or a range of the wrong size.
+ActionQuantizer action_quantizer(const proto::ModelConfig& m, const float* sim_lo8, const float* sim_hi8);
+
 // loss terms of one context dataset.
 struct LossTerms {
   double nll = 0;   // action negative log-likelihood per valid frame (nats, summed over 8 dims)

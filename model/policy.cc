@@ -122,7 +122,7 @@ void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8
     nn::logistic_mixture_sample(bins_, mix_.data(), rng_, 1, kActionDim, d.M, d.NB);
   else
     nn::logistic_mixture_mode(bins_, mix_.data(), 1, kActionDim, d.M, d.NB);
-  q_.dequantize(bins_, action8);
+  q_.dequantize(bins_, d.pixels ? proprio8 : state19, action8);
   ++steps_;
   ++since_plan_;
 }

@@ -210,6 +210,12 @@ void validate_config(const proto::Config& c) {
     if (v <= 0 || v > 16384) bad(name, "must be in 1..16384");
   }
   if (m.action_bins() < 2 || m.action_bins() > 65536) bad("model.action_bins", "must be in 2..65536");
+  if (m.action_coding() != "relative" && m.action_coding() != "absolute")
+    bad("model.action_coding", "must be relative or absolute");
+  if (m.relative_range_size() != 0 && m.relative_range_size() != 8)
+    bad("model.relative_range", "needs 8 values (or none for the defaults)");
+  for (float r : m.relative_range())
+    if (!(r > 0)) bad("model.relative_range", "values must be positive");
   for (auto [name, v] : {std::pair{"model.posterior_layers", m.posterior_layers()}, {"model.policy_layers", m.policy_layers()},
                          {"model.prior_layers", m.prior_layers()}, {"model.goal_layers", m.goal_layers()}}) {
     if (v < 1 || v > 8) bad(name, "must be in 1..8");

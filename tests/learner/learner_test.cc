@@ -111,7 +111,7 @@ TEST_F(Learner, BatchesComeFromTheShardsAndAreSeededPerStepAndStream) {
   EXPECT_EQ(a.num_windows(1), 40u);
   const model::Model m(model::dims_from_config(cfg), 1);
   const sim::ActionBounds& ab = sim::action_bounds();
-  const model::ActionQuantizer q(ab.lo, ab.hi, cfg.model().action_bins());
+  const model::ActionQuantizer q = model::action_quantizer(cfg.model(), ab.lo, ab.hi);
   const replay::ShardSet& set = a.play_shards();
   model::Batch x, y, z;
   for (int k = 0; k < 2; ++k) {
@@ -142,7 +142,7 @@ TEST_F(Learner, BatchesComeFromTheShardsAndAreSeededPerStepAndStream) {
           bool ok = std::equal(s0, s0 + size_t(x.lengths[i]) * 19, f.states + size_t(t) * 19);
           for (int u = 0; u < x.lengths[i] && ok; ++u) {
             int32_t bins[8];
-            q.quantize(f.actions + size_t(t + u) * 8, bins);
+            q.quantize(f.actions + size_t(t + u) * 8, f.states + size_t(t + u) * 19, bins);
             ok = std::equal(bins, bins + 8, &x.actions[(size_t(i) * x.T + u) * 8]);
           }
           found += ok;

@@ -1,0 +1,118 @@
+// `mcil fit-check`: does a trained policy reproduce its own training windows? For relabeled play
+// windows from the shards it reports (1) teacher-forced action error (the policy's mode action
+// along the recorded states vs the recorded action, and the same for "hold still", the
+// action = current pose baseline) and (2) closed-loop: the policy started from the window's
+// first state with the window's last state as goal, run for 2x the window length; the distance
+// of gripper, block and articulations to the goal before and after.
+#include <cmath>
+#include <algorithm>
+#include <cstdio>
+#include <memory>
+#include <vector>
+
+#include "common/flags.h"
+#include "common/log.h"
+#include "evaluator/trained_model.h"
+#include "learner/batch_builder.h"
+#include "model/policy.h"
+#include "proto/config.h"
+#include "sim/env.h"
+
+namespace mcil {
+
+namespace {
+// gripper position (m), block position (m), door + drawer (m), buttons (m): what the tasks move.
+double goal_dist(const float* s, const float* g) {
+  double d = 0;
+  for (int j : {0, 1, 2, 8, 9, 10, 14, 15, 16, 17, 18}) d += double(s[j] - g[j]) * (s[j] - g[j]);
+  return std::sqrt(d);
+}
+}  // namespace
+
+int cmd_fit_check(int argc, char** argv) {
+  Flags f("fit-check", "Teacher-forced and closed-loop checks of a checkpoint on relabeled play windows.");
+  f.add("checkpoint", "", "model checkpoint");
+  f.add("play", "", "play shard directory (default: the checkpoint's replay.play_dir)");
+  f.add("windows", "64", "windows to check");
+  f.add("seed", "7", "window sample seed");
+  f.add("replan", "", "replan every k steps (default eval.replan_every)");
+  f.add_bool("sample", "sample plans and actions (default: prior mean and mixture mode)");
+  f.add_bool("reset-on-replan", "zero the policy LSTM at every replan");
+  if (!f.parse(argc, argv)) return 0;
+  eval::TrainedModel tm = eval::load_trained_model(f.str("checkpoint"));
+  proto::Config cfg = tm.cfg;
+  if (!f.str("play").empty()) cfg.mutable_replay()->set_play_dir(f.str("play"));
+  cfg.mutable_train()->clear_datasets();
+  auto* ds = cfg.mutable_train()->add_datasets();
+  ds->set_name("play_goal");
+  ds->set_goal("state");
+  learner::BatchBuilder bb(cfg, nullptr, f.i64("seed"), 0);
+  const int B = int(f.i64("windows"));
+  model::Batch batch;
+  bb.set_step(0);
+  bb.build(0, B, batch);
+  const auto& ab = sim::action_bounds();
+  model::ActionQuantizer q = model::action_quantizer(cfg.model(), ab.lo, ab.hi);
+  model::PolicyOptions po;
+  po.replan_every = f.given("replan") ? int(f.i64("replan")) : cfg.eval().replan_every();
+  po.sample_plan = po.sample_action = f.on("sample");
+  po.reset_on_replan = f.on("reset-on-replan");
+  model::Policy pol(*tm.model, q, po);
+  auto scene = sim::Scene::load(cfg.sim());
+  proto::SimConfig sc = cfg.sim();
+  sc.set_pixels(false);
+  sim::Env env(scene, sc);
+  const int T = batch.T;
+  double err[8] = {}, hold[8] = {}, dmax[8] = {};
+  std::vector<float> dev[8];
+  long frames = 0;
+  double d0 = 0, d1 = 0, dmin = 0;
+  int closer = 0;
+  for (int b = 0; b < B; ++b) {
+    const float* st = &batch.states[size_t(b) * T * 19];
+    const float* goal = &batch.goal_states[size_t(b) * 19];
+    const int L = batch.lengths[b];
+    pol.reset();
+    pol.set_goal_state(goal);
+    for (int t = 0; t < L; ++t) {
+      float a[8], truth[8];
+      pol.act(st + t * 19, nullptr, nullptr, a);
+      q.dequantize(&batch.actions[(size_t(b) * T + t) * 8], st + t * 19, truth);
+      for (int j = 0; j < 8; ++j) err[j] += std::fabs(a[j] - truth[j]), hold[j] += std::fabs(st[t * 19 + j] - truth[j]),
+        dmax[j] = std::max(dmax[j], double(std::fabs(st[t * 19 + j] - truth[j]))),
+        dev[j].push_back(std::fabs(st[t * 19 + j] - truth[j]));
+      ++frames;
+    }
+    // closed loop
+    env.pose(st);
+    pol.reset();
+    pol.set_goal_state(goal);
+    float s[19], a[8];
+    env.state(s);
+    const double start = goal_dist(s, goal);
+    double best = start;
+    for (int t = 0; t < 2 * L; ++t) {
+      env.state(s);
+      pol.act(s, nullptr, nullptr, a);
+      env.step(a);
+      env.state(s);
+      best = std::min(best, goal_dist(s, goal));
+    }
+    const double end = goal_dist(s, goal);
+    d0 += start, d1 += end, dmin += best;
+    closer += end < start;
+  }
+  std::printf("teacher-forced mean |action error| per dim (policy / hold-still baseline), %ld frames:\n", frames);
+  const char* names[8] = {"x", "y", "z", "roll", "pitch", "yaw", "f1", "f2"};
+  for (int j = 0; j < 8; ++j) {
+    std::sort(dev[j].begin(), dev[j].end());
+    std::printf("  %-5s %.4f / %.4f   |action - pose| p99 %.4f p99.9 %.4f max %.4f\n", names[j], err[j] / frames,
+                hold[j] / frames, dev[j][dev[j].size() * 99 / 100], dev[j][dev[j].size() * 999 / 1000], dmax[j]);
+  }
+  std::printf("closed loop over %d windows (2x window length): goal distance start %.4f -> end %.4f (best %.4f); "
+              "%d/%d end closer than they started\n",
+              B, d0 / B, d1 / B, dmin / B, closer, B);
+  return 0;
+}
+
+}  // namespace mcil

@@ -26,6 +26,9 @@ if(MCIL_NATIVE)
 endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# every Eigen user (nn/, lang/use/, ...) instantiates Eigen's products with the same stack limit,
+# so single-threaded products keep their blocks on the stack (no malloc in a training step).
+add_compile_definitions(EIGEN_STACK_ALLOCATION_LIMIT=2097152)
 
 find_package(Threads REQUIRED)
 find_package(OpenMP REQUIRED)

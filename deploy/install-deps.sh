@@ -13,6 +13,7 @@ PKGS=(
   nlohmann-json3-dev
   libpng-dev zlib1g-dev
   python3-torch libopenblas0-openmp
+  python3-yaml shellcheck
 )
 missing=()
 for p in "${PKGS[@]}"; do

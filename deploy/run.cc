@@ -3,7 +3,10 @@
 // prints the results table. Each stage is a child `mcil` process, so a stage's failure is
 // reported with its exit status and the stages already done are kept (a rerun resumes).
 // Ctrl-C reaches the learner (same process group), which writes a final checkpoint; the run then
-// goes on to evaluate it.
+// goes on to evaluate it. While it trains, --live-evaluators `mcil eval --live` processes (niced)
+// evaluate each published parameter version into <dir>/live-results.jsonl, and --dashboard starts
+// `mcil dashboard` (the terminal UI when stdout is a terminal; then the others log to <dir>/logs/);
+// all of them are stopped (SIGTERM) when training ends.
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -36,11 +39,56 @@ std::string self_exe() {
   return p.string();
 }
 
-// runs argv (argv[0] = program) and waits; returns the exit status (128+signal if killed).
-int run_child(const std::vector<std::string>& argv) {
+// starts argv (argv[0] = program) without waiting; stdout and stderr go to `log` when given
+// (while the terminal dashboard owns the screen).
+pid_t spawn_logged(const std::vector<std::string>& argv, const std::string& log) {
   std::string line;
   for (const auto& a : argv) line += (line.empty() ? "" : " ") + a;
-  MCIL_LOG(info) << "run: " << line;
+  MCIL_LOG(info) << "run: " << line << (log.empty() ? "" : " > " + log);
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    std::signal(SIGINT, SIG_DFL);
+    if (!log.empty()) {
+      FILE* f = std::fopen(log.c_str(), "a");
+      if (!f) {
+        std::perror(log.c_str());
+        _exit(127);
+      }
+      ::dup2(::fileno(f), 1);
+      ::dup2(::fileno(f), 2);
+    }
+    std::vector<char*> args;
+    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    ::execvp(args[0], args.data());
+    std::perror(args[0]);
+    _exit(127);
+  }
+  return pid;
+}
+
+// waits for a child; its exit status (128+signal if killed).
+int wait_child(pid_t pid) {
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  }
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  return 128 + WTERMSIG(status);
+}
+
+// runs argv and waits; returns the exit status (128+signal if killed).
+int run_child(const std::vector<std::string>& argv, const std::string& log = "") {
+  return wait_child(spawn_logged(argv, log));
+}
+
+// starts argv without waiting (the loaders beside the learner); returns its pid.
+pid_t spawn_child(const std::vector<std::string>& argv) {
+  std::string line;
+  for (const auto& a : argv) line += (line.empty() ? "" : " ") + a;
+  MCIL_LOG(info) << "run (background): " << line;
   const pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error("fork failed");
   if (pid == 0) {
@@ -52,12 +100,21 @@ int run_child(const std::vector<std::string>& argv) {
     std::perror(args[0]);
     _exit(127);
   }
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  return pid;
+}
+
+// SIGTERM to each child, then SIGKILL to any still running after 5 s; reaps them all.
+void stop_children(const std::vector<pid_t>& pids) {
+  for (pid_t p : pids) ::kill(p, SIGTERM);
+  for (pid_t p : pids) {
+    int status = 0;
+    for (int i = 0; i < 50 && ::waitpid(p, &status, WNOHANG) == 0; ++i) ::usleep(100 * 1000);
+    if (::waitpid(p, &status, WNOHANG) == 0) {
+      MCIL_LOG(warn) << "run: child " << p << " ignored SIGTERM; killing it";
+      ::kill(p, SIGKILL);
+      ::waitpid(p, &status, 0);
+    }
   }
-  if (WIFEXITED(status)) return WEXITSTATUS(status);
-  return 128 + WTERMSIG(status);
 }
 
 bool has_shards(const std::string& dir) {
@@ -79,6 +136,16 @@ int cmd_run(int argc, char** argv) {
   f.add("minutes", "45", "training wall time in minutes");
   f.add("ranks", "1", "learner ranks (mpirun -np N when N > 1)");
   f.add("episodes-per-task", "", "evaluation episodes per task (eval.episodes_per_task)");
+  f.add_bool("use-loaders",
+             "train from replay.loaders `mcil loader` processes started beside the learner (default: batches "
+             "built in-process)");
+  f.add("live-evaluators", "1",
+        "`mcil eval --live` processes beside the learner: each new parameter version gets a benchmark round, "
+        "results in <dir>/live-results.jsonl (0: none)");
+  f.add("live-episodes-per-task", "2", "Multi-18 episodes per task in each live round");
+  f.add("dashboard", "auto",
+        "`mcil dashboard` beside the learner: tui (the terminal UI; the others' output goes to <dir>/logs/), "
+        "plain (periodic lines), off; auto: tui when stdout is a terminal, else off");
   if (!f.parse(argc, argv)) return 0;
   const proto::Config cfg = load_config(f.str("config"), f.overrides());
   const std::string exe = self_exe(), dir = f.str("dir");
@@ -119,7 +186,42 @@ int cmd_run(int argc, char** argv) {
       ::setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 0);
     }
   }
-  const int lrc = run_child(learn);
+  std::vector<pid_t> loader_pids;
+  if (f.on("use-loaders")) {
+    const int n = cfg.replay().loaders();
+    if (n < 1) throw FlagError("run: --use-loaders needs replay.loaders >= 1");
+    const std::string ranks_set = "net.learner_ranks=" + std::to_string(ranks);
+    learn.insert(learn.end(), {"--loaders", std::to_string(n), "--set", ranks_set});
+    for (int k = 0; k < n; ++k)
+      loader_pids.push_back(spawn_child(with_common(
+          {exe, "loader", "--loader-id", std::to_string(k), "--play", play, "--annotations", ann, "--set", ranks_set})));
+  }
+  // live evaluators and the dashboard: they connect to the learner's addresses and may start first
+  const int live_evaluators = static_cast<int>(f.i64("live-evaluators"));
+  if (live_evaluators < 0 || live_evaluators > 64) throw FlagError("run: --live-evaluators must be in 0..64");
+  std::string dash = f.str("dashboard");
+  if (dash == "auto") dash = ::isatty(1) ? "tui" : "off";
+  if (dash != "tui" && dash != "plain" && dash != "off")
+    throw FlagError("run: --dashboard must be auto, tui, plain or off, got '" + dash + "'");
+  const std::string logs = dash == "tui" ? dir + "/logs/" : "";
+  if (!logs.empty()) fs::create_directories(logs);
+  std::vector<pid_t> side_pids;  // live evaluators, then the dashboard
+  for (int e = 0; e < live_evaluators; ++e) {
+    std::vector<std::string> ev =
+        with_common({exe, "eval", "--live", "--id", std::to_string(e), "--evaluators", "1", "--episodes-per-task",
+                     f.str("live-episodes-per-task"), "--results", dir + "/live-results.jsonl"});
+    ev.insert(ev.begin(), {"nice", "-n", "10"});  // training keeps the cores it needs; evaluation takes the rest
+    side_pids.push_back(spawn_logged(ev, logs.empty() ? "" : logs + "eval-live-" + std::to_string(e) + ".log"));
+  }
+  if (dash != "off") {
+    std::vector<std::string> d = with_common({exe, "dashboard"});
+    if (dash == "plain") d.push_back("--plain");
+    side_pids.push_back(spawn_logged(d, ""));
+  }
+  const int lrc = run_child(learn, logs.empty() ? "" : logs + "learn.log");
+  stop_children(loader_pids);
+  stop_children(side_pids);  // a live round in progress is cut off (its in-flight episodes are marked lost)
+  if (live_evaluators > 0) std::printf("run: live results %s/live-results.jsonl (mcil results FILE)\n", dir.c_str());
   if (lrc != 0 && !g_interrupted) throw std::runtime_error("learn failed (exit " + std::to_string(lrc) + ")");
 
   const auto ckpts = learner::list_checkpoints(ckpt);

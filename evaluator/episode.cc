@@ -139,7 +139,9 @@ class PolicyAgent : public Agent {
         emb_(emb),
         policy_(*tm.model,
                 model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
-                model::PolicyOptions{.replan_every = std::max(1, tm.cfg.eval().replan_every())}) {
+                model::PolicyOptions{.replan_every = std::max(1, tm.cfg.eval().replan_every()),
+                                     .sample_plan = tm.cfg.eval().sample_plan(),
+                                     .sample_action = tm.cfg.eval().sample_actions()}) {
     const auto& d = tm.model->dims();
     auto need = [&](model::GoalKind k, const char* what) {
       if (!d.has_goal[static_cast<int>(k)])

@@ -11,6 +11,7 @@
 #include "common/flags.h"
 #include "common/log.h"
 #include "evaluator/episode.h"
+#include "evaluator/live.h"
 #include "evaluator/parallel.h"
 #include "evaluator/results.h"
 #include "evaluator/trained_model.h"
@@ -57,6 +58,11 @@ int cmd_eval(int argc, char** argv) {
   f.add_bool("append", "append to the results file instead of replacing it");
   f.add("untrained", "",
         "write a freshly initialised model (from --config) to this checkpoint and evaluate it (a floor)");
+  f.add_bool("live",
+             "evaluate the learner's parameters as it publishes them (net.params_endpoint), a round per new version, "
+             "until SIGTERM/SIGINT; --config/--set must be the learner's");
+  f.add("id", "0", "--live: this evaluator's id (telemetry 'evaluator-<id>'; results carry id + worker)");
+  f.add("rounds", "0", "--live: stop after this many rounds (0: until SIGTERM/SIGINT)");
   if (!f.parse(argc, argv)) return 0;
   const proto::Config cli_cfg = load_config(f.str("config"), f.overrides());
   const proto::EvalConfig& ec = cli_cfg.eval();
@@ -65,7 +71,17 @@ int cmd_eval(int argc, char** argv) {
   const std::string mname = f.str("method");
   eval::TrainedModel tm;
   eval::Method method = eval::Method::kScripted;
-  if (mname != "scripted") {
+  const bool live = f.on("live");
+  if (live) {
+    if (!f.str("checkpoint").empty() || !f.str("untrained").empty())
+      throw FlagError("--live takes its parameters from the learner (net.params_endpoint), not --checkpoint/--untrained");
+    if (mname == "scripted") throw FlagError("--live evaluates the learner's policy; --method scripted has no parameters");
+    if (f.i64("id") < 0 || f.i64("rounds") < 0) throw FlagError("--id and --rounds must be >= 0");
+    tm = eval::live_model(cli_cfg);
+    method = mname == "auto" ? eval::default_method(tm.model->dims()) : eval::method_from_name(mname);
+    MCIL_LOG(info) << "live: a " << tm.model->params().size() << "-parameter model of config " << cli_cfg.name()
+                   << ", method " << eval::method_name(method);
+  } else if (mname != "scripted") {
     std::string ckpt = f.str("checkpoint");
     if (!f.str("untrained").empty()) {
       if (!ckpt.empty()) throw FlagError("--untrained and --checkpoint exclude each other");
@@ -120,7 +136,8 @@ int cmd_eval(int argc, char** argv) {
   // sentence embeddings before forking: each evaluator then only looks them up.
   eval::EmbeddingTable emb;
   if (method == eval::Method::kPretrained) {
-    CachedSentenceEncoder enc(open_sentence_encoder(tm.cfg.lang().pretrained_dir()));
+    // the learner's embedding cache (lang.embedding_cache): only instructions new to it are embedded.
+    CachedSentenceEncoder enc(open_sentence_encoder(tm.cfg.lang().pretrained_dir()), tm.cfg.lang().embedding_cache());
     if (enc.dim() != tm.model->dims().Dpre)
       throw std::runtime_error("sentence encoder dim " + std::to_string(enc.dim()) + " != model pretrained_dim " +
                                std::to_string(tm.model->dims().Dpre));
@@ -134,6 +151,14 @@ int cmd_eval(int argc, char** argv) {
   }
 
   const std::string results = f.given("results") ? f.str("results") : ec.results_file();
+  if (live) {
+    eval::LiveOptions lo;
+    lo.evaluators = M;
+    lo.id = static_cast<uint32_t>(f.i64("id"));
+    lo.rounds = static_cast<int>(f.i64("rounds"));
+    lo.results = results;
+    return eval::run_live(tm, method, work, timing, emb, lo);
+  }
   const std::string version = method == eval::Method::kScripted ? "scripted" : tm.path;
   std::vector<eval::EpisodeRecord> recs;
   FILE* out = nullptr;

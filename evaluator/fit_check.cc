@@ -13,7 +13,7 @@
 #include "common/flags.h"
 #include "common/log.h"
 #include "evaluator/trained_model.h"
-#include "learner/batch_builder.h"
+#include "replay/batch_builder.h"
 #include "model/policy.h"
 #include "proto/config.h"
 #include "sim/env.h"
@@ -46,7 +46,7 @@ int cmd_fit_check(int argc, char** argv) {
   auto* ds = cfg.mutable_train()->add_datasets();
   ds->set_name("play_goal");
   ds->set_goal("state");
-  learner::BatchBuilder bb(cfg, nullptr, f.i64("seed"), 0);
+  replay::BatchBuilder bb(cfg, nullptr, f.i64("seed"), 0);
   const int B = int(f.i64("windows"));
   model::Batch batch;
   bb.set_step(0);

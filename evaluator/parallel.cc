@@ -80,7 +80,8 @@ Child spawn(int evaluator, std::vector<int> items, const MakeWorker& make) {
 }  // namespace
 
 ParallelReport run_parallel(int n, int evaluators, const MakeWorker& make_worker,
-                            const std::function<void(int, int, const std::string&)>& sink) {
+                            const std::function<void(int, int, const std::string&)>& sink,
+                            const std::function<bool()>& cancelled) {
   if (evaluators < 1) throw std::invalid_argument("eval: --evaluators must be >= 1");
   ParallelReport rep;
   std::vector<Child> kids;
@@ -90,6 +91,19 @@ ParallelReport run_parallel(int n, int evaluators, const MakeWorker& make_worker
     if (!items.empty()) kids.push_back(spawn(e, std::move(items), make_worker));
   }
   while (!kids.empty()) {
+    if (cancelled && cancelled()) {
+      for (Child& c : kids) {
+        ::kill(c.pid, SIGKILL);
+        ::close(c.fd);
+        while (::waitpid(c.pid, nullptr, 0) < 0 && errno == EINTR) {
+        }
+        if (c.in_flight >= 0) rep.lost.push_back(c.in_flight);
+        for (int i : c.items)
+          if (!c.finished.count(i) && i != c.in_flight) rep.not_run.push_back(i);
+      }
+      rep.cancelled = true;
+      return rep;
+    }
     std::vector<pollfd> fds(kids.size());
     for (size_t k = 0; k < kids.size(); ++k) fds[k] = {kids[k].fd, POLLIN, 0};
     if (::poll(fds.data(), fds.size(), 1000) < 0) {

@@ -22,10 +22,16 @@ struct ParallelReport {
   int done = 0;
   std::vector<int> lost;  // items not run (in flight when their evaluator died, or never started)
   int deaths = 0;         // evaluator processes that ended abnormally
+  bool cancelled = false;    // `cancelled()` returned true: every evaluator was killed
+  std::vector<int> not_run;  // items never started because of the cancel (in-flight ones are in `lost`)
 };
 
 // runs items [0, n) over `evaluators` processes; `sink(item, evaluator, line)` runs in the parent.
+// `cancelled` (optional) is polled at least once a second and after every signal that interrupts
+// the wait (install handlers without SA_RESTART): when it returns true the evaluators are killed
+// (SIGKILL) and reaped, and run_parallel returns at once (live evaluation stops on SIGTERM this way).
 ParallelReport run_parallel(int n, int evaluators, const MakeWorker& make_worker,
-                            const std::function<void(int item, int evaluator, const std::string& line)>& sink);
+                            const std::function<void(int item, int evaluator, const std::string& line)>& sink,
+                            const std::function<bool()>& cancelled = {});
 
 }  // namespace mcil::eval

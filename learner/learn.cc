@@ -16,8 +16,10 @@
 #include "common/checksum.h"
 #include "common/flags.h"
 #include "common/log.h"
-#include "learner/batch_builder.h"
+#include "replay/batch_builder.h"
+#include "replay/loader.h"
 #include "learner/checkpoints.h"
+#include "learner/publish.h"
 #include "proto/config.h"
 
 namespace mcil::learner {
@@ -130,6 +132,9 @@ int cmd_learn(int argc, char** argv) {
   f.add("check-every", "100", "compare a parameter checksum across ranks every N steps");
   f.add("threads", "0", "OpenMP threads per rank (0: cores / ranks)");
   f.add("metrics", "", "loss curve as TSV (default: <checkpoint-dir>/metrics.tsv)");
+  f.add("loaders", "0",
+        "data source: 0 = build batches in-process (bitwise resumable); N > 0 = take them from N `mcil loader` "
+        "processes (each rank binds net.batch_endpoint port + rank; loaders need net.learner_ranks = ranks)");
   if (!f.parse(argc, argv)) return 0;
   proto::Config cfg = load_config(f.str("config"), f.overrides());
   if (f.given("play")) cfg.mutable_replay()->set_play_dir(f.str("play"));
@@ -161,7 +166,7 @@ int cmd_learn(int argc, char** argv) {
   // ---- setup: tokenizer, data, model, optimizer (identical construction on every rank)
   const int B = tc.batch_sequences();
   std::unique_ptr<lang::Tokenizer> tok;
-  std::unique_ptr<BatchBuilder> data;
+  std::unique_ptr<replay::BatchBuilder> data;
   std::unique_ptr<model::Model> m;
   std::unique_ptr<nn::Adam> adam;
   int64_t step = 0;
@@ -170,14 +175,30 @@ int cmd_learn(int argc, char** argv) {
     for (const auto& d : tc.datasets()) lang |= d.goal() == "lang_scratch";
     const model::ModelDims dims = model::dims_from_config(cfg);
     if (lang) {
-      tok = std::make_unique<lang::Tokenizer>(training_tokenizer(cfg));
+      tok = std::make_unique<lang::Tokenizer>(replay::training_tokenizer(cfg));
       if (tok->vocab_size() > dims.vocab)
         throw std::invalid_argument("tokenizer has " + std::to_string(tok->vocab_size()) + " ids but the model's vocabulary is " +
                                     std::to_string(dims.vocab) + " (model.vocab_size / lang.vocab_size)");
     }
-    data = std::make_unique<BatchBuilder>(cfg, tok.get(), tc.seed(), uint64_t(rank));
+    data = std::make_unique<replay::BatchBuilder>(cfg, tok.get(), tc.seed(), uint64_t(rank));
     m = std::make_unique<model::Model>(dims, cfg.model().seed());
     adam = std::make_unique<nn::Adam>(m->params().size(), nn::AdamConfig{tc.lr()});
+  });
+  // with --loaders, batches come over the network (replay/loader.h); the builder above still
+  // names the datasets and gives the normalization statistics.
+  const int loaders = int(f.i64("loaders"));
+  if (loaders < 0) throw FlagError("--loaders must be >= 0");
+  std::unique_ptr<replay::LoaderFeed> feed;
+  on_all_ranks(dist, "loader endpoint", [&] {
+    if (loaders == 0) return;
+    if (cfg.net().learner_ranks() != R)
+      throw std::invalid_argument("--loaders: net.learner_ranks is " + std::to_string(cfg.net().learner_ranks()) +
+                                  " but there are " + std::to_string(R) +
+                                  " ranks; set --set net.learner_ranks=" + std::to_string(R) + " here and on the loaders");
+    std::vector<std::string> names;
+    for (int k = 0; k < data->num_datasets(); ++k) names.push_back(data->name(k));
+    feed = std::make_unique<replay::LoaderFeed>(cfg, rank, names, m->batch_shape(), B);
+    MCIL_LOG(info) << "taking batches from " << loaders << " loader(s) on " << feed->endpoint();
   });
   if (rank == 0) {
     std::string ds;
@@ -210,7 +231,7 @@ int cmd_learn(int argc, char** argv) {
     }
     // fresh start: normalization statistics from the training shards
     float mean[model::kStateDim], sd[model::kStateDim];
-    state_normalization(data->play_shards(), mean, sd);
+    replay::state_normalization(data->play_shards(), mean, sd);
     m->set_normalization(mean, sd);
   });
   {
@@ -225,6 +246,9 @@ int cmd_learn(int argc, char** argv) {
     if (!dist.all_equal(param_checksum(*m))) throw std::runtime_error("ranks disagree on the initial parameters");
   }
 
+  // rank 0 publishes parameters (evaluators) and metrics (dashboard); never blocks (learner/publish.h)
+  std::unique_ptr<Publisher> pub = make_publisher(cfg, m->params(), rank);
+
   std::FILE* metrics = nullptr;
   if (rank == 0) {
     std::filesystem::create_directories(std::filesystem::path(metrics_path).parent_path().empty()
@@ -237,7 +261,7 @@ int cmd_learn(int argc, char** argv) {
       std::fprintf(metrics, "step\tloss");
       for (int k = 0; k < data->num_datasets(); ++k)
         std::fprintf(metrics, "\tnll_%s\tkl_%s", data->name(k).c_str(), data->name(k).c_str());
-      std::fprintf(metrics, "\tgrad_norm\tframes_per_s\tseconds\n");
+      std::fprintf(metrics, "\tgrad_norm\tframes_per_s\tseconds\tdata_ms\n");
     }
   }
 
@@ -255,6 +279,7 @@ int cmd_learn(int argc, char** argv) {
   const auto t_start = std::chrono::steady_clock::now();
   auto t_log = t_start;
   int64_t frames_since_log = 0;
+  double step_data_wait_s = 0, data_wait_since_log = 0;  // time getting the step's batches
   double smooth_loss = 0;
   std::vector<double> mean_terms(size_t(K) * 2, 0.0);
   int64_t since_log = 0;
@@ -268,10 +293,23 @@ int cmd_learn(int argc, char** argv) {
   };
 
   if (rank == 0)
-    std::printf("%8s %9s %s %9s %10s %8s\n", "step", "loss", "per-dataset nll / kl", "grad_norm", "frames/s", "min");
+    std::printf("%8s %9s %s %9s %10s %8s %8s\n", "step", "loss", "per-dataset nll / kl", "grad_norm", "frames/s", "min", "data_ms");
   while (step < tc.steps()) {
-    data->set_step(step);
-    for (int k = 0; k < K; ++k) data->build(k, B, batches[k]);
+    const auto t_data = std::chrono::steady_clock::now();
+    if (!feed) {
+      data->set_step(step);
+      for (int k = 0; k < K; ++k) data->build(k, B, batches[k]);
+    } else if (!feed->fill(batches.data(), [&] {
+                 const double min = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count() / 60;
+                 return g_stop_signal != 0 || (minutes > 0 && min >= minutes);
+               })) {
+      // a rank that stops here skips the step's collectives: ranks stop alike only if they all starve or get the signal
+      MCIL_LOG(info) << (g_stop_signal ? "stop signal" : "time budget") << " while waiting for loaders: stopped at step "
+                     << step;
+      break;
+    }
+    step_data_wait_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_data).count();
+    data_wait_since_log += step_data_wait_s;
     plan_rng = nn::Rng(replay::derive_seed({tc.seed(), uint64_t(rank), uint64_t(step), 0x706c616eull}));
     const bool ok = data_parallel_step(*m, *adam, dist, bp.data(), K, plan_rng, tc.grad_clip(), stats, nullptr,
                                        step == nan_at && rank == 0);
@@ -296,6 +334,7 @@ int cmd_learn(int argc, char** argv) {
     ++since_log;
     for (int k = 0; k < K; ++k) mean_terms[k * 2] += stats.terms[k].nll, mean_terms[k * 2 + 1] += stats.terms[k].kl;
     smooth_loss += stats.loss;
+    if (pub) pub->after_step(step, m->params());
 
     if (step % check_every == 0 && !dist.all_equal(param_checksum(*m)))
       throw std::runtime_error("replicas diverged: parameter checksums differ across ranks at step " +
@@ -313,17 +352,35 @@ int cmd_learn(int argc, char** argv) {
                         mean_terms[k * 2 + 1] / since_log);
           terms += buf;
         }
-        std::printf("%8lld %9.4f%s %9.3f %10.0f %8.2f\n", static_cast<long long>(step), smooth_loss / since_log,
-                    terms.c_str(), stats.grad_norm, fps, elapsed_min);
+        std::printf("%8lld %9.4f%s %9.3f %10.0f %8.2f %8.2f\n", static_cast<long long>(step), smooth_loss / since_log,
+                    terms.c_str(), stats.grad_norm, fps, elapsed_min, 1e3 * data_wait_since_log / since_log);
         std::fflush(stdout);
         std::fprintf(metrics, "%lld\t%.6f", static_cast<long long>(step), smooth_loss / since_log);
         for (int k = 0; k < K; ++k)
           std::fprintf(metrics, "\t%.6f\t%.6f", mean_terms[k * 2] / since_log, mean_terms[k * 2 + 1] / since_log);
-        std::fprintf(metrics, "\t%.6f\t%.1f\t%.1f\n", stats.grad_norm, fps, elapsed_min * 60);
+        std::fprintf(metrics, "\t%.6f\t%.1f\t%.1f\t%.3f\n", stats.grad_norm, fps, elapsed_min * 60,
+                     1e3 * data_wait_since_log / since_log);
         std::fflush(metrics);
+        if (pub) {
+          LogPeriod lp;
+          lp.step = step;
+          lp.loss = smooth_loss / since_log;
+          lp.grad_norm = stats.grad_norm;
+          lp.frames_per_s = fps;
+          lp.elapsed_s = elapsed_min * 60;
+          lp.data_wait_s = data_wait_since_log;
+          if (feed) lp.peers = feed->receiver().peers();
+          for (int k = 0; k < K; ++k) {
+            lp.datasets.push_back(data->name(k));
+            lp.nll.push_back(mean_terms[k * 2] / since_log);
+            lp.kl.push_back(mean_terms[k * 2 + 1] / since_log);
+          }
+          pub->metrics(lp);
+        }
       }
       t_log = now;
       frames_since_log = 0;
+      data_wait_since_log = 0;
       since_log = 0;
       smooth_loss = 0;
       std::fill(mean_terms.begin(), mean_terms.end(), 0.0);
@@ -338,6 +395,7 @@ int cmd_learn(int argc, char** argv) {
     }
   }
   if (last_written != step) save();
+  if (pub) pub->after_step(step, m->params(), true);  // the final parameters, for live evaluators
   if (metrics) std::fclose(metrics);
   if (rank == 0) std::printf("final checkpoint: %s (step %lld)\n", last_ckpt.c_str(), static_cast<long long>(step));
   dist.barrier();

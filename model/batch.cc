@@ -60,10 +60,13 @@ void Batch::fill_obs_goal_from_last() {
 namespace {
 [[noreturn]] void fail(const std::string& what) { throw BatchError(what); }
 
-void need(size_t have, size_t want, const char* field, const std::string& shape) {
+// `shape` is a callable returning the expected shape as text: built only on failure, so that
+// checking a good batch allocates nothing (a training step after the first must not allocate).
+template <class Shape>
+void need(size_t have, size_t want, const char* field, const Shape& shape) {
   if (have != want)
     fail(std::string("field '") + field + "' has " + std::to_string(have) + " values, expected " + std::to_string(want) +
-         " (" + shape + ")");
+         " (" + std::string(shape()) + ")");
 }
 
 bool finite(const std::vector<float>& v) {
@@ -75,8 +78,8 @@ void check_batch(const Batch& b, const BatchShape& s) {
   if (b.B <= 0 || b.B > s.max_B) fail("B = " + std::to_string(b.B) + " must be in 1.." + std::to_string(s.max_B));
   if (b.T < 2 || b.T > s.max_T) fail("T = " + std::to_string(b.T) + " must be in 2.." + std::to_string(s.max_T));
   const size_t B = b.B, N = size_t(b.B) * b.T;
-  const std::string bt = "B=" + std::to_string(b.B) + ", T=" + std::to_string(b.T);
-  need(b.lengths.size(), B, "lengths", "[B]");
+  const auto bt = [&b] { return "B=" + std::to_string(b.B) + ", T=" + std::to_string(b.T); };
+  need(b.lengths.size(), B, "lengths", [] { return "[B]"; });
   for (int i = 0; i < b.B; ++i)
     if (b.lengths[i] < 2 || b.lengths[i] > b.T)
       fail("lengths[" + std::to_string(i) + "] = " + std::to_string(b.lengths[i]) + " must be in 2..T=" + std::to_string(b.T));
@@ -84,14 +87,14 @@ void check_batch(const Batch& b, const BatchShape& s) {
     if (b.image_size != s.image_size)
       fail("image_size " + std::to_string(b.image_size) + " differs from the model's " + std::to_string(s.image_size));
     const size_t frame = size_t(s.image_size) * s.image_size * 3;
-    need(b.pixels.size(), N * frame, "pixels", "[B,T,S,S,3], " + bt);
-    need(b.proprio.size(), N * kProprioDim, "proprio", "[B,T,8], " + bt);
+    need(b.pixels.size(), N * frame, "pixels", [&] { return "[B,T,S,S,3], " + bt(); });
+    need(b.proprio.size(), N * kProprioDim, "proprio", [&] { return "[B,T,8], " + bt(); });
     if (!finite(b.proprio)) fail("field 'proprio' has a non-finite value");
   } else {
-    need(b.states.size(), N * kStateDim, "states", "[B,T,19], " + bt);
+    need(b.states.size(), N * kStateDim, "states", [&] { return "[B,T,19], " + bt(); });
     if (!finite(b.states)) fail("field 'states' has a non-finite value");
   }
-  need(b.actions.size(), N * kActionDim, "actions", "[B,T,8], " + bt);
+  need(b.actions.size(), N * kActionDim, "actions", [&] { return "[B,T,8], " + bt(); });
   for (int i = 0; i < b.B; ++i)
     for (int t = 0; t < b.lengths[i]; ++t)
       for (int a = 0; a < kActionDim; ++a) {
@@ -103,18 +106,18 @@ void check_batch(const Batch& b, const BatchShape& s) {
   switch (b.goal) {
     case GoalKind::kObs:
       if (s.pixel_obs) {
-        need(b.goal_pixels.size(), B * s.image_size * s.image_size * 3, "goal_pixels", "[B,S,S,3]");
-        need(b.goal_proprio.size(), B * kProprioDim, "goal_proprio", "[B,8]");
+        need(b.goal_pixels.size(), B * s.image_size * s.image_size * 3, "goal_pixels", [] { return "[B,S,S,3]"; });
+        need(b.goal_proprio.size(), B * kProprioDim, "goal_proprio", [] { return "[B,8]"; });
         if (!finite(b.goal_proprio)) fail("field 'goal_proprio' has a non-finite value");
       } else {
-        need(b.goal_states.size(), B * kStateDim, "goal_states", "[B,19]");
+        need(b.goal_states.size(), B * kStateDim, "goal_states", [] { return "[B,19]"; });
         if (!finite(b.goal_states)) fail("field 'goal_states' has a non-finite value");
       }
       break;
     case GoalKind::kLangScratch:
       if (b.L <= 0 || b.L > s.max_L) fail("L = " + std::to_string(b.L) + " must be in 1.." + std::to_string(s.max_L));
-      need(b.tokens.size(), B * b.L, "tokens", "[B,L], L=" + std::to_string(b.L));
-      need(b.token_lengths.size(), B, "token_lengths", "[B]");
+      need(b.tokens.size(), B * b.L, "tokens", [&] { return "[B,L], L=" + std::to_string(b.L); });
+      need(b.token_lengths.size(), B, "token_lengths", [] { return "[B]"; });
       for (int i = 0; i < b.B; ++i) {
         const int n = b.token_lengths[i];
         if (n < 1 || n > b.L)
@@ -128,11 +131,12 @@ void check_batch(const Batch& b, const BatchShape& s) {
       }
       break;
     case GoalKind::kLangPretrained:
-      need(b.lang_embed.size(), B * s.pretrained_dim, "lang_embed", "[B," + std::to_string(s.pretrained_dim) + "]");
+      need(b.lang_embed.size(), B * s.pretrained_dim, "lang_embed",
+           [&] { return "[B," + std::to_string(s.pretrained_dim) + "]"; });
       if (!finite(b.lang_embed)) fail("field 'lang_embed' has a non-finite value");
       break;
     case GoalKind::kTaskId:
-      need(b.task_ids.size(), B, "task_ids", "[B]");
+      need(b.task_ids.size(), B, "task_ids", [] { return "[B]"; });
       for (int i = 0; i < b.B; ++i)
         if (b.task_ids[i] < 0 || b.task_ids[i] >= s.num_tasks)
           fail("task_ids[" + std::to_string(i) + "] = " + std::to_string(b.task_ids[i]) + " must be in 0.." +

@@ -86,14 +86,12 @@ void Workspace<F>::reserve(int B, int T, int L) {
   const size_t Hr = d.Hr, P = d.P, G = d.G;
   if (d.pixels) {
     const int Sz = d.image_size;
-    grow(img, NF * Sz * Sz * 3);
     int h = Sz, c = 3;
     for (int i = 0; i < 3; ++i) {
       conv[i] = nn::Conv2dShape{int(NF), h, h, c, kVisionC[i], kVisionK[i], kVisionK[i], kVisionStride[i], 0};
-      grow(col[i], conv[i].col_size());
+      cwork[i].resize(conv[i]);
       grow(cout[i], conv[i].out_size());
       grow(dcout[i], conv[i].out_size());
-      if (i > 0) grow(dcol[i], conv[i].col_size());
       h = conv[i].OH();
       c = kVisionC[i];
     }
@@ -320,17 +318,26 @@ template <class F>
 void ModelT<F>::vision_forward(Workspace<F>& w, int n, const uint8_t* pixels, const uint8_t* goal_pixels,
                                int n_goal) const {
   const int NF = n + n_goal;
-  const size_t frame = size_t(d_.image_size) * d_.image_size * 3;
-  for (size_t i = 0; i < size_t(n) * frame; ++i) w.img[i] = F(pixels[i]) * F(1.0 / 255.0);
-  for (size_t i = 0; i < size_t(n_goal) * frame; ++i) w.img[n * frame + i] = F(goal_pixels[i]) * F(1.0 / 255.0);
-  const F* in = w.img.data();
-  for (int i = 0; i < 3; ++i) {
+  const F scale = F(1.0 / 255.0);
+  // conv1 reads the uint8 frames directly: window frames into rows 0..n, goal frames after them
+  nn::Conv2dShape s0 = w.conv[0];
+  const size_t out0 = size_t(s0.OH()) * s0.OW() * s0.OC;
+  s0.B = n;
+  if (n > 0)
+    nn::conv2d_forward_u8(w.cout[0].data(), w.cwork[0], pixels, scale, p_.value(conv_[0].w), p_.value(conv_[0].b), s0);
+  s0.B = n_goal;
+  if (n_goal > 0)
+    nn::conv2d_forward_u8(w.cout[0].data() + size_t(n) * out0, w.cwork[0], goal_pixels, scale, p_.value(conv_[0].w),
+                          p_.value(conv_[0].b), s0);
+  nn::relu_forward(w.cout[0].data(), w.cout[0].data(), size_t(NF) * out0);
+  for (int i = 1; i < 3; ++i) {
     nn::Conv2dShape s = w.conv[i];
     s.B = NF;
-    nn::conv2d_forward(w.cout[i].data(), w.col[i].data(), in, p_.value(conv_[i].w), p_.value(conv_[i].b), s);
+    nn::conv2d_forward(w.cout[i].data(), w.cwork[i], w.cout[i - 1].data(), p_.value(conv_[i].w), p_.value(conv_[i].b),
+                       s);
     nn::relu_forward(w.cout[i].data(), w.cout[i].data(), s.out_size());
-    in = w.cout[i].data();
   }
+  const F* in = w.cout[2].data();
   const int h = w.conv[2].OH();
   nn::spatial_softmax_forward(w.ssm.data(), w.probs.data(), in, NF, h, h, 64);
   nn::linear_forward(w.fc1.data(), w.ssm.data(), p_.value(vfc1_.w), p_.value(vfc1_.b), NF, 128, kVisionFc1);
@@ -339,8 +346,9 @@ void ModelT<F>::vision_forward(Workspace<F>& w, int n, const uint8_t* pixels, co
 }
 
 template <class F>
-void ModelT<F>::vision_backward(Workspace<F>& w, int NF) {
-  const int S = d_.S();
+void ModelT<F>::vision_backward(Workspace<F>& w, const uint8_t* pixels, const uint8_t* goal_pixels, int n,
+                                int n_goal) {
+  const int S = d_.S(), NF = n + n_goal;
   for (int i = 0; i < NF; ++i)
     std::copy_n(w.ds_all.data() + size_t(i) * S, kVisionOut, w.dfc2.data() + size_t(i) * kVisionOut);
   zero(w.dfc1, size_t(NF) * kVisionFc1);
@@ -355,20 +363,28 @@ void ModelT<F>::vision_backward(Workspace<F>& w, int NF) {
   s2.B = NF;
   zero(w.dcout[2], s2.out_size());
   nn::spatial_softmax_backward(w.dcout[2].data(), w.dssm.data(), w.probs.data(), NF, h, h, 64);
-  for (int i = 2; i >= 0; --i) {
+  for (int i = 2; i >= 1; --i) {
     nn::Conv2dShape s = w.conv[i];
     s.B = NF;
     relu_mask(w.dcout[i].data(), w.cout[i].data(), s.out_size());
-    F* dinp = nullptr;
-    if (i > 0) {
-      nn::Conv2dShape sp = w.conv[i - 1];
-      sp.B = NF;
-      dinp = w.dcout[i - 1].data();
-      std::fill_n(dinp, sp.out_size(), F(0));
-    }
-    nn::conv2d_backward<F>(dinp, p_.grad(conv_[i].w), p_.grad(conv_[i].b), i > 0 ? w.dcol[i].data() : nullptr,
-                        w.dcout[i].data(), w.col[i].data(), p_.value(conv_[i].w), s);
+    nn::Conv2dShape sp = w.conv[i - 1];
+    sp.B = NF;
+    F* dinp = w.dcout[i - 1].data();
+    std::fill_n(dinp, sp.out_size(), F(0));
+    nn::conv2d_backward<F>(dinp, p_.grad(conv_[i].w), p_.grad(conv_[i].b), w.cwork[i], w.dcout[i].data(),
+                           w.cout[i - 1].data(), p_.value(conv_[i].w), s);
   }
+  nn::Conv2dShape s0 = w.conv[0];
+  const size_t out0 = size_t(s0.OH()) * s0.OW() * s0.OC;
+  relu_mask(w.dcout[0].data(), w.cout[0].data(), size_t(NF) * out0);
+  const F scale = F(1.0 / 255.0);
+  s0.B = n;
+  if (n > 0)
+    nn::conv2d_backward_u8(p_.grad(conv_[0].w), p_.grad(conv_[0].b), w.cwork[0], w.dcout[0].data(), pixels, scale, s0);
+  s0.B = n_goal;
+  if (n_goal > 0)
+    nn::conv2d_backward_u8(p_.grad(conv_[0].w), p_.grad(conv_[0].b), w.cwork[0], w.dcout[0].data() + size_t(n) * out0,
+                           goal_pixels, scale, s0);
 }
 
 template <class F>
@@ -665,7 +681,7 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
                                   d_.num_tasks, G);
       break;
   }
-  if (d_.pixels) vision_backward(w, NF);
+  if (d_.pixels) vision_backward(w, b.pixels.data(), obs_goal ? b.goal_pixels.data() : nullptr, N, NF - N);
   return loss;
 }
 

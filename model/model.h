@@ -131,7 +131,7 @@ class ModelT {
 
   void vision_forward(Workspace<F>& w, int n, const uint8_t* pixels, const uint8_t* goal_pixels,
                       int n_goal) const;
-  void vision_backward(Workspace<F>& w, int n);
+  void vision_backward(Workspace<F>& w, const uint8_t* pixels, const uint8_t* goal_pixels, int n, int n_goal);
   double dataset_forward_backward(Workspace<F>& w, const Batch& b, const F* eps, double scale,
                                   bool grad, LossTerms* t);
 

@@ -18,9 +18,9 @@ struct Workspace {
   int capB = 0, capT = 0, capL = 0;
 
   // perception over NF = N + B frames (window frames, then goal frames)
-  Buf<F> img;                          // [NF,Sz,Sz,3] pixels / 255
-  nn::Conv2dShape conv[3];
-  Buf<F> col[3], cout[3], dcol[3], dcout[3];  // conv im2col, post-ReLU out, grads
+  nn::Conv2dShape conv[3];             // the first reads uint8 frames directly (x = pixel / 255)
+  nn::Conv2dWork<F> cwork[3];          // per-thread im2col scratch
+  Buf<F> cout[3], dcout[3];            // post-ReLU conv outputs and their gradients
   Buf<F> probs, ssm, dssm;             // spatial softmax [NF,H*W,64], [NF,128]
   Buf<F> fc1, dfc1, fc2, dfc2;         // [NF,512], [NF,64]
   Buf<F> s_all, ds_all;                // [NF,S]

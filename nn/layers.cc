@@ -1,11 +1,16 @@
 #include "nn/layers.h"
 
+#include <omp.h>
+
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
+
+#include "nn/parallel.h"
 
 namespace mcil::nn {
 
@@ -41,6 +46,39 @@ template <class F>
 inline F softplus(F x) {
   return x > 0 ? x + std::log1p(std::exp(-x)) : std::log1p(std::exp(x));
 }
+
+// C = A B (Acc: C += A B) as single-threaded Eigen GEMMs, split over the OpenMP threads by rows
+// of C (by columns when C is wider than tall). Eigen's own parallel GEMM heap-allocates its
+// packed blocks in every call; single-threaded GEMMs pack on the stack (EIGEN_STACK_ALLOCATION_
+// LIMIT in nn/CMakeLists.txt), so that a training step allocates nothing. Below kParGemm
+// multiply-adds one thread does it all (Eigen's own threshold is 2 x 50000).
+constexpr double kParGemm = 1e5;
+template <bool Acc, class CM, class AM, class BM>
+void gemm(CM C, const AM& A, const BM& Bm) {
+  auto part = [](auto&& c, const auto& a, const auto& b) {
+    if constexpr (Acc)
+      c.noalias() += a * b;
+    else
+      c.noalias() = a * b;
+  };
+  const Eigen::Index R = C.rows(), Cc = C.cols(), K = A.cols();
+  if (R == 0 || Cc == 0) return;
+  if (!go_parallel(double(R) * double(Cc) * double(K) >= kParGemm)) {
+    part(C, A, Bm);
+    return;
+  }
+#pragma omp parallel
+  {
+    const Eigen::Index t = omp_get_thread_num(), n = omp_get_num_threads();
+    if (R >= Cc) {
+      const Eigen::Index r0 = R * t / n, r1 = R * (t + 1) / n;
+      if (r1 > r0) part(C.middleRows(r0, r1 - r0), A.middleRows(r0, r1 - r0), Bm);
+    } else {
+      const Eigen::Index c0 = Cc * t / n, c1 = Cc * (t + 1) / n;
+      if (c1 > c0) part(C.middleCols(c0, c1 - c0), A, Bm.middleCols(c0, c1 - c0));
+    }
+  }
+}
 }  // namespace
 
 // ============================================================================= linear
@@ -50,17 +88,17 @@ void linear_forward(F* out, const F* inp, const F* w, nd<const F*> b, int B, int
   CMapM<F> X(inp, B, C), W(w, OC, C);
   if (b) {
     O.rowwise() = CMapV<F>(b, OC);  // bias first, then the GEMM accumulates: no temporary
-    O.noalias() += X * W.transpose();
+    gemm<true>(O, X, W.transpose());
   } else {
-    O.noalias() = X * W.transpose();
+    gemm<false>(O, X, W.transpose());
   }
 }
 
 template <class F>
 void linear_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, const F* dout, const F* inp, const F* w, int B, int C, int OC) {
   CMapM<F> D(dout, B, OC);
-  if (dinp) MapM<F>(dinp, B, C).noalias() += D * CMapM<F>(w, OC, C);
-  if (dw) MapM<F>(dw, OC, C).noalias() += D.transpose() * CMapM<F>(inp, B, C);
+  if (dinp) gemm<true>(MapM<F>(dinp, B, C), D, CMapM<F>(w, OC, C));
+  if (dw) gemm<true>(MapM<F>(dw, OC, C), D.transpose(), CMapM<F>(inp, B, C));
   if (db) {  // row by row: contiguous, vectorised, no temporary
     MapV<F> dbv(db, OC);
     for (int r = 0; r < B; r++) dbv += D.row(r);
@@ -70,43 +108,35 @@ void linear_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, const F* dout, const F* 
 // ============================================================================= activations
 template <class F>
 void relu_forward(F* out, const F* inp, size_t N) {
-#pragma omp parallel for simd if (N > kParN)
-  for (size_t i = 0; i < N; i++) out[i] = inp[i] > F(0) ? inp[i] : F(0);
+  parallel_for(N > kParN, N, [&](size_t i) { out[i] = inp[i] > F(0) ? inp[i] : F(0); });
 }
 template <class F>
 void relu_backward(F* dinp, const F* out, const F* dout, size_t N) {
-#pragma omp parallel for simd if (N > kParN)
-  for (size_t i = 0; i < N; i++) dinp[i] += out[i] > F(0) ? dout[i] : F(0);
+  parallel_for(N > kParN, N, [&](size_t i) { dinp[i] += out[i] > F(0) ? dout[i] : F(0); });
 }
 template <class F>
 void tanh_forward(F* out, const F* inp, size_t N) {
-#pragma omp parallel for if (N > kParN)
-  for (size_t i = 0; i < N; i++) out[i] = std::tanh(inp[i]);
+  parallel_for(N > kParN, N, [&](size_t i) { out[i] = std::tanh(inp[i]); });
 }
 template <class F>
 void tanh_backward(F* dinp, const F* out, const F* dout, size_t N) {
-#pragma omp parallel for simd if (N > kParN)
-  for (size_t i = 0; i < N; i++) dinp[i] += (F(1) - out[i] * out[i]) * dout[i];
+  parallel_for(N > kParN, N, [&](size_t i) { dinp[i] += (F(1) - out[i] * out[i]) * dout[i]; });
 }
 template <class F>
 void sigmoid_forward(F* out, const F* inp, size_t N) {
-#pragma omp parallel for if (N > kParN)
-  for (size_t i = 0; i < N; i++) out[i] = sigm(inp[i]);
+  parallel_for(N > kParN, N, [&](size_t i) { out[i] = sigm(inp[i]); });
 }
 template <class F>
 void sigmoid_backward(F* dinp, const F* out, const F* dout, size_t N) {
-#pragma omp parallel for simd if (N > kParN)
-  for (size_t i = 0; i < N; i++) dinp[i] += out[i] * (F(1) - out[i]) * dout[i];
+  parallel_for(N > kParN, N, [&](size_t i) { dinp[i] += out[i] * (F(1) - out[i]) * dout[i]; });
 }
 template <class F>
 void softplus_forward(F* out, const F* inp, size_t N) {
-#pragma omp parallel for if (N > kParN)
-  for (size_t i = 0; i < N; i++) out[i] = softplus(inp[i]);
+  parallel_for(N > kParN, N, [&](size_t i) { out[i] = softplus(inp[i]); });
 }
 template <class F>
 void softplus_backward(F* dinp, const F* inp, const F* dout, size_t N) {
-#pragma omp parallel for if (N > kParN)
-  for (size_t i = 0; i < N; i++) dinp[i] += sigm(inp[i]) * dout[i];
+  parallel_for(N > kParN, N, [&](size_t i) { dinp[i] += sigm(inp[i]) * dout[i]; });
 }
 
 // ============================================================================= concat
@@ -127,15 +157,14 @@ int concat_width(const Blk* blocks, int n, int B) {
 template <class F>
 void concat_forward(F* out, const Cols<F>* blocks, int n, int B) {
   const int W = concat_width(blocks, n, B);
-#pragma omp parallel for if (size_t(B) * W > kParN)
-  for (int r = 0; r < B; r++) {
+  parallel_for(size_t(B) * W > kParN, B, [&](int r) {
     F* o = out + size_t(r) * W;
     for (int j = 0; j < n; j++) {
       const auto& k = blocks[j];
       std::memcpy(o, k.x + size_t(r / k.repeat) * k.width, sizeof(F) * k.width);
       o += k.width;
     }
-  }
+  });
 }
 
 template <class F>
@@ -147,14 +176,13 @@ void concat_backward(const DCols<F>* blocks, int n, const F* dout, int B) {
     if (k.dx) {
       const int rows = B / k.repeat;
       // one input row per iteration: repeated output rows sum into it without races.
-#pragma omp parallel for if (size_t(B) * k.width > kParN)
-      for (int ri = 0; ri < rows; ri++) {
+      parallel_for(size_t(B) * k.width > kParN, rows, [&](int ri) {
         F* d = k.dx + size_t(ri) * k.width;
         for (int r = ri * k.repeat; r < (ri + 1) * k.repeat; r++) {
           const F* g = dout + size_t(r) * W + off;
           for (int c = 0; c < k.width; c++) d[c] += g[c];
         }
-      }
+      });
     }
     off += k.width;
   }
@@ -172,55 +200,58 @@ void check_conv(const Conv2dShape& s) {
 }
 }  // namespace
 
-template <class F>
-void conv2d_forward(F* out, F* col, const F* inp, const F* w, nd<const F*> b, const Conv2dShape& s) {
-  check_conv(s);
-  const int OH = s.OH(), OW = s.OW(), C = s.C;
-  const int KK = s.KH * s.KW * C;
-  const int R = s.B * OH * OW;
-  // im2col: row (b,oh,ow), columns (kh,kw,c); each (kh,kw) is one contiguous copy of C channels.
-#pragma omp parallel for if (size_t(R) * KK > kParN)
-  for (int r = 0; r < R; r++) {
-    const int bb = r / (OH * OW), oh = (r / OW) % OH, ow = r % OW;
-    F* dst = col + size_t(r) * KK;
-    const int iw0 = ow * s.stride - s.pad;
-    const bool cols_inside = iw0 >= 0 && iw0 + s.KW <= s.W;
-    for (int kh = 0; kh < s.KH; kh++) {
-      const int ih = oh * s.stride - s.pad + kh;
-      if (cols_inside && ih >= 0 && ih < s.H) {  // the KW*C values of this patch row are contiguous
-        std::memcpy(dst, inp + ((size_t(bb) * s.H + ih) * s.W + iw0) * C, sizeof(F) * s.KW * C);
-        dst += s.KW * C;
-        continue;
-      }
-      for (int kw = 0; kw < s.KW; kw++, dst += C) {
-        const int iw = ow * s.stride - s.pad + kw;
-        if (ih < 0 || ih >= s.H || iw < 0 || iw >= s.W)
-          std::fill(dst, dst + C, F(0));
-        else
-          std::memcpy(dst, inp + ((size_t(bb) * s.H + ih) * s.W + iw) * C, sizeof(F) * C);
-      }
-    }
+namespace {
+// target im2col block: about 256 KB of floats per thread (L2), at least one image.
+constexpr size_t kConvBlockFloats = size_t(1) << 16;
+
+template <class F, class In>
+inline void copy_scaled(F* dst, const In* src, int n, F scale) {
+  if constexpr (std::is_same_v<F, In>) {
+    (void)scale;
+    std::memcpy(dst, src, sizeof(F) * n);
+  } else {
+    for (int i = 0; i < n; i++) dst[i] = F(src[i]) * scale;
   }
-  linear_forward(out, col, w, b, R, KK, s.OC);
 }
 
-template <class F>
-void conv2d_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, nd<F*> dcol, const F* dout, const F* col, const F* w,
-                     const Conv2dShape& s) {
-  check_conv(s);
+// im2col of images b0 .. b0+nb-1 into col [nb*OH*OW, KH*KW*C]: row (b,oh,ow), columns
+// (kh,kw,c); each (kh,kw) is one contiguous copy of C channels, a whole patch row of KW*C
+// values at once when it lies inside the image.
+template <class F, class In>
+void im2col_block(F* col, const In* inp, F scale, const Conv2dShape& s, int b0, int nb) {
   const int OH = s.OH(), OW = s.OW(), C = s.C;
-  const int KK = s.KH * s.KW * C;
-  const int R = s.B * OH * OW;
-  linear_backward<F>(nullptr, dw, db, dout, col, w, R, KK, s.OC);
-  if (!dinp) return;
-  // dcol = dout w (assigned, not accumulated: it is scratch), then scattered back onto dinp
-  MapM<F>(dcol, R, KK).noalias() = CMapM<F>(dout, R, s.OC) * CMapM<F>(w, s.OC, KK);
-  // col2im: patches of one image overlap, images do not, so parallelise over the batch.
-#pragma omp parallel for if (size_t(R) * KK > kParN)
-  for (int bb = 0; bb < s.B; bb++) {
+  F* dst = col;
+  for (int bb = b0; bb < b0 + nb; bb++)
     for (int oh = 0; oh < OH; oh++)
       for (int ow = 0; ow < OW; ow++) {
-        const F* src = dcol + ((size_t(bb) * OH + oh) * OW + ow) * KK;
+        const int iw0 = ow * s.stride - s.pad;
+        const bool cols_inside = iw0 >= 0 && iw0 + s.KW <= s.W;
+        for (int kh = 0; kh < s.KH; kh++) {
+          const int ih = oh * s.stride - s.pad + kh;
+          if (cols_inside && ih >= 0 && ih < s.H) {
+            copy_scaled(dst, inp + ((size_t(bb) * s.H + ih) * s.W + iw0) * C, s.KW * C, scale);
+            dst += s.KW * C;
+            continue;
+          }
+          for (int kw = 0; kw < s.KW; kw++, dst += C) {
+            const int iw = iw0 + kw;
+            if (ih < 0 || ih >= s.H || iw < 0 || iw >= s.W)
+              std::fill(dst, dst + C, F(0));
+            else
+              copy_scaled(dst, inp + ((size_t(bb) * s.H + ih) * s.W + iw) * C, C, scale);
+          }
+        }
+      }
+}
+
+// col2im: adds dcol [nb*OH*OW, KH*KW*C] onto dinp images b0 .. b0+nb-1.
+template <class F>
+void col2im_block(F* dinp, const F* dcol, const Conv2dShape& s, int b0, int nb) {
+  const int OH = s.OH(), OW = s.OW(), C = s.C;
+  const F* src = dcol;
+  for (int bb = b0; bb < b0 + nb; bb++)
+    for (int oh = 0; oh < OH; oh++)
+      for (int ow = 0; ow < OW; ow++) {
         const int iw0 = ow * s.stride - s.pad;
         const bool cols_inside = iw0 >= 0 && iw0 + s.KW <= s.W;
         for (int kh = 0; kh < s.KH; kh++) {
@@ -232,14 +263,142 @@ void conv2d_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, nd<F*> dcol, const F* do
             continue;
           }
           for (int kw = 0; kw < s.KW; kw++, src += C) {
-            const int iw = ow * s.stride - s.pad + kw;
+            const int iw = iw0 + kw;
             if (ih < 0 || ih >= s.H || iw < 0 || iw >= s.W) continue;
             F* d = dinp + ((size_t(bb) * s.H + ih) * s.W + iw) * C;
             for (int c = 0; c < C; c++) d[c] += src[c];
           }
         }
       }
+}
+
+template <class F, class In>
+void conv_forward_impl(F* out, Conv2dWork<F>& work, const In* inp, F scale, const F* w, const F* b,
+                       const Conv2dShape& s) {
+  check_conv(s);
+  work.resize(s);
+  const int P = s.OH() * s.OW(), KK = s.KH * s.KW * s.C;
+  const int g = Conv2dWork<F>::block(s), nblk = (s.B + g - 1) / g;
+  CMapM<F> Wm(w, s.OC, KK);
+  auto run = [&](int blk, F* col) {
+    const int b0 = blk * g, nb = std::min(g, s.B - b0), rows = nb * P;
+    im2col_block(col, inp, scale, s, b0, nb);
+    MapM<F> O(out + size_t(b0) * P * s.OC, rows, s.OC);
+    CMapM<F> X(col, rows, KK);
+    if (b) {
+      O.rowwise() = CMapV<F>(b, s.OC);
+      gemm<true>(O, X, Wm.transpose());
+    } else {
+      gemm<false>(O, X, Wm.transpose());
+    }
+  };
+  if (go_parallel(nblk > 1)) {
+#pragma omp parallel num_threads(work.threads)
+    {
+      F* col = work.col.data() + size_t(omp_get_thread_num()) * work.col_n;
+#pragma omp for schedule(static)
+      for (int blk = 0; blk < nblk; blk++) run(blk, col);
+    }
+  } else {
+    for (int blk = 0; blk < nblk; blk++) run(blk, work.col.data());
   }
+}
+
+template <class F, class In>
+void conv_backward_impl(F* dinp, F* dw, F* db, Conv2dWork<F>& work, const F* dout, const In* inp, F scale, const F* w,
+                        const Conv2dShape& s) {
+  check_conv(s);
+  if (!dinp && !dw && !db) return;
+  work.resize(s);
+  const int P = s.OH() * s.OW(), KK = s.KH * s.KW * s.C, OC = s.OC;
+  const int g = Conv2dWork<F>::block(s), nblk = (s.B + g - 1) / g;
+  const size_t wn = size_t(OC) * KK;
+  // thread t: its im2col/dcol scratch and its dW/db partial
+  auto zero_partial = [&](int t) {
+    if (dw || db) std::fill_n(work.dwb.data() + size_t(t) * work.grad_n, wn + OC, F(0));
+  };
+  auto run = [&](int blk, int t) {
+    F* col = work.col.data() + size_t(t) * work.col_n;
+    F* dcol = work.dcol.data() + size_t(t) * work.col_n;
+    F* gw = work.dwb.data() + size_t(t) * work.grad_n;
+    const int b0 = blk * g, nb = std::min(g, s.B - b0), rows = nb * P;
+    CMapM<F> D(dout + size_t(b0) * P * OC, rows, OC);
+    if (dw) {
+      im2col_block(col, inp, scale, s, b0, nb);
+      gemm<true>(MapM<F>(gw, OC, KK), D.transpose(), CMapM<F>(col, rows, KK));
+    }
+    if (db) {
+      MapV<F> GB(gw + wn, OC);
+      for (int r = 0; r < rows; r++) GB += D.row(r);
+    }
+    if (dinp) {
+      gemm<false>(MapM<F>(dcol, rows, KK), D, CMapM<F>(w, OC, KK));
+      col2im_block(dinp, dcol, s, b0, nb);
+    }
+  };
+  int used = 1;
+  if (go_parallel(nblk > 1)) {
+#pragma omp parallel num_threads(work.threads)
+    {
+      const int t = omp_get_thread_num();
+#pragma omp single
+      used = omp_get_num_threads();
+      zero_partial(t);
+#pragma omp for schedule(static)
+      for (int blk = 0; blk < nblk; blk++) run(blk, t);
+    }
+  } else {
+    zero_partial(0);
+    for (int blk = 0; blk < nblk; blk++) run(blk, 0);
+  }
+  // partials summed in thread order: the same result for the same thread count
+  for (int t = 0; t < used; t++) {
+    const F* gw = work.dwb.data() + size_t(t) * work.grad_n;
+    if (dw) ArrMap<F>(dw, wn) += CArrMap<F>(gw, wn);
+    if (db) ArrMap<F>(db, OC) += CArrMap<F>(gw + wn, OC);
+  }
+}
+}  // namespace
+
+template <class F>
+int Conv2dWork<F>::block(const Conv2dShape& s) {
+  const size_t per_image = size_t(s.OH()) * s.OW() * s.KH * s.KW * s.C;
+  const size_t g = std::max<size_t>(1, kConvBlockFloats / std::max<size_t>(1, per_image));
+  return int(std::min<size_t>(g, size_t(std::max(1, s.B))));
+}
+
+template <class F>
+void Conv2dWork<F>::resize(const Conv2dShape& s) {
+  const int nt = std::max(1, omp_get_max_threads());
+  const size_t cn = size_t(block(s)) * s.OH() * s.OW() * s.KH * s.KW * s.C;
+  const size_t gn = s.weight_size() + s.OC;
+  if (nt <= threads && cn <= col_n && gn <= grad_n) return;
+  threads = std::max(threads, nt);
+  col_n = std::max(col_n, cn);
+  grad_n = std::max(grad_n, gn);
+  col.resize(size_t(threads) * col_n);
+  dcol.resize(size_t(threads) * col_n);
+  dwb.resize(size_t(threads) * grad_n);
+}
+
+template <class F>
+void conv2d_forward(F* out, Conv2dWork<F>& work, const F* inp, const F* w, nd<const F*> b, const Conv2dShape& s) {
+  conv_forward_impl<F, F>(out, work, inp, F(1), w, b, s);
+}
+template <class F>
+void conv2d_forward_u8(F* out, Conv2dWork<F>& work, const uint8_t* inp, nd<F> scale, const F* w, nd<const F*> b,
+                       const Conv2dShape& s) {
+  conv_forward_impl<F, uint8_t>(out, work, inp, scale, w, b, s);
+}
+template <class F>
+void conv2d_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, Conv2dWork<F>& work, const F* dout, const F* inp, const F* w,
+                     const Conv2dShape& s) {
+  conv_backward_impl<F, F>(dinp, dw, db, work, dout, inp, F(1), w, s);
+}
+template <class F>
+void conv2d_backward_u8(nd<F*> dw, nd<F*> db, Conv2dWork<F>& work, const F* dout, const uint8_t* inp, nd<F> scale,
+                        const Conv2dShape& s) {
+  conv_backward_impl<F, uint8_t>(nullptr, dw, db, work, dout, inp, scale, nullptr, s);
 }
 
 // ============================================================================= spatial softmax
@@ -250,61 +409,84 @@ inline F coord(int i, int n) {
 }
 }  // namespace
 
+// channels are processed in chunks of kSsmChunk with the channel as the inner (contiguous,
+// vectorised) loop; per-chunk accumulators live on the stack.
+constexpr int kSsmChunk = 64;
+
 template <class F>
 void spatial_softmax_forward(F* out, F* probs, const F* inp, int B, int H, int W, int C) {
   const int HW = H * W;
-#pragma omp parallel for if (size_t(B) * HW * C > kParN)
-  for (int b = 0; b < B; b++) {
+  parallel_for(size_t(B) * HW * C > kParN, B, [&](int b) {
     const F* x = inp + size_t(b) * HW * C;
     F* p = probs + size_t(b) * HW * C;
-    for (int c = 0; c < C; c++) {
-      F m = x[c];
-      for (int i = 1; i < HW; i++) m = std::max(m, x[size_t(i) * C + c]);
-      F sum = 0;
-      for (int i = 0; i < HW; i++) {
-        F e = std::exp(x[size_t(i) * C + c] - m);
-        p[size_t(i) * C + c] = e;
-        sum += e;
+    for (int c0 = 0; c0 < C; c0 += kSsmChunk) {
+      const int n = std::min(kSsmChunk, C - c0);
+      F m[kSsmChunk], sum[kSsmChunk], ex[kSsmChunk], ey[kSsmChunk];
+      for (int c = 0; c < n; c++) m[c] = x[c0 + c], sum[c] = 0, ex[c] = 0, ey[c] = 0;
+      for (int i = 1; i < HW; i++) {
+        const F* xi = x + size_t(i) * C + c0;
+        for (int c = 0; c < n; c++) m[c] = std::max(m[c], xi[c]);
       }
-      const F inv = F(1) / sum;
-      F ex = 0, ey = 0;
-      for (int h = 0; h < H; h++)
-        for (int w = 0; w < W; w++) {
-          F& pi = p[size_t(h * W + w) * C + c];
-          pi *= inv;
-          ex += pi * coord<F>(w, W);
-          ey += pi * coord<F>(h, H);
+      for (int i = 0; i < HW; i++) {
+        const F* xi = x + size_t(i) * C + c0;
+        F* pi = p + size_t(i) * C + c0;
+        for (int c = 0; c < n; c++) {
+          pi[c] = std::exp(xi[c] - m[c]);
+          sum[c] += pi[c];
         }
-      out[size_t(b) * 2 * C + 2 * c] = ex;
-      out[size_t(b) * 2 * C + 2 * c + 1] = ey;
+      }
+      for (int c = 0; c < n; c++) sum[c] = F(1) / sum[c];
+      for (int h = 0; h < H; h++) {
+        const F cy = coord<F>(h, H);
+        for (int w = 0; w < W; w++) {
+          const F cx = coord<F>(w, W);
+          F* pi = p + size_t(h * W + w) * C + c0;
+          for (int c = 0; c < n; c++) {
+            pi[c] *= sum[c];
+            ex[c] += pi[c] * cx;
+            ey[c] += pi[c] * cy;
+          }
+        }
+      }
+      F* o = out + size_t(b) * 2 * C + 2 * c0;
+      for (int c = 0; c < n; c++) o[2 * c] = ex[c], o[2 * c + 1] = ey[c];
     }
-  }
+  });
 }
 
 template <class F>
 void spatial_softmax_backward(F* dinp, const F* dout, const F* probs, int B, int H, int W, int C) {
   const int HW = H * W;
-#pragma omp parallel for if (size_t(B) * HW * C > kParN)
-  for (int b = 0; b < B; b++) {
+  parallel_for(size_t(B) * HW * C > kParN, B, [&](int b) {
     const F* p = probs + size_t(b) * HW * C;
     F* dx = dinp + size_t(b) * HW * C;
-    for (int c = 0; c < C; c++) {
-      F ex = 0, ey = 0;
-      for (int h = 0; h < H; h++)
+    for (int c0 = 0; c0 < C; c0 += kSsmChunk) {
+      const int n = std::min(kSsmChunk, C - c0);
+      F ex[kSsmChunk], ey[kSsmChunk], gx[kSsmChunk], gy[kSsmChunk];
+      const F* g = dout + size_t(b) * 2 * C + 2 * c0;
+      for (int c = 0; c < n; c++) ex[c] = 0, ey[c] = 0, gx[c] = g[2 * c], gy[c] = g[2 * c + 1];
+      for (int h = 0; h < H; h++) {
+        const F cy = coord<F>(h, H);
         for (int w = 0; w < W; w++) {
-          const F pi = p[size_t(h * W + w) * C + c];
-          ex += pi * coord<F>(w, W);
-          ey += pi * coord<F>(h, H);
+          const F cx = coord<F>(w, W);
+          const F* pi = p + size_t(h * W + w) * C + c0;
+          for (int c = 0; c < n; c++) {
+            ex[c] += pi[c] * cx;
+            ey[c] += pi[c] * cy;
+          }
         }
-      const F gx = dout[size_t(b) * 2 * C + 2 * c], gy = dout[size_t(b) * 2 * C + 2 * c + 1];
+      }
       // d E[x] / d logit_i = p_i (x_i - E[x])
-      for (int h = 0; h < H; h++)
+      for (int h = 0; h < H; h++) {
+        const F cy = coord<F>(h, H);
         for (int w = 0; w < W; w++) {
-          const size_t i = size_t(h * W + w) * C + c;
-          dx[i] += p[i] * (gx * (coord<F>(w, W) - ex) + gy * (coord<F>(h, H) - ey));
+          const F cx = coord<F>(w, W);
+          const size_t i = size_t(h * W + w) * C + c0;
+          for (int c = 0; c < n; c++) dx[i + c] += p[i + c] * (gx[c] * (cx - ex[c]) + gy[c] * (cy - ey[c]));
         }
+      }
     }
-  }
+  });
 }
 
 // ============================================================================= embedding mean
@@ -463,9 +645,8 @@ void lstm_forward(F* out, nd<F*> hn, nd<F*> cn, LstmWork<F>& wk, const F* x, con
     const F* hp = s == 0 ? wk.h0s.data() : wk.h.data() + size_t(wk.off[s - 1]) * H;
     const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
     F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
-    MapM<F>(G, n, G4).noalias() += CMapM<F>(hp, n, H) * Whh.transpose();
-#pragma omp parallel for if (size_t(n) * H * 4 > kParN)
-    for (int i = 0; i < n; i++) {
+    gemm<true>(MapM<F>(G, n, G4), CMapM<F>(hp, n, H), Whh.transpose());
+    parallel_for(size_t(n) * H * 4 > kParN, n, [&](int i) {
       const size_t row = size_t(wk.off[s] + i);
       // vectorised gate math (Eigen's packet logistic/tanh)
       ArrMap<F> g(G + size_t(i) * G4, G4);
@@ -478,7 +659,7 @@ void lstm_forward(F* out, nd<F*> hn, nd<F*> cn, LstmWork<F>& wk, const F* x, con
       hh = g.tail(H) * tc;
       const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
       std::memcpy(out + (size_t(bb) * T + t) * H, hh.data(), sizeof(F) * H);
-    }
+    });
   }
   // zero the padding positions of the output; the final state is the one after the last step
   for (int bb = 0; bb < B; bb++)
@@ -526,8 +707,7 @@ void lstm_backward(nd<F*> dx, nd<F*> dh0, nd<F*> dc0, nd<F*> dw_ih, nd<F*> dw_hh
     const F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
     F* DG = wk.dgates.data() + size_t(wk.off[s]) * G4;
     const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
-#pragma omp parallel for if (size_t(n) * H * 4 > kParN)
-    for (int i = 0; i < n; i++) {
+    parallel_for(size_t(n) * H * 4 > kParN, n, [&](int i) {
       const size_t row = size_t(wk.off[s] + i);
       CArrMap<F> g(G + size_t(i) * G4, G4);
       const auto ig = g.head(H), fg = g.segment(H, H), gg = g.segment(2 * H, H), og = g.tail(H);
@@ -545,9 +725,9 @@ void lstm_backward(nd<F*> dx, nd<F*> dh0, nd<F*> dc0, nd<F*> dw_ih, nd<F*> dw_hh
       dgr.segment(2 * H, H) = dcr * ig * (F(1) - gg * gg);
       dgr.tail(H) = dhr * tc * og * (F(1) - og);
       dcr *= fg;  // dc_{t-1}
-    }
+    });
     // dh_{s-1} of the running rows; the others keep their pending final-state gradient
-    MapM<F>(dh, n, H).noalias() = CMapM<F>(DG, n, G4) * Whh;
+    gemm<false>(MapM<F>(dh, n, H), CMapM<F>(DG, n, G4), Whh);
   }
   for (int i = 0; i < B; i++) {
     if (dh0) MapV<F>(dh0 + size_t(order[i]) * H, H) += CMapV<F>(dh + size_t(i) * H, H);
@@ -560,11 +740,11 @@ void lstm_backward(nd<F*> dx, nd<F*> dh0, nd<F*> dc0, nd<F*> dw_ih, nd<F*> dw_hh
       const F* hp = s == 0 ? wk.h0s.data() : wk.h.data() + size_t(wk.off[s - 1]) * H;
       std::memcpy(wk.hprev.data() + size_t(wk.off[s]) * H, hp, sizeof(F) * size_t(wk.nact[s]) * H);
     }
-    MapM<F>(dw_hh, G4, H).noalias() += CMapM<F>(wk.dgates.data(), N, G4).transpose() * CMapM<F>(wk.hprev.data(), N, H);
+    gemm<true>(MapM<F>(dw_hh, G4, H), CMapM<F>(wk.dgates.data(), N, G4).transpose(), CMapM<F>(wk.hprev.data(), N, H));
   }
   linear_backward<F>(nullptr, dw_ih, db, wk.dgates.data(), wk.xp.data(), w_ih, N, C, G4);
   if (dx) {
-    MapM<F>(wk.dxp.data(), N, C).noalias() = CMapM<F>(wk.dgates.data(), N, G4) * CMapM<F>(w_ih, G4, C);
+    gemm<false>(MapM<F>(wk.dxp.data(), N, C), CMapM<F>(wk.dgates.data(), N, G4), CMapM<F>(w_ih, G4, C));
     for (int s = 0; s < T; s++)
       for (int i = 0; i < wk.nact[s]; i++) {
         const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
@@ -830,12 +1010,11 @@ template <class F>
 void mix_all(F* logp, F* dparams, const F* dlogp, const F* params, const int32_t* target, int N, int K, int NB) {
   const int rows = std::max(1, kMixChunk / K);
   const int chunks = (N + rows - 1) / rows;
-#pragma omp parallel for schedule(static) if (chunks > 8)
-  for (int c = 0; c < chunks; c++) {
+  parallel_for(chunks > 8, chunks, [&](int c) {
     const int r0 = c * rows, nr = std::min(rows, N - r0);
     mix_chunk<F>(logp ? logp + r0 : nullptr, dparams ? dparams + size_t(r0) * 3 * K : nullptr,
                  dlogp ? dlogp + r0 : nullptr, params + size_t(r0) * 3 * K, target + r0, nr, K, NB);
-  }
+  });
 }
 }  // namespace
 
@@ -878,14 +1057,30 @@ void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, in
 template <class F>
 void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, int NB) {
   check_mix(nullptr, B, A, K, NB);
+  const double hw = 1.0 / (NB - 1);
+  auto sig = [](double v) { return 1.0 / (1.0 + std::exp(-v)); };
   for (int r = 0; r < B * A; r++) {
     const F* P = params + size_t(r) * 3 * K;
-    F L[kMaxMix], dmu[kMaxMix], dls[kMaxMix], lse;
+    double mx = P[0];
+    for (int k = 1; k < K; k++) mx = std::max(mx, double(P[k]));
+    double pi[kMaxMix], inv_s[kMaxMix], se = 0;
+    for (int k = 0; k < K; k++) {
+      pi[k] = std::exp(double(P[k]) - mx);
+      se += pi[k];
+      inv_s[k] = std::exp(-std::max(double(P[2 * K + k]), double(kLogScaleMin)));
+    }
     int best = 0;
-    F best_lp = -INFINITY;
+    double best_mass = -1;
     for (int i = 0; i < NB; i++) {
-      const F lp = mix_logprob(P, K, i, NB, L, dmu, dls, &lse);
-      if (lp > best_lp) best_lp = lp, best = i;
+      // every bin, the edge bins too, counts only its own width [x - hw, x + hw]
+      const double x = bin_center(i, NB);
+      double mass = 0;
+      for (int k = 0; k < K; k++) {
+        const double c = x - double(P[K + k]);
+        const double p = inv_s[k] * (c + hw), m = inv_s[k] * (c - hw);
+        mass += pi[k] * (m > 0 ? sig(-m) - sig(-p) : sig(p) - sig(m));  // the side without cancellation
+      }
+      if (mass > best_mass) best_mass = mass, best = i;
     }
     bins[r] = best;
   }
@@ -905,8 +1100,11 @@ void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, 
   template void softplus_backward<F>(F*, const F*, const F*, size_t);                                                \
   template void concat_forward<F>(F*, const Cols<F>*, int, int);                                                     \
   template void concat_backward<F>(const DCols<F>*, int, const F*, int);                                             \
-  template void conv2d_forward<F>(F*, F*, const F*, const F*, const F*, const Conv2dShape&);                         \
-  template void conv2d_backward<F>(F*, F*, F*, F*, const F*, const F*, const F*, const Conv2dShape&);                \
+  template struct Conv2dWork<F>;                                                                                     \
+  template void conv2d_forward<F>(F*, Conv2dWork<F>&, const F*, const F*, const F*, const Conv2dShape&);             \
+  template void conv2d_forward_u8<F>(F*, Conv2dWork<F>&, const uint8_t*, F, const F*, const F*, const Conv2dShape&); \
+  template void conv2d_backward<F>(F*, F*, F*, Conv2dWork<F>&, const F*, const F*, const F*, const Conv2dShape&);    \
+  template void conv2d_backward_u8<F>(F*, F*, Conv2dWork<F>&, const F*, const uint8_t*, F, const Conv2dShape&);      \
   template void spatial_softmax_forward<F>(F*, F*, const F*, int, int, int, int);                                    \
   template void spatial_softmax_backward<F>(F*, const F*, const F*, int, int, int, int);                             \
   template void embedding_mean_forward<F>(F*, const int32_t*, const int32_t*, const F*, int, int, int, int);         \

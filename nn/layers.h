@@ -2,8 +2,8 @@
 // row-major pointers. backward ACCUMULATES (+=) into input and parameter gradients (zero them
 // yourself, e.g. Params::zero_grad); a gradient pointer may be nullptr when that gradient is not
 // wanted (documented per layer). nothing here allocates except LstmWork::resize and
-// Conv2dShape-sized buffers the caller owns. templates are instantiated for float (training)
-// and double (finite-difference checks).
+// Conv2dWork::resize (both grow only), whose objects the caller owns. templates are
+// instantiated for float (training) and double (finite-difference checks).
 //
 // legend: B rows (batch; B*T when a time axis is folded into rows), T time, C in-features,
 // OC out-features, H hidden, D gaussian dims, A action dims, K mixture components, NB bins,
@@ -84,26 +84,55 @@ inline void concat_backward(std::initializer_list<DCols<F>> blocks, const F* dou
 }
 
 // ---------------------------------------------------------------------------------------------
-// 2-D convolution, NHWC, via im2col + one GEMM.
+// 2-D convolution, NHWC, as an implicit GEMM over blocks of whole images.
 //   inp [B,H,W,C], w [OC,KH,KW,C] (note: PyTorch's Conv2d weight is [OC,C,KH,KW]; use
 //   w_torch.permute(0,2,3,1)), b [OC] (nullable), out [B,OH,OW,OC],
 //   OH = (H + 2 pad - KH) / stride + 1, zero padding.
-//   col [B*OH*OW, KH*KW*C]: im2col of inp, written by forward and read by backward (keep it).
-//   dcol: scratch of the same size, used only when dinp != nullptr.
+// the batch is cut into blocks of Conv2dWork::block images (an im2col block of about 256 KB, so
+// it stays in L2); OpenMP threads take whole blocks, each im2col's its block into its own
+// scratch ([rows, KH*KW*C], contiguous KW*C runs copied at once) and runs one single-threaded
+// GEMM on it. backward recomputes the im2col block from `inp` (no [B*OH*OW, KH*KW*C] buffer is
+// ever kept), accumulates dW/db in per-thread partials that are summed in thread order at the
+// end (deterministic for a fixed thread count), and scatters dcol = dout w back onto dinp per
+// block (blocks hold whole images, so no two threads write the same dinp row).
+// `_u8` variants read uint8 images and convert on the fly (x = scale * pixel, the first layer on
+// camera frames: no float copy of the frames).
 struct Conv2dShape {
   int B = 0, H = 0, W = 0, C = 0;  // input
   int OC = 0, KH = 0, KW = 0, stride = 1, pad = 0;
   int OH() const { return (H + 2 * pad - KH) / stride + 1; }
   int OW() const { return (W + 2 * pad - KW) / stride + 1; }
   size_t out_size() const { return size_t(B) * OH() * OW() * OC; }
-  size_t col_size() const { return size_t(B) * OH() * OW() * KH * KW * C; }
+  size_t in_size() const { return size_t(B) * H * W * C; }
   size_t weight_size() const { return size_t(OC) * KH * KW * C; }
 };
+// per-thread scratch of conv2d, sized by resize() (grows only: no allocation once it has seen
+// the largest shape and thread count). forward and backward call resize themselves.
 template <class F>
-void conv2d_forward(F* out, F* col, const F* inp, const F* w, nd<const F*> b, const Conv2dShape& s);
+struct Conv2dWork {
+  int threads = 0;      // per-thread slices
+  size_t col_n = 0;     // floats per thread slice of col / dcol
+  size_t grad_n = 0;    // floats per thread slice of dwb
+  std::vector<F> col;   // [threads, col_n] im2col blocks
+  std::vector<F> dcol;  // [threads, col_n] backward: dout w of a block
+  std::vector<F> dwb;   // [threads, OC*KH*KW*C + OC] backward: dW, db partials
+  // images per block for shape s (>= 1, <= B).
+  static int block(const Conv2dShape& s);
+  void resize(const Conv2dShape& s);
+};
 template <class F>
-void conv2d_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, nd<F*> dcol, const F* dout, const F* col, const F* w,
+void conv2d_forward(F* out, Conv2dWork<F>& work, const F* inp, const F* w, nd<const F*> b, const Conv2dShape& s);
+template <class F>
+void conv2d_forward_u8(F* out, Conv2dWork<F>& work, const uint8_t* inp, nd<F> scale, const F* w, nd<const F*> b,
+                       const Conv2dShape& s);
+// dout [B,OH,OW,OC]; inp: the forward's input. dinp, dw, db accumulate, each nullable.
+template <class F>
+void conv2d_backward(nd<F*> dinp, nd<F*> dw, nd<F*> db, Conv2dWork<F>& work, const F* dout, const F* inp, const F* w,
                      const Conv2dShape& s);
+// uint8 input: no input gradient.
+template <class F>
+void conv2d_backward_u8(nd<F*> dw, nd<F*> db, Conv2dWork<F>& work, const F* dout, const uint8_t* inp, nd<F> scale,
+                        const Conv2dShape& s);
 
 // ---------------------------------------------------------------------------------------------
 // spatial softmax (Levine et al. 2016, no temperature): inp [B,H,W,C] NHWC → out [B,2C].
@@ -222,7 +251,10 @@ void logistic_mixture_backward(F* dparams, const F* dlogp, const F* params, cons
 // round to its bin. bins [B,A].
 template <class F>
 void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, int A, int K, int NB);
-// acting: the most probable bin of the discretized mixture (exact argmax over the NB bins).
+// acting: the most probable bin, where every bin (the edge bins too) counts only the mixture
+// mass over its own width. Not the argmax of the discretized probabilities the loss uses: those
+// give the edge bins the whole tail mass, so a wide component would put the "mode" at the range
+// end (model/README.md, docs/learning.md).
 template <class F>
 void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, int NB);
 // bin <-> value in [-1,1].

@@ -1,5 +1,7 @@
 #include "nn/params.h"
 
+#include "nn/parallel.h"
+
 #include <cmath>
 #include <cstring>
 #include <sstream>
@@ -187,8 +189,12 @@ template class ParamsT<double>;
 template <class T>
 double grad_norm(const T* g, size_t n) {
   double s = 0;
-#pragma omp parallel for reduction(+ : s) if (n > (1u << 16))
-  for (size_t i = 0; i < n; i++) s += double(g[i]) * double(g[i]);
+  if (go_parallel(n > (1u << 16))) {  // no OpenMP region when serial (nn/parallel.h)
+#pragma omp parallel for reduction(+ : s)
+    for (size_t i = 0; i < n; i++) s += double(g[i]) * double(g[i]);
+  } else {
+    for (size_t i = 0; i < n; i++) s += double(g[i]) * double(g[i]);
+  }
   return std::sqrt(s);
 }
 
@@ -199,8 +205,7 @@ double clip_grad_norm(T* g, size_t n, double max_norm) {
     double coef = max_norm / (norm + 1e-6);
     if (coef < 1) {
       T c = static_cast<T>(coef);
-#pragma omp parallel for if (n > (1u << 16))
-      for (size_t i = 0; i < n; i++) g[i] *= c;
+      parallel_for(n > (1u << 16), n, [&](size_t i) { g[i] *= c; });
     }
   }
   return norm;
@@ -224,13 +229,12 @@ void AdamT<T>::step(T* p, const T* g) {
   T* m = m_.data();
   T* v = v_.data();
   const size_t n = m_.size();
-#pragma omp parallel for simd if (n > (1u << 16))
-  for (size_t i = 0; i < n; i++) {
+  parallel_for(n > (1u << 16), n, [&](size_t i) {
     T gi = g[i];
     m[i] = tb1 * m[i] + (T(1) - tb1) * gi;
     v[i] = tb2 * v[i] + (T(1) - tb2) * gi * gi;
     p[i] -= step_size * m[i] / (std::sqrt(v[i]) * inv_sqrt_bc2 + eps);
-  }
+  });
 }
 template class AdamT<float>;
 template class AdamT<double>;

@@ -2,7 +2,8 @@
 // datasets) per second of one full training step (forward, backward, clipping, Adam).
 // bench/model/run_vs_torch.sh runs it next to bench/model/torch_bench.py with the same sizes.
 //
-//   bench_model_train --size cpu|paper --obs state|pixels [--iters N] [--warmup N]
+//   bench_model_train --size cpu|paper --obs state|pixels [--iters N] [--warmup N] [--batch B]
+// (--batch: sequences per dataset instead of train.batch_sequences, e.g. a smaller paper run)
 // prints one line: "ours size=.. obs=.. B=.. T=.. datasets=2 params=.. step_s=.. frames_per_s=.."
 #include <chrono>
 #include <cstdio>
@@ -54,6 +55,7 @@ int main(int argc, char** argv) {
     f.add("obs", "state", "state or pixels (64x64)");
     f.add("iters", "10", "timed steps");
     f.add("warmup", "2", "untimed steps first");
+    f.add("batch", "0", "sequences per dataset (0: train.batch_sequences of the config)");
     if (!f.parse(argc, argv)) return 0;
     const std::string size = f.str("size"), obs = f.str("obs");
     if (size != "cpu" && size != "paper") throw FlagError("--size must be cpu or paper");
@@ -66,6 +68,8 @@ int main(int argc, char** argv) {
     auto* d1 = cfg.mutable_train()->add_datasets();
     d1->set_name("play_lang");
     d1->set_goal("lang_scratch");
+    if (f.i64("batch") < 0 || f.i64("batch") > 4096) throw FlagError("--batch must be in 0..4096");
+    if (f.i64("batch") > 0) cfg.mutable_train()->set_batch_sequences(int(f.i64("batch")));
     const ModelDims d = dims_from_config(cfg);
     Model m(d, 1);
     Trainer tr(m, cfg.train());

@@ -4,7 +4,8 @@ the reference network of tests/model/torch_reference.py, the same sizes, full-le
 two context datasets (goal obs + scratch language), one step = forward, backward,
 clip_grad_norm_, Adam. Prints one line like the C++ benchmark.
 
-  torch_bench.py --size cpu|paper --obs state|pixels [--iters N] [--warmup N] [--threads 2]
+  torch_bench.py --size cpu|paper --obs state|pixels [--iters N] [--warmup N] [--threads 2] [--batch B]
+(--batch: sequences per dataset instead of the config's, e.g. a smaller paper-size run)
 """
 import argparse
 import os
@@ -32,10 +33,13 @@ def main():
     ap.add_argument("--iters", type=int, default=10)
     ap.add_argument("--warmup", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--batch", type=int, default=0, help="sequences per dataset (0: the config's)")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     s = dict(SIZES[a.size])
     B, T, L, S = s.pop("B"), 32, 8, 64
+    if a.batch > 0:
+        B = a.batch
     c = dict(obs=a.obs, image_size=S, goal_dim=32, token_embed_dim=8, pretrained_dim=512, mixtures=10,
              action_bins=256, beta=0.01, goal_layers=2, num_tasks=18, encoders=["obs", "lang_scratch"], **s)
     m = ref.MCIL(c)

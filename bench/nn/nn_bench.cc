@@ -101,18 +101,18 @@ void BM_VisionConvs(benchmark::State& st) {
   auto w1 = randn(s1.weight_size(), 2, 0.05), w2 = randn(s2.weight_size(), 3, 0.05),
        w3 = randn(s3.weight_size(), 4, 0.05);
   std::vector<float> b1(32), b2(64), b3(64), dw1(w1.size()), dw2(w2.size()), dw3(w3.size()), db1(32), db2(64), db3(64);
-  std::vector<float> a1(s1.out_size()), a2(s2.out_size()), a3(s3.out_size()), c1(s1.col_size()), c2(s2.col_size()),
-      c3(s3.col_size()), dcol(std::max(s2.col_size(), s3.col_size()));
+  std::vector<float> a1(s1.out_size()), a2(s2.out_size()), a3(s3.out_size());
+  Conv2dWork<float> c1, c2, c3;
   std::vector<float> d1(a1.size()), d2(a2.size()), d3(a3.size()), g1(a1.size()), g2(a2.size());
   const int HW = s3.OH() * s3.OW();
   std::vector<float> feat(size_t(N) * 128), probs(size_t(N) * HW * 64);
   auto dfeat = randn(feat.size(), 5, 1);
   auto step = [&] {
-    conv2d_forward(a1.data(), c1.data(), img.data(), w1.data(), b1.data(), s1);
+    conv2d_forward(a1.data(), c1, img.data(), w1.data(), b1.data(), s1);
     relu_forward(a1.data(), a1.data(), a1.size());
-    conv2d_forward(a2.data(), c2.data(), a1.data(), w2.data(), b2.data(), s2);
+    conv2d_forward(a2.data(), c2, a1.data(), w2.data(), b2.data(), s2);
     relu_forward(a2.data(), a2.data(), a2.size());
-    conv2d_forward(a3.data(), c3.data(), a2.data(), w3.data(), b3.data(), s3);
+    conv2d_forward(a3.data(), c3, a2.data(), w3.data(), b3.data(), s3);
     spatial_softmax_forward(feat.data(), probs.data(), a3.data(), N, s3.OH(), s3.OW(), 64);
     // gradients as a model would run them: zero, then accumulate (g*: wrt relu outputs)
     std::fill(d3.begin(), d3.end(), 0.f);
@@ -121,11 +121,11 @@ void BM_VisionConvs(benchmark::State& st) {
     std::fill(g1.begin(), g1.end(), 0.f);
     std::fill(d1.begin(), d1.end(), 0.f);
     spatial_softmax_backward(d3.data(), dfeat.data(), probs.data(), N, s3.OH(), s3.OW(), 64);
-    conv2d_backward(g2.data(), dw3.data(), db3.data(), dcol.data(), d3.data(), c3.data(), w3.data(), s3);
+    conv2d_backward(g2.data(), dw3.data(), db3.data(), c3, d3.data(), a2.data(), w3.data(), s3);
     relu_backward(d2.data(), a2.data(), g2.data(), d2.size());
-    conv2d_backward(g1.data(), dw2.data(), db2.data(), dcol.data(), d2.data(), c2.data(), w2.data(), s2);
+    conv2d_backward(g1.data(), dw2.data(), db2.data(), c2, d2.data(), a1.data(), w2.data(), s2);
     relu_backward(d1.data(), a1.data(), g1.data(), d1.size());
-    conv2d_backward<float>(nullptr, dw1.data(), db1.data(), nullptr, d1.data(), c1.data(), w1.data(), s1);
+    conv2d_backward<float>(nullptr, dw1.data(), db1.data(), c1, d1.data(), img.data(), w1.data(), s1);
     benchmark::DoNotOptimize(dw1.data());
   };
   step();  // warm-up: first touch of every buffer happens outside the timing

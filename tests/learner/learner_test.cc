@@ -18,7 +18,7 @@
 #include <thread>
 #include <vector>
 
-#include "learner/batch_builder.h"
+#include "replay/batch_builder.h"
 #include "learner/checkpoints.h"
 #include "model/model.h"
 #include "proto/config.h"
@@ -103,8 +103,8 @@ fs::path Learner::root_;
 
 TEST_F(Learner, BatchesComeFromTheShardsAndAreSeededPerStepAndStream) {
   const proto::Config cfg = config();
-  const lang::Tokenizer tok = learner::training_tokenizer(cfg);
-  learner::BatchBuilder a(cfg, &tok, 7, 0), b(cfg, &tok, 7, 0), c(cfg, &tok, 7, 1);
+  const lang::Tokenizer tok = replay::training_tokenizer(cfg);
+  replay::BatchBuilder a(cfg, &tok, 7, 0), b(cfg, &tok, 7, 0), c(cfg, &tok, 7, 1);
   ASSERT_EQ(a.num_datasets(), 2);
   EXPECT_EQ(a.goal(0), model::GoalKind::kObs);
   EXPECT_EQ(a.goal(1), model::GoalKind::kLangScratch);

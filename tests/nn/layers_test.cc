@@ -111,14 +111,15 @@ TEST(Concat, ForwardLayoutAndGradientsWithBroadcast) {
 void check_conv(Conv2dShape s, uint64_t seed) {
   V x = randn(size_t(s.B) * s.H * s.W * s.C, seed), w = randn(s.weight_size(), seed + 1, 0.3),
     b = randn(s.OC, seed + 2), r = randn(s.out_size(), seed + 3);
-  V out(s.out_size()), col(s.col_size()), dcol(s.col_size());
+  V out(s.out_size());
+  Conv2dWork<double> work;
   auto loss = [&] {
-    conv2d_forward(out.data(), col.data(), x.data(), w.data(), b.data(), s);
+    conv2d_forward(out.data(), work, x.data(), w.data(), b.data(), s);
     return dot(out.data(), r.data(), out.size());
   };
   loss();
   V dx(x.size()), dw(w.size()), db(b.size());
-  conv2d_backward(dx.data(), dw.data(), db.data(), dcol.data(), r.data(), col.data(), w.data(), s);
+  conv2d_backward(dx.data(), dw.data(), db.data(), work, r.data(), x.data(), w.data(), s);
   fd_max_err("conv dx", x.data(), dx.data(), x.size(), loss);
   fd_max_err("conv dw", w.data(), dw.data(), w.size(), loss);
   fd_max_err("conv db", b.data(), db.data(), b.size(), loss);
@@ -135,8 +136,9 @@ TEST(Conv2d, GradientsMatchFiniteDifferences) {
 TEST(Conv2d, MatchesDirectConvolution) {
   Conv2dShape s{.B = 2, .H = 6, .W = 5, .C = 2, .OC = 3, .KH = 3, .KW = 2, .stride = 2, .pad = 1};
   V x = randn(2 * 6 * 5 * 2, 71), w = randn(s.weight_size(), 72), b = randn(3, 73);
-  V out(s.out_size()), col(s.col_size());
-  conv2d_forward(out.data(), col.data(), x.data(), w.data(), b.data(), s);
+  V out(s.out_size());
+  Conv2dWork<double> work;
+  conv2d_forward(out.data(), work, x.data(), w.data(), b.data(), s);
   for (int n = 0; n < s.B; n++)
     for (int oh = 0; oh < s.OH(); oh++)
       for (int ow = 0; ow < s.OW(); ow++)
@@ -153,7 +155,53 @@ TEST(Conv2d, MatchesDirectConvolution) {
         }
   Conv2dShape bad = s;
   bad.KH = 20;
-  EXPECT_THROW(conv2d_forward(out.data(), col.data(), x.data(), w.data(), b.data(), bad), std::invalid_argument);
+  EXPECT_THROW(conv2d_forward(out.data(), work, x.data(), w.data(), b.data(), bad), std::invalid_argument);
+  EXPECT_THROW(conv2d_backward(out.data(), w.data(), b.data(), work, out.data(), x.data(), w.data(), bad),
+               std::invalid_argument);
+}
+
+// a batch of many blocks (several threads, per-thread dW partials) equals the same images one at
+// a time (one block each); the uint8 path equals the float path on pixels * scale.
+TEST(Conv2d, BlockedBatchEqualsImageByImage) {
+  Conv2dShape s{.B = 90, .H = 16, .W = 16, .C = 3, .OC = 4, .KH = 8, .KW = 8, .stride = 4};
+  ASSERT_LT(Conv2dWork<double>::block(s), s.B / 2) << "the test needs several blocks";
+  V x = randn(s.in_size(), 81), w = randn(s.weight_size(), 82), b = randn(s.OC, 83), r = randn(s.out_size(), 84);
+  V out(s.out_size()), dx(x.size()), dw(w.size()), db(b.size());
+  Conv2dWork<double> work;
+  conv2d_forward(out.data(), work, x.data(), w.data(), b.data(), s);
+  conv2d_backward(dx.data(), dw.data(), db.data(), work, r.data(), x.data(), w.data(), s);
+  Conv2dShape one = s;
+  one.B = 1;
+  const size_t in1 = one.in_size(), out1 = one.out_size();
+  V o1(out1), dx1(in1), dw1(w.size()), db1(b.size());
+  Conv2dWork<double> w1;
+  double err_out = 0, err_dx = 0;
+  for (int n = 0; n < s.B; n++) {
+    std::fill(dx1.begin(), dx1.end(), 0.0);
+    conv2d_forward(o1.data(), w1, x.data() + n * in1, w.data(), b.data(), one);
+    conv2d_backward(dx1.data(), dw1.data(), db1.data(), w1, r.data() + n * out1, x.data() + n * in1, w.data(), one);
+    for (size_t i = 0; i < out1; i++) err_out = std::max(err_out, std::abs(o1[i] - out[n * out1 + i]));
+    for (size_t i = 0; i < in1; i++) err_dx = std::max(err_dx, std::abs(dx1[i] - dx[n * in1 + i]));
+  }
+  EXPECT_LT(err_out, 1e-12);
+  EXPECT_LT(err_dx, 1e-12);
+  for (size_t i = 0; i < w.size(); i++) EXPECT_NEAR(dw1[i], dw[i], 1e-9 * (1 + std::abs(dw[i])));
+  for (int i = 0; i < s.OC; i++) EXPECT_NEAR(db1[i], db[i], 1e-9 * (1 + std::abs(db[i])));
+
+  std::vector<uint8_t> px(s.in_size());
+  Rng rng(85);
+  for (auto& v : px) v = uint8_t(rng.next_u64());
+  const double scale = 1.0 / 255.0;
+  V xf(px.size());
+  for (size_t i = 0; i < px.size(); i++) xf[i] = double(px[i]) * scale;
+  V of(out.size()), ou(out.size()), dwf(w.size()), dbf(b.size()), dwu(w.size()), dbu(b.size());
+  conv2d_forward(of.data(), work, xf.data(), w.data(), b.data(), s);
+  conv2d_forward_u8(ou.data(), work, px.data(), scale, w.data(), b.data(), s);
+  EXPECT_EQ(of, ou);
+  conv2d_backward<double>(nullptr, dwf.data(), dbf.data(), work, r.data(), xf.data(), w.data(), s);
+  conv2d_backward_u8(dwu.data(), dbu.data(), work, r.data(), px.data(), scale, s);
+  EXPECT_EQ(dwf, dwu);
+  EXPECT_EQ(dbf, dbu);
 }
 
 // ------------------------------------------------------------------ spatial softmax
@@ -448,7 +496,20 @@ TEST(LogisticMixture, ModeAndSampling) {
   logistic_mixture_mode(mode, P.data(), 1, A, K, NB);
   EXPECT_EQ(mode[0], value_to_bin(0.5, NB));
   EXPECT_EQ(mode[1], 0);  // mass beyond -1 piles into the edge bin
-  // the mode agrees with the argmax of the (vectorised) forward over all bins, in float too
+  // a wide component: the edge bins hold the most discretized mass (its tails) but the mode is
+  // the bin with the most mass over its own width, at the component's mean
+  {
+    V W = {0.0, 0.3, std::log(0.6)};
+    int32_t m1;
+    logistic_mixture_mode(&m1, W.data(), 1, 1, 1, NB);
+    EXPECT_NEAR(m1, value_to_bin(0.3, NB), 1);
+    double l_edge, l_mode;
+    int32_t edge = NB - 1;
+    logistic_mixture_forward(&l_edge, W.data(), &edge, 1, 1, 1, NB);
+    logistic_mixture_forward(&l_mode, W.data(), &m1, 1, 1, 1, NB);
+    EXPECT_GT(l_edge, l_mode) << "the case where the discretized argmax would pick the edge";
+  }
+  // for narrow components the mode agrees with the argmax of the forward over all bins, in float too
   {
     std::vector<float> Pf(P.begin(), P.end());
     for (int a = 0; a < A; a++) {

@@ -1,0 +1,174 @@
+// `mcil dashboard`: binds the telemetry endpoints (net::TelemetryCollector), feeds every message
+// into a DashboardModel and shows it: an ncurses screen when stdout is a terminal, else (or with
+// --plain) a few plain lines every --every seconds. q (or Ctrl-C) quits.
+#include <curses.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <ctime>
+#include <string>
+
+#include "common/flags.h"
+#include "evaluator/dashboard_view.h"
+#include "net/telemetry.h"
+#include "proto/config.h"
+
+namespace mcil {
+
+namespace {
+
+volatile std::sig_atomic_t g_stop = 0;
+void on_signal(int) { g_stop = 1; }
+
+std::string utc_stamp() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char b[32];
+  std::strftime(b, sizeof b, "%H:%M:%SZ", &tm);
+  return b;
+}
+
+// the ncurses screen for the lifetime of the object (endwin even when something throws).
+class Curses {
+ public:
+  bool open() {
+    screen_ = newterm(nullptr, stdout, stdin);
+    if (!screen_) return false;
+    set_term(screen_);
+    cbreak();
+    noecho();
+    nodelay(stdscr, TRUE);
+    keypad(stdscr, TRUE);
+    curs_set(0);
+    return true;
+  }
+  ~Curses() {
+    if (!screen_) return;
+    endwin();
+    delscreen(screen_);
+  }
+  void draw(const eval::DashboardModel& m, eval::DashboardModel::Clock::time_point now) {
+    int h = 0, w = 0;
+    getmaxyx(stdscr, h, w);
+    eval::TextGrid g(w, h);
+    eval::render_screen(m, now, g);
+    erase();
+    for (int y = 0; y < h; ++y) {
+      const std::string& row = g.row(y);
+      // the bottom-right cell is left alone: writing it would scroll some terminals.
+      mvaddnstr(y, 0, row.c_str(), y + 1 == h ? w - 1 : w);
+      if (row.compare(0, 3, "-- ") == 0) mvchgat(y, 0, w, A_BOLD, 0, nullptr);
+    }
+    refresh();
+  }
+  // true when q was pressed.
+  bool quit_key() {
+    for (int c; (c = getch()) != ERR;)
+      if (c == 'q' || c == 'Q') return true;
+    return false;
+  }
+
+ private:
+  SCREEN* screen_ = nullptr;
+};
+
+}  // namespace
+
+int cmd_dashboard(int argc, char** argv) {
+  Flags f("dashboard",
+          "Live view of training and evaluation: binds net.metrics_endpoint and net.results_endpoint and shows loss "
+          "curves, throughput, data wait, Multi-18 / Chain-N success of the newest parameters and process health.");
+  f.add_config_flags();
+  f.add_bool("plain", "plain periodic lines instead of the terminal UI (the default when stdout is not a terminal)");
+  f.add("every", "5", "seconds between plain lines");
+  f.add("refresh-ms", "500", "screen refresh period of the terminal UI");
+  f.add("seconds", "0", "stop after this many seconds (0: until q or Ctrl-C)");
+  f.add("metrics-endpoint", "", "bind here for metrics (default net.metrics_endpoint)");
+  f.add("results-endpoint", "", "bind here for eval results (default net.results_endpoint)");
+  if (!f.parse(argc, argv)) return 0;
+  const proto::Config cfg = load_config(f.str("config"), f.overrides());
+  const double every = f.f64("every"), seconds = f.f64("seconds");
+  const int64_t refresh_ms = f.i64("refresh-ms");
+  if (!(every > 0)) throw FlagError("--every must be > 0 seconds");
+  if (!(seconds >= 0)) throw FlagError("--seconds must be >= 0");
+  if (refresh_ms < 10) throw FlagError("--refresh-ms must be >= 10");
+
+  net::TelemetryCollector collector(cfg, f.str("metrics-endpoint"), f.str("results-endpoint"));
+  using Clock = eval::DashboardModel::Clock;
+  const auto t0 = Clock::now();
+  eval::DashboardModel model(cfg.net().peer_timeout_ms(), 600000, t0);
+
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  Curses curses;
+  bool tui = !f.on("plain") && ::isatty(STDOUT_FILENO) && ::isatty(STDIN_FILENO);
+  if (tui && !curses.open()) {
+    std::fprintf(stderr, "mcil dashboard: cannot open the terminal (TERM=%s); plain lines instead\n",
+                 getenv("TERM") ? getenv("TERM") : "unset");
+    tui = false;
+  }
+  if (!tui) {
+    std::printf("%s dashboard: metrics on %s, results on %s\n", utc_stamp().c_str(),
+                (f.str("metrics-endpoint").empty() ? cfg.net().metrics_endpoint() : f.str("metrics-endpoint")).c_str(),
+                (f.str("results-endpoint").empty() ? cfg.net().results_endpoint() : f.str("results-endpoint")).c_str());
+    std::fflush(stdout);
+  }
+
+  const auto period = tui ? std::chrono::milliseconds(refresh_ms)
+                          : std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(every));
+  const auto end = seconds > 0
+                       ? t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds))
+                       : Clock::time_point::max();
+  auto next_show = tui ? t0 : t0 + period;
+  auto print = [&] {
+    for (const auto& line : eval::plain_lines(model, Clock::now(), utc_stamp())) std::printf("%s\n", line.c_str());
+    std::fflush(stdout);
+  };
+  while (!g_stop) {
+    const auto now = Clock::now();
+    if (now >= end) break;
+    if (now >= next_show) {
+      model.set_drops(collector.drops().total());
+      if (tui)
+        curses.draw(model, now);
+      else
+        print();
+      next_show = now + period;
+    }
+    if (tui && curses.quit_key()) break;
+    // wait for messages until the next frame (at most 50 ms, so keys stay responsive).
+    const auto wait = std::min(std::min(next_show, end) - Clock::now(), Clock::duration(std::chrono::milliseconds(50)));
+    const int wait_ms =
+        std::max<int>(0, static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(wait).count()));
+    for (const net::Telemetry* t = collector.next(wait_ms); t; t = collector.next(0)) {
+      const auto at = Clock::now();
+      switch (t->kind) {
+        case proto::METRICS:
+          model.on_metrics(t->sender, t->metrics, at);
+          break;
+        case proto::EVAL_RESULT:
+          model.on_result(t->sender, t->result, at);
+          break;
+        case proto::HELLO:
+          model.on_hello(t->sender, t->hello, at);
+          break;
+        case proto::HEARTBEAT:
+          model.on_heartbeat(t->sender, t->heartbeat, at);
+          break;
+        default:
+          break;
+      }
+      if (Clock::now() >= next_show) break;
+    }
+  }
+  if (!tui) {
+    model.set_drops(collector.drops().total());
+    print();
+  }
+  return 0;
+}
+
+}  // namespace mcil

@@ -1,0 +1,418 @@
+#include "replay/batch_builder.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <random>
+#include <stdexcept>
+
+#include "common/log.h"
+#include "lang/phrases.h"
+#include "model/model.h"
+#include "replay/annotations.h"
+#include "sim/env.h"
+
+namespace mcil::replay {
+
+lang::Tokenizer training_tokenizer(const proto::Config& cfg) {
+  return lang::Tokenizer::from_phrasebook(cfg.lang().vocab_size());
+}
+
+void state_normalization(const replay::ShardSet& play, float* mean, float* sd) {
+  constexpr int n = model::kStateDim;
+  double s[n] = {}, s2[n] = {};
+  double count = 0;
+  for (size_t e = 0; e < play.num_episodes(); ++e) {
+    const replay::EpisodeRef& ep = play.episode(e);
+    const replay::FrameSpan f = play.frames(e, 0, ep.frames);
+    for (int t = 0; t < f.count; ++t) {
+      const float* x = f.states + size_t(t) * n;
+      for (int j = 0; j < n; ++j) s[j] += x[j], s2[j] += double(x[j]) * x[j];
+    }
+    count += f.count;
+  }
+  if (count == 0) throw std::invalid_argument("state_normalization: the play shards hold no frames");
+  for (int j = 0; j < n; ++j) {
+    const double m = s[j] / count;
+    mean[j] = float(m);
+    sd[j] = float(std::max(1e-3, std::sqrt(std::max(0.0, s2[j] / count - m * m))));
+  }
+}
+
+struct BatchBuilder::Dataset {
+  std::string name;
+  model::GoalKind goal = model::GoalKind::kObs;
+  const replay::ShardSet* set = nullptr;
+  // play datasets: uniform over every window.
+  std::unique_ptr<replay::WindowSampler> sampler;
+  // language datasets: the resolved annotation windows and their padded token rows.
+  std::vector<replay::Window> windows;  // [N]
+  std::vector<int32_t> tokens;          // [N, L]
+  std::vector<int32_t> token_lengths;   // [N]
+  int L = 0;
+  // demo datasets (sampler over demo episodes): items are the set's episodes (N = episodes).
+  bool demos = false;
+  std::vector<std::string> demo_text;   // [episodes] the demo's instruction ("" if no demo)
+  std::vector<int32_t> task_of;         // [N] task_id goals: the item's task
+  // lang_pretrained: one row per distinct instruction.
+  int D = 0;
+  std::vector<float> embed;             // [U, D]
+  std::vector<int32_t> embed_row;       // [N] item -> row of embed
+  // restricted play: sampler episode i is frames [seg_offset[i], ..) of set episode seg_episode[i].
+  std::vector<int64_t> seg_episode;
+  std::vector<int32_t> seg_offset;
+  int64_t frames = 0;                   // frames the windows are drawn from
+  replay::Rng rng;                      // language: which annotation
+  std::vector<replay::Window> draw;     // [B] scratch
+  std::vector<uint32_t> pick;           // [B] language: annotation index of each row
+};
+
+namespace {
+
+// padded subword rows of `texts` into d.tokens [N, L] (rows as wide as the longest text). texts
+// that are "" (items never drawn) get an all-padding row when `allow_empty`.
+void tokenize_rows(const lang::Tokenizer& tok, const std::vector<std::string>& texts, bool allow_empty,
+                   const std::string& what, int32_t L0, std::vector<int32_t>& tokens, std::vector<int32_t>& lengths,
+                   int& L) {
+  const int n = static_cast<int>(texts.size());
+  L = L0;
+  tokens.assign(size_t(n) * L, 0);
+  lengths.assign(n, 0);
+  int longest = 1;
+  for (int i = 0; i < n; ++i) {
+    if (allow_empty && texts[i].empty()) continue;
+    const int len = tok.encode_padded(texts[i], &tokens[size_t(i) * L], L);
+    if (len < 1) throw std::invalid_argument(what + " " + std::to_string(i) + ": empty instruction");
+    lengths[i] = len;
+    longest = std::max(longest, len);
+  }
+  // keep the rows as wide as the longest instruction: less padding for the encoder.
+  if (longest < L) {
+    for (int i = 0; i < n; ++i) std::copy_n(&tokens[size_t(i) * L], longest, &tokens[size_t(i) * longest]);
+    tokens.resize(size_t(n) * longest);
+    L = longest;
+  }
+}
+
+// one embedding row per distinct text of `texts` ("" entries get row -1: never drawn).
+void embed_rows(SentenceEncoder& enc, const std::vector<std::string>& texts, std::vector<float>& embed,
+                std::vector<int32_t>& row_of) {
+  std::map<std::string_view, int32_t> row;
+  row_of.assign(texts.size(), -1);
+  for (size_t i = 0; i < texts.size(); ++i)
+    if (!texts[i].empty()) row_of[i] = row.emplace(texts[i], int32_t(row.size())).first->second;
+  const int D = enc.dim();
+  embed.assign(row.size() * size_t(D), 0.f);
+  std::vector<std::pair<std::string_view, int32_t>> todo(row.begin(), row.end());
+  // encoders are thread-safe; each row is written by one thread.
+#pragma omp parallel for schedule(dynamic, 8)
+  for (int64_t i = 0; i < int64_t(todo.size()); ++i) enc.encode(todo[size_t(i)].first, &embed[size_t(todo[size_t(i)].second) * D]);
+}
+
+constexpr uint64_t kDemoLangTag = 0x64656d6f6c616e67ull;  // "demolang"
+constexpr uint64_t kRestrictTag = 0x7265737472696374ull;  // "restrict"
+
+}  // namespace
+
+BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok, uint64_t seed, uint64_t stream,
+                           SentenceEncoder* enc)
+    : T_(cfg.train().window_max()), wmin_(cfg.train().window_min()), seed_(seed), stream_(stream) {
+  if (cfg.model().obs() != "state")
+    throw std::invalid_argument("learner batch builder: model.obs \"" + cfg.model().obs() +
+                                "\" is not supported yet (state observations only)");
+  const sim::ActionBounds& ab = sim::action_bounds();
+  quant_ = std::make_unique<model::ActionQuantizer>(model::action_quantizer(cfg.model(), ab.lo, ab.hi));
+  if (cfg.train().datasets_size() == 0) throw std::invalid_argument("train.datasets is empty: nothing to train on");
+  // the pretrained encoder, opened on first need (unless given) and closed after construction:
+  // its cache file keeps the embeddings for the next run.
+  std::unique_ptr<CachedSentenceEncoder> own_enc;
+  auto encoder = [&](const proto::DatasetConfig& dc) -> SentenceEncoder& {
+    if (!enc) {
+      try {
+        own_enc = std::make_unique<CachedSentenceEncoder>(open_sentence_encoder(cfg.lang().pretrained_dir()),
+                                                          cfg.lang().embedding_cache());
+      } catch (const std::exception& e) {
+        throw std::runtime_error("dataset '" + dc.name() + "' (goal lang_pretrained, lang.pretrained_dir): " + e.what());
+      }
+      enc = own_enc.get();
+    }
+    if (enc->dim() != cfg.model().pretrained_dim())
+      throw std::invalid_argument("dataset '" + dc.name() + "': the sentence encoder gives " + std::to_string(enc->dim()) +
+                                  "-d embeddings but model.pretrained_dim is " +
+                                  std::to_string(cfg.model().pretrained_dim()));
+    return *enc;
+  };
+  for (const auto& dc : cfg.train().datasets()) {
+    auto d = std::make_unique<Dataset>();
+    d->name = dc.name();
+    d->goal = model::goal_kind_from_string(dc.goal());
+    const bool lang_goal = dc.goal() == "lang_scratch" || dc.goal() == "lang_pretrained";
+    std::string windows = dc.windows();
+    if (windows.empty()) windows = lang_goal ? "annotations" : dc.goal() == "task_id" ? "demos" : "play";
+    if (windows != "play" && windows != "annotations" && windows != "demos")
+      throw std::invalid_argument("dataset '" + dc.name() + "': windows \"" + windows +
+                                  "\" must be play, annotations or demos");
+    if (dc.goal() == "image")
+      throw std::invalid_argument("dataset '" + dc.name() +
+                                  "': goal \"image\" is not supported by the learner's batch builder yet");
+    if ((dc.max_frames() != 0 || dc.match_demo_frames()) && windows != "play")
+      throw std::invalid_argument("dataset '" + dc.name() + "': max_frames / match_demo_frames restrict play windows only");
+    if (dc.max_frames() < 0) throw std::invalid_argument("dataset '" + dc.name() + "': max_frames must be >= 0");
+    if (lang_goal && windows == "play")
+      throw std::invalid_argument("dataset '" + dc.name() + "': a language goal needs windows annotations or demos");
+    if (dc.goal() == "task_id" && windows != "demos")
+      throw std::invalid_argument("dataset '" + dc.name() + "': goal task_id needs windows demos (play has no task labels)");
+    if (dc.goal() == "lang_scratch" && !tok)
+      throw std::invalid_argument("dataset '" + dc.name() + "': lang_scratch needs a tokenizer");
+    if (windows == "play") {
+      const std::string dir = dc.source().empty() ? cfg.replay().play_dir() : dc.source();
+      d->set = &open_set(dir);
+      if (dc.max_frames() == 0 && !dc.match_demo_frames()) {
+        d->sampler = std::make_unique<replay::WindowSampler>(replay::episode_lengths(*d->set, "play"), wmin_, T_, seed);
+        d->frames = d->set->total_frames();
+      } else {
+        int64_t budget = dc.max_frames();
+        if (dc.match_demo_frames()) {
+          const replay::ShardSet& demos = open_set(cfg.replay().demo_dir());
+          int64_t n = 0;
+          for (int32_t f : replay::episode_lengths(demos, "demo")) n += f;
+          if (n == 0)
+            throw std::invalid_argument("dataset '" + dc.name() + "': match_demo_frames but " + cfg.replay().demo_dir() +
+                                        " (replay.demo_dir) holds no demonstration");
+          budget = dc.max_frames() > 0 ? std::min(budget, n) : n;
+        }
+        init_restricted_play(*d, budget, seed);
+      }
+    } else if (windows == "demos") {
+      init_demos(*d, dc, dc.source().empty() ? cfg.replay().demo_dir() : dc.source(), seed);
+      if (dc.goal() == "lang_scratch")
+        tokenize_rows(*tok, d->demo_text, true, "dataset '" + dc.name() + "': demo episode", tok->max_tokens(), d->tokens,
+                      d->token_lengths, d->L);
+      else if (dc.goal() == "lang_pretrained")
+        embed_rows(encoder(dc), d->demo_text, d->embed, d->embed_row);
+    } else {
+      const std::string file = dc.source().empty() ? cfg.replay().annotations() : dc.source();
+      const proto::AnnotationSet ann = replay::read_annotations(file);
+      if (ann.annotations_size() == 0)
+        throw std::invalid_argument("dataset '" + dc.name() + "': annotation file " + file + " holds no annotation");
+      d->set = &open_set(cfg.replay().play_dir());
+      const int n = ann.annotations_size();
+      d->windows.resize(n);
+      std::vector<std::string> texts(n);
+      for (int i = 0; i < n; ++i) {
+        replay::Window w = replay::resolve_annotation(ann, i, *d->set);
+        if (w.length < 2 || w.length > T_)
+          throw std::invalid_argument("annotation " + std::to_string(i) + " of " + file + ": window length " +
+                                      std::to_string(w.length) + " outside 2.." + std::to_string(T_) +
+                                      " (train.window_max)");
+        d->windows[i] = w;
+        d->frames += w.length;
+        texts[i] = ann.annotations(i).instruction();
+        if (texts[i].empty())
+          throw std::invalid_argument("annotation " + std::to_string(i) + " of " + file + ": empty instruction");
+      }
+      if (dc.goal() == "lang_scratch") {
+        tokenize_rows(*tok, texts, false, "annotation", tok->max_tokens(), d->tokens, d->token_lengths, d->L);
+      } else {
+        SentenceEncoder& e = encoder(dc);
+        MCIL_LOG(info) << "dataset " << dc.name() << ": embedding the instructions of " << n << " annotations with "
+                       << e.name() << " (cached in " << (cfg.lang().embedding_cache().empty() ? "memory only" : cfg.lang().embedding_cache()) << ")";
+        const auto t0 = std::chrono::steady_clock::now();
+        embed_rows(e, texts, d->embed, d->embed_row);
+        MCIL_LOG(info) << "dataset " << dc.name() << ": " << d->embed.size() / size_t(e.dim())
+                       << " distinct instructions embedded in "
+                       << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s";
+      }
+    }
+    if (d->goal == model::GoalKind::kLangPretrained) d->D = cfg.model().pretrained_dim();
+    ds_.push_back(std::move(d));
+  }
+  if (own_enc) {
+    try {
+      const std::filesystem::path parent = std::filesystem::path(cfg.lang().embedding_cache()).parent_path();
+      std::error_code ec;
+      if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+      own_enc->save();
+    } catch (const std::exception& e) {
+      MCIL_LOG(warn) << "embedding cache not saved: " << e.what();
+    }
+  }
+  set_step(0);
+}
+
+void BatchBuilder::init_demos(Dataset& d, const proto::DatasetConfig& dc, const std::string& dir, uint64_t seed) {
+  d.set = &open_set(dir);
+  d.demos = true;
+  const std::vector<int32_t> frames = replay::episode_lengths(*d.set, "demo");
+  const size_t E = frames.size();
+  d.demo_text.assign(E, "");
+  d.task_of.assign(E, -1);
+  const lang::Phrasebook& pb = lang::Phrasebook::get();
+  int demos = 0, short_demos = 0;
+  for (size_t e = 0; e < E; ++e) {
+    const proto::Episode& m = d.set->episode_meta(e);
+    if (m.mode() != "demo") continue;
+    const auto task = sim::task_from_name(m.task());
+    if (!task)
+      throw std::invalid_argument("dataset '" + dc.name() + "': demo episode " + std::to_string(e) + " in " + dir +
+                                  " names an unknown task '" + m.task() + "'");
+    ++demos;
+    short_demos += frames[e] < wmin_;
+    d.frames += frames[e];
+    d.task_of[e] = static_cast<int32_t>(*task);
+    // one instruction per demo, a function of the demo alone (not of the set or the run seed).
+    std::mt19937_64 rng(replay::derive_seed({kDemoLangTag, uint64_t(*task), uint64_t(m.demo_index())}));
+    d.demo_text[e] = pb.sample_train(sim::task_name(*task), rng);
+  }
+  if (demos == 0)
+    throw std::invalid_argument("dataset '" + dc.name() + "': " + dir +
+                                " holds no demonstration (collect some with `mcil collect --mode demos`)");
+  if (short_demos > 0)
+    MCIL_LOG(warn) << "dataset " << dc.name() << ": " << short_demos << " of " << demos << " demos are shorter than "
+                   << wmin_ << " frames (train.window_min) and hold no window";
+  d.sampler = std::make_unique<replay::WindowSampler>(frames, wmin_, T_, seed);
+}
+
+void BatchBuilder::init_restricted_play(Dataset& d, int64_t budget, uint64_t seed) {
+  // chunks of the play episodes in a fixed random order (the same for every run and rank),
+  // taken until the budget is spent; the last one is cut to fit.
+  const std::vector<int32_t> frames = replay::episode_lengths(*d.set, "play");
+  const int32_t chunk = 8 * T_;
+  std::vector<std::pair<int64_t, int32_t>> chunks;  // (episode, offset)
+  for (size_t e = 0; e < frames.size(); ++e)
+    for (int32_t o = 0; frames[e] - o >= wmin_; o += chunk) chunks.push_back({int64_t(e), o});
+  replay::Rng rng(replay::derive_seed({kRestrictTag, uint64_t(budget)}));
+  for (size_t i = chunks.size(); i > 1; --i) std::swap(chunks[i - 1], chunks[rng.below(i)]);
+  std::vector<std::tuple<int64_t, int32_t, int32_t>> take;  // (episode, offset, frames)
+  int64_t left = budget;
+  for (const auto& [e, o] : chunks) {
+    const int32_t n = int32_t(std::min<int64_t>({chunk, frames[e] - o, left}));
+    if (n < wmin_) break;
+    take.push_back({e, o, n});
+    left -= n;
+  }
+  if (take.empty())
+    throw std::invalid_argument("dataset '" + d.name + "': restricted play of " + std::to_string(budget) +
+                                " frames holds no window of " + std::to_string(wmin_) + " frames");
+  std::sort(take.begin(), take.end());
+  std::vector<int32_t> seg_frames;
+  for (const auto& [e, o, n] : take) {
+    d.seg_episode.push_back(e);
+    d.seg_offset.push_back(o);
+    seg_frames.push_back(n);
+    d.frames += n;
+  }
+  MCIL_LOG(info) << "dataset " << d.name << ": restricted play, " << d.frames << " of " << d.set->total_frames()
+                 << " play frames in " << take.size() << " chunks";
+  d.sampler = std::make_unique<replay::WindowSampler>(std::move(seg_frames), wmin_, T_, seed);
+}
+
+BatchBuilder::~BatchBuilder() = default;
+
+const replay::ShardSet& BatchBuilder::open_set(const std::string& dir) {
+  for (size_t i = 0; i < set_dirs_.size(); ++i)
+    if (set_dirs_[i] == dir) return *sets_[i];
+  sets_.push_back(std::make_unique<replay::ShardSet>(replay::ShardSet::open_dir(dir)));
+  set_dirs_.push_back(dir);
+  return *sets_.back();
+}
+
+const std::string& BatchBuilder::name(int k) const { return ds_.at(k)->name; }
+model::GoalKind BatchBuilder::goal(int k) const { return ds_.at(k)->goal; }
+uint64_t BatchBuilder::num_windows(int k) const {
+  const Dataset& d = *ds_.at(k);
+  return d.sampler ? d.sampler->num_windows() : d.windows.size();
+}
+int64_t BatchBuilder::num_frames(int k) const { return ds_.at(k)->frames; }
+const std::string& BatchBuilder::demo_instruction(int k, int64_t episode) const {
+  static const std::string none;
+  const Dataset& d = *ds_.at(k);
+  return episode >= 0 && size_t(episode) < d.demo_text.size() ? d.demo_text[size_t(episode)] : none;
+}
+
+const replay::ShardSet& BatchBuilder::play_shards() const {
+  for (const auto& d : ds_)
+    if (d->sampler) return *d->set;
+  if (!sets_.empty()) return *sets_[0];
+  throw std::logic_error("BatchBuilder: no play dataset");
+}
+
+void BatchBuilder::set_step(int64_t step) {
+  for (size_t k = 0; k < ds_.size(); ++k) {
+    const uint64_t s = replay::derive_seed({seed_, stream_, uint64_t(step), uint64_t(k)});
+    if (ds_[k]->sampler)
+      ds_[k]->sampler->set_rng_state(s);
+    else
+      ds_[k]->rng.set_state(s);
+  }
+}
+
+void BatchBuilder::build(int k, int B, model::Batch& out) {
+  Dataset& d = *ds_.at(k);
+  if (B <= 0) throw std::invalid_argument("BatchBuilder::build: B must be positive");
+  d.draw.resize(B);  // no reallocation once B has been seen
+  if (d.sampler) {
+    d.sampler->sample(d.draw.data(), B);
+    // restricted play: sampler episodes are chunks of the set's episodes
+    if (!d.seg_episode.empty())
+      for (int b = 0; b < B; ++b) {
+        replay::Window& w = d.draw[b];
+        w.start += d.seg_offset[size_t(w.episode)];
+        w.episode = d.seg_episode[size_t(w.episode)];
+      }
+    // demos: the item is the episode
+    if (d.demos) {
+      d.pick.resize(B);
+      for (int b = 0; b < B; ++b) d.pick[b] = uint32_t(d.draw[b].episode);
+    }
+  } else {
+    d.pick.resize(B);
+    for (int b = 0; b < B; ++b) {
+      d.pick[b] = uint32_t(d.rng.below(d.windows.size()));
+      d.draw[b] = d.windows[d.pick[b]];
+    }
+  }
+  out.resize(B, T_, false);
+  for (int b = 0; b < B; ++b) {
+    const replay::Window& w = d.draw[b];
+    const replay::FrameSpan f = d.set->frames(size_t(w.episode), w.start, w.length);
+    out.lengths[b] = w.length;
+    float* st = &out.states[size_t(b) * T_ * model::kStateDim];
+    int32_t* ac = &out.actions[size_t(b) * T_ * model::kActionDim];
+    std::copy_n(f.states, size_t(w.length) * model::kStateDim, st);
+    for (int t = 0; t < w.length; ++t) quant_->quantize(f.actions + size_t(t) * model::kActionDim, f.states + size_t(t) * model::kStateDim,
+                                                    ac + size_t(t) * model::kActionDim);
+    // padding past the length is ignored by the model; repeat the last frame to keep it finite.
+    for (int t = w.length; t < T_; ++t) {
+      std::copy_n(st + size_t(w.length - 1) * model::kStateDim, model::kStateDim, st + size_t(t) * model::kStateDim);
+      std::copy_n(ac + size_t(w.length - 1) * model::kActionDim, model::kActionDim, ac + size_t(t) * model::kActionDim);
+    }
+  }
+  if (d.goal == model::GoalKind::kObs) {
+    out.fill_obs_goal_from_last();
+  } else if (d.goal == model::GoalKind::kLangPretrained) {
+    // the chosen items' instruction embeddings
+    out.goal = model::GoalKind::kLangPretrained;
+    out.lang_embed.resize(size_t(B) * d.D);
+    for (int b = 0; b < B; ++b)
+      std::copy_n(&d.embed[size_t(d.embed_row[d.pick[b]]) * d.D], d.D, &out.lang_embed[size_t(b) * d.D]);
+  } else if (d.goal == model::GoalKind::kTaskId) {
+    out.goal = model::GoalKind::kTaskId;
+    out.task_ids.resize(B);
+    for (int b = 0; b < B; ++b) out.task_ids[b] = d.task_of[d.pick[b]];
+  } else {
+    // the chosen annotations' token rows
+    out.goal = model::GoalKind::kLangScratch;
+    out.L = d.L;
+    out.tokens.resize(size_t(B) * d.L);
+    out.token_lengths.resize(B);
+    for (int b = 0; b < B; ++b) {
+      std::copy_n(&d.tokens[size_t(d.pick[b]) * d.L], d.L, &out.tokens[size_t(b) * d.L]);
+      out.token_lengths[b] = d.token_lengths[d.pick[b]];
+    }
+  }
+}
+
+}  // namespace mcil::replay

@@ -1,0 +1,326 @@
+// the dashboard's model (state from a scripted sequence of messages, alive/dead after the
+// timeout) and its drawing (plain lines, the screen grid at 80x24 and odd sizes).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "evaluator/dashboard_view.h"
+
+namespace {
+
+using mcil::eval::DashboardModel;
+using mcil::eval::TextGrid;
+using Clock = DashboardModel::Clock;
+using std::chrono::milliseconds;
+
+mcil::proto::Metrics metrics(int64_t step, std::initializer_list<std::pair<const char*, double>> values) {
+  mcil::proto::Metrics m;
+  m.set_step(step);
+  for (const auto& [n, v] : values) {
+    auto* mv = m.add_values();
+    mv->set_name(n);
+    mv->set_value(v);
+  }
+  return m;
+}
+
+mcil::proto::EvalResult result(int64_t step, const char* suite, const char* task, bool ok, int done = 0,
+                               int total = 0) {
+  mcil::proto::EvalResult r;
+  r.set_param_step(step);
+  r.set_suite(suite);
+  r.set_task(task);
+  r.set_success(ok);
+  r.set_stages_done(done);
+  r.set_stages_total(total);
+  return r;
+}
+
+mcil::proto::Heartbeat beat(const char* role, uint32_t id, const char* status) {
+  mcil::proto::Heartbeat hb;
+  hb.set_role(role);
+  hb.set_id(id);
+  hb.set_status(status);
+  return hb;
+}
+
+bool contains(const std::string& s, const std::string& what) { return s.find(what) != std::string::npos; }
+
+// a model fed with a small training run and two parameter versions of results.
+struct Scripted {
+  Clock::time_point t0 = Clock::now();
+  DashboardModel m{3000, 600000, t0};
+  Scripted() {
+    mcil::proto::Hello h;
+    h.set_role("learner");
+    h.set_id(0);
+    m.on_hello("learner-0", h, t0);
+    m.on_heartbeat("evaluator-1", beat("evaluator", 1, "multi18 3/18"), t0);
+    for (int k = 1; k <= 5; ++k)
+      m.on_metrics("learner-0",
+                   metrics(k * 10, {{"loss", 3.5 - 0.25 * k},
+                                    {"nll/play_goal", 1.0 + 0.04 * k},
+                                    {"nll/play_lang", 1.3},
+                                    {"frames_per_s", 850},
+                                    {"data_wait_ms", 12.5},
+                                    {"grad_norm", 4.0}}),
+                   t0 + milliseconds(100 * k));
+    // version 100: open_drawer 3/4, push_red 0/1, chain2 1/2 and 2/2
+    for (bool ok : {true, true, false, true}) m.on_result("evaluator-1", result(100, "multi18", "open_drawer", ok), t0);
+    m.on_result("evaluator-1", result(100, "multi18", "push_red", false), t0);
+    m.on_result("evaluator-1", result(100, "chain2", "open_drawer>push_red", false, 1, 2), t0);
+    m.on_result("evaluator-1", result(100, "chain2", "open_drawer>push_red", true, 2, 2), t0);
+    // version 200 arrives later: one success
+    m.on_result("evaluator-1", result(200, "multi18", "close_drawer", true), t0 + milliseconds(600));
+    // refused: unknown task, unknown suite
+    m.on_result("evaluator-1", result(200, "multi18", "fly_away", true), t0);
+    m.on_result("evaluator-1", result(200, "chain9", "x", true), t0);
+  }
+};
+
+TEST(DashboardModel, AccumulatesMetricsByRole) {
+  Scripted s;
+  const auto& m = s.m;
+  EXPECT_EQ(m.step(), 50);
+  EXPECT_EQ(m.metrics_messages(), 5u);
+  ASSERT_NE(m.total_loss(), nullptr);
+  EXPECT_EQ(m.total_loss()->size(), 5u);
+  EXPECT_DOUBLE_EQ(m.total_loss()->last(), 2.25);
+  EXPECT_EQ(m.total_loss()->last_step(), 50);
+  const auto nll = m.dataset_nll();
+  ASSERT_EQ(nll.size(), 2u);
+  EXPECT_EQ(nll[0].first, "play_goal");
+  EXPECT_NEAR(nll[0].second->last(), 1.2, 1e-12);
+  EXPECT_EQ(nll[1].first, "play_lang");
+  ASSERT_NE(m.throughput(), nullptr);
+  EXPECT_DOUBLE_EQ(m.throughput()->last(), 850);
+  std::string wait;
+  ASSERT_NE(m.data_wait(&wait), nullptr);
+  EXPECT_EQ(wait, "data_wait_ms");
+}
+
+TEST(DashboardModel, LossSlashDatasetWhenNoNll) {
+  DashboardModel m(3000);
+  m.on_metrics("learner-0", metrics(1, {{"loss/total", 2.0}, {"loss/play_goal", 1.5}, {"loss/play_lang", 2.5}}),
+               Clock::now());
+  ASSERT_NE(m.total_loss(), nullptr);
+  EXPECT_DOUBLE_EQ(m.total_loss()->last(), 2.0);
+  const auto nll = m.dataset_nll();
+  ASSERT_EQ(nll.size(), 2u);  // loss/total is the total, not a dataset
+  EXPECT_EQ(nll[0].first, "play_goal");
+  EXPECT_EQ(nll[1].first, "play_lang");
+}
+
+TEST(DashboardModel, EvalResultsPerNewestVersion) {
+  Scripted s;
+  const auto* v = s.m.newest();
+  ASSERT_NE(v, nullptr);
+  EXPECT_EQ(v->param_step, 200);
+  EXPECT_EQ(v->episodes, 1);
+  EXPECT_DOUBLE_EQ(v->multi18(), 1.0);
+  const auto* p = s.m.previous();
+  ASSERT_NE(p, nullptr);
+  EXPECT_EQ(p->param_step, 100);
+  const int od = static_cast<int>(mcil::sim::Task::kOpenDrawer), pr = static_cast<int>(mcil::sim::Task::kPushRed);
+  EXPECT_EQ(p->ok[od], 3);
+  EXPECT_EQ(p->n[od], 4);
+  EXPECT_EQ(p->n[pr], 1);
+  EXPECT_EQ(p->multi18_tasks(), 2);
+  EXPECT_DOUBLE_EQ(p->multi18(), (0.75 + 0.0) / 2);
+  EXPECT_EQ(p->chain_n[2], 2);
+  EXPECT_DOUBLE_EQ(p->chain_score[2] / p->chain_n[2], 0.75);
+  EXPECT_EQ(s.m.results(), 8u);
+  EXPECT_EQ(s.m.results_refused(), 2u);
+}
+
+TEST(DashboardModel, KeepsOnlyTheNewestVersions) {
+  DashboardModel m(3000);
+  for (int k = 0; k < 20; ++k) m.on_result("evaluator-0", result(k * 10, "multi18", "knock", true), Clock::now());
+  EXPECT_EQ(m.versions().size(), static_cast<size_t>(DashboardModel::kKeptVersions));
+  EXPECT_EQ(m.newest()->param_step, 190);
+}
+
+TEST(DashboardModel, AliveUntilSilentForTheTimeout) {
+  Scripted s;
+  auto& m = s.m;
+  const auto t0 = s.t0;
+  // learner last heard at t0+500ms, evaluator at t0+600ms
+  auto peers = m.peers(t0 + milliseconds(1000));
+  ASSERT_EQ(peers.size(), 2u);
+  EXPECT_EQ(peers[0].sender, "learner-0");  // learners sort first
+  EXPECT_EQ(peers[0].role, "learner");
+  EXPECT_TRUE(peers[0].alive);
+  EXPECT_NEAR(peers[0].last_heard_s, 0.5, 1e-6);
+  EXPECT_EQ(peers[1].sender, "evaluator-1");
+  EXPECT_EQ(peers[1].status, "multi18 3/18");
+  EXPECT_TRUE(peers[1].alive);
+  m.on_heartbeat("learner-0", beat("learner", 0, "step 60"), t0 + milliseconds(3000));
+  peers = m.peers(t0 + milliseconds(3700));  // evaluator silent 3.1 s > 3 s timeout
+  EXPECT_TRUE(peers[0].alive);
+  EXPECT_FALSE(peers[1].alive);
+  EXPECT_NEAR(peers[1].last_heard_s, 3.1, 1e-6);
+  // heard again: alive again
+  m.on_heartbeat("evaluator-1", beat("evaluator", 1, ""), t0 + milliseconds(3800));
+  EXPECT_TRUE(m.peers(t0 + milliseconds(3900))[1].alive);
+  // forgotten after the forget period
+  EXPECT_TRUE(m.peers(t0 + milliseconds(700000)).empty());
+}
+
+TEST(DashboardModel, LoadersReportedByTheLearner) {
+  const auto t0 = Clock::now();
+  DashboardModel m(3000, 600000, t0);
+  mcil::proto::Metrics mm = metrics(1, {{"loss", 1}});
+  for (int k = 0; k < 2; ++k) {
+    auto* p = mm.add_peers();
+    p->set_sender("loader-" + std::to_string(k));
+    p->set_role("loader");
+    p->set_id(k);
+    p->set_alive(k == 0);
+    p->set_last_heard_ms_ago(k == 0 ? 200 : 5000);
+  }
+  m.on_metrics("learner-0", mm, t0);
+  auto peers = m.peers(t0 + milliseconds(500));
+  ASSERT_EQ(peers.size(), 3u);
+  EXPECT_EQ(peers[1].sender, "loader-0");
+  EXPECT_EQ(peers[1].via, "learner-0");
+  EXPECT_TRUE(peers[1].alive);
+  EXPECT_NEAR(peers[1].last_heard_s, 0.7, 1e-6);
+  EXPECT_FALSE(peers[2].alive);  // the learner says loader-1 is dead
+  // the learner goes silent: what it said about its loaders is stale, so they count as dead too
+  peers = m.peers(t0 + milliseconds(4000));
+  EXPECT_FALSE(peers[0].alive);
+  EXPECT_FALSE(peers[1].alive);
+}
+
+TEST(Series, MergesPairsPastItsCapKeepingTheShape) {
+  mcil::eval::Series s(16);
+  for (int i = 0; i < 1000; ++i) s.add(i, i);
+  EXPECT_LE(s.size(), 16u);
+  EXPECT_GE(s.size(), 8u);
+  EXPECT_EQ(s.last_step(), 999);
+  for (size_t i = 1; i < s.size(); ++i) EXPECT_LT(s.values()[i - 1], s.values()[i]);
+  EXPECT_LT(s.values().front(), 100);
+  EXPECT_GT(s.values().back(), 900);
+  const auto r = s.resample(4);
+  ASSERT_EQ(r.size(), 4u);
+  EXPECT_LT(r[0], r[3]);
+}
+
+TEST(DashboardDraw, SparklineAndNumbers) {
+  EXPECT_EQ(mcil::eval::sparkline({0, 1, 2, 3, 4, 5, 6, 7, 8}, 9), "_.,:-=+*#");
+  EXPECT_EQ(mcil::eval::sparkline({0, 8}, 1), "#");  // the newest values
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(mcil::eval::sparkline({nan, 1, 1}, 3), " --");
+  EXPECT_EQ(mcil::eval::fmt_num(3.14159), "3.142");
+  EXPECT_EQ(mcil::eval::fmt_num(12345), "12.3k");
+  EXPECT_EQ(mcil::eval::fmt_num(nan), "-");
+}
+
+TEST(DashboardDraw, PlainLines) {
+  Scripted s;
+  const auto lines = mcil::eval::plain_lines(s.m, s.t0 + milliseconds(1000), "12:00:00Z");
+  ASSERT_EQ(lines.size(), 3u);
+  EXPECT_EQ(
+      lines[0],
+      "12:00:00Z train step 50 loss 2.250 nll play_goal 1.200 play_lang 1.300 frames/s 850 data_wait_ms 12.5 (5 msgs)");
+  EXPECT_EQ(lines[1],
+            "12:00:00Z eval params 200: multi18 100.0% (1 tasks) [1 results] | params 100: multi18 37.5% (refused 2)");
+  EXPECT_EQ(lines[2], "12:00:00Z peers 2/2 alive: learner-0 ok 0.5s, evaluator-1 ok 0.4s");
+
+  DashboardModel empty(3000);
+  const auto e = mcil::eval::plain_lines(empty, Clock::now(), "");
+  ASSERT_EQ(e.size(), 3u);
+  EXPECT_EQ(e[0], "train: no metrics yet");
+  EXPECT_EQ(e[1], "eval: no results yet");
+  EXPECT_EQ(e[2], "peers 0/0 alive: nobody heard yet");
+}
+
+TEST(DashboardDraw, ScreenFits80x24) {
+  Scripted s;
+  // the chain results live in version 100; show them as the newest too
+  s.m.on_result("evaluator-1", result(300, "chain2", "open_drawer>push_red", true, 2, 2), s.t0);
+  s.m.on_result("evaluator-1", result(300, "multi18", "open_drawer", true), s.t0);
+  TextGrid g(80, 24);
+  mcil::eval::render_screen(s.m, s.t0 + milliseconds(1000), g);
+  const std::string screen = g.str();
+  for (int y = 0; y < 24; ++y) ASSERT_EQ(g.row(y).size(), 80u);
+  EXPECT_TRUE(contains(g.row(0), "mcil dashboard | step 50")) << screen;
+  EXPECT_TRUE(contains(g.row(0), "q quit")) << screen;
+  EXPECT_TRUE(contains(screen, "-- training: loss 2.250 at step 50")) << screen;
+  EXPECT_TRUE(contains(screen, "nll play_goal")) << screen;
+  EXPECT_TRUE(contains(screen, "frames/s  850")) << screen;
+  EXPECT_TRUE(contains(screen, "data_wait_ms")) << screen;
+  EXPECT_TRUE(contains(screen, "grad_norm 4.000")) << screen;
+  EXPECT_TRUE(contains(screen, "-- eval: params step 300")) << screen;
+  EXPECT_TRUE(contains(screen, "open_drawer    100% 1/1")) << screen;
+  EXPECT_TRUE(contains(screen, "Chain-2 100.0% (1)")) << screen;
+  EXPECT_TRUE(contains(screen, "-- processes: 2/2 alive")) << screen;
+  EXPECT_TRUE(contains(screen, "+ learner-0")) << screen;
+  EXPECT_TRUE(contains(screen, "+ evaluator-1 0.4s multi18 3/18")) << screen;
+  // every task is on the screen
+  for (int t = 0; t < mcil::sim::kNumTasks; ++t)
+    EXPECT_TRUE(contains(screen, std::string(mcil::sim::task_name(static_cast<mcil::sim::Task>(t))))) << t;
+  // the loss plot drew points: the falling curve starts high on the left
+  int marks = 0;
+  for (int y = 2; y < 10; ++y)
+    for (int x = 8; x < 80; ++x) marks += g.at(x, y) == '.' || g.at(x, y) == '-' || g.at(x, y) == '\'';
+  EXPECT_GE(marks, 5) << screen;
+  // dead after the timeout
+  TextGrid later(80, 24);
+  mcil::eval::render_screen(s.m, s.t0 + milliseconds(5000), later);
+  EXPECT_TRUE(contains(later.str(), "x evaluator-1 DEAD")) << later.str();
+  EXPECT_TRUE(contains(later.str(), "0/2 alive")) << later.str();
+}
+
+TEST(DashboardDraw, NeverLeavesTheGridWhateverItHolds) {
+  const auto t0 = Clock::now();
+  DashboardModel m(3000, 600000, t0);
+  const double inf = std::numeric_limits<double>::infinity(), nan = std::numeric_limits<double>::quiet_NaN();
+  const std::string long_name(300, 'n');
+  for (int k = 0; k < 700; ++k) {
+    mcil::proto::Metrics mm = metrics(k, {{"loss", k % 7 == 0 ? nan : (k % 11 == 0 ? inf : 1e12 * std::sin(k))},
+                                          {"nll/a", -k},
+                                          {"nll/b", 1},
+                                          {"nll/c", 2},
+                                          {"nll/d", 3},
+                                          {"nll/e_is_a_very_long_dataset_name_indeed", 4},
+                                          {"frames_per_s", 1e15},
+                                          {"data_wait_s", -1}});
+    auto* v = mm.add_values();
+    v->set_name(long_name + std::to_string(k % 50));
+    v->set_value(k);
+    m.on_metrics("learner-0", mm, t0);
+  }
+  for (int k = 0; k < 40; ++k) {
+    m.on_heartbeat("evaluator-" + std::to_string(k) + long_name, beat("evaluator", k, "status \x01\x7f\xe2\x9c\x93 ok"),
+                   t0 + milliseconds(k * 100));
+    m.on_result("evaluator-1", result(5, "multi18", "sweep_left", k % 2), t0);
+  }
+  for (auto [w, h] :
+       std::vector<std::pair<int, int>>{{80, 24}, {79, 23}, {40, 12}, {20, 5}, {1, 1}, {0, 0}, {200, 60}}) {
+    TextGrid g(w, h);
+    mcil::eval::render_screen(m, t0 + milliseconds(2500), g);
+    ASSERT_EQ(g.height(), h);
+    for (int y = 0; y < h; ++y) {
+      ASSERT_EQ(static_cast<int>(g.row(y).size()), w);
+      for (char c : g.row(y)) ASSERT_TRUE(c >= 32 && c < 127) << "unprintable " << int(c) << " at " << w << "x" << h;
+    }
+  }
+  TextGrid small(80, 24);
+  mcil::eval::render_screen(m, t0 + milliseconds(2500), small);
+  EXPECT_TRUE(contains(small.str(), "more (")) << small.str();  // 42 peers do not all fit in 80x24
+  EXPECT_FALSE(mcil::eval::plain_lines(m, t0, "x").empty());
+}
+
+TEST(TextGrid, ClipsAndReplacesUnprintable) {
+  TextGrid g(5, 2);
+  g.put(3, 0, "abcdef");
+  g.put(-2, 1, "xy\tz");
+  g.put(0, 5, "nothing");
+  EXPECT_EQ(g.row(0), "   ab");
+  EXPECT_EQ(g.row(1), "?z   ");
+  EXPECT_EQ(g.str(), "   ab\n?z   ");
+}
+
+}  // namespace

@@ -1,0 +1,390 @@
+// the batch builder's context datasets beyond relabeled play and scratch language
+// (replay/batch_builder.h): lang_pretrained over annotations, demos + language (LangBC),
+// task ids, restricted play; and the configs that use them (configs/transfer, langbc,
+// restricted). tiny synthetic shards; a fake encoder stands in for the pretrained one except in
+// the test that checks the real one (skipped when data/encoders/use-lite is not fetched).
+#include "replay/batch_builder.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <set>
+
+#include "lang/phrases.h"
+#include "proto/config.h"
+#include "replay/annotations.h"
+
+namespace mcil::replay {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct TempDir {
+  fs::path p;
+  TempDir() {
+    p = fs::temp_directory_path() / ("mcil_bb_test_" + std::to_string(::getpid()) + "_" +
+                                     ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(p);
+    fs::create_directories(p);
+  }
+  ~TempDir() { fs::remove_all(p); }
+  std::string operator/(const std::string& n) const { return (p / n).string(); }
+};
+
+// state[10] holds a frame id unique over every shard of a test: a batch row names its frames.
+constexpr int kIdDim = 10;
+
+void write_shard(const std::string& path, const std::vector<int>& lengths, float id0, const std::vector<proto::Episode>& metas) {
+  ShardWriter w(path, 0);
+  float s[kShardStateDim], a[kShardActionDim];
+  float id = id0;
+  for (size_t e = 0; e < lengths.size(); ++e) {
+    for (int t = 0; t < lengths[e]; ++t, id += 1) {
+      for (int i = 0; i < kShardStateDim; ++i) s[i] = 0.01f * float(i) + 0.001f * float(t % 7);
+      s[kIdDim] = id;
+      for (int i = 0; i < kShardActionDim; ++i) a[i] = s[i] + 0.002f * float((t + i) % 5);
+      w.add_frame(s, a, nullptr);
+    }
+    w.end_episode(metas[e]);
+  }
+  w.finish({});
+}
+
+proto::Episode play_meta() {
+  proto::Episode m;
+  m.set_mode("play");
+  return m;
+}
+proto::Episode demo_meta(const char* task, int index) {
+  proto::Episode m;
+  m.set_mode("demo");
+  m.set_task(task);
+  m.set_demo_index(index);
+  m.set_success(true);
+  return m;
+}
+
+// a deterministic stand-in for the pretrained encoder: a hash of the text spread over dim floats.
+class FakeEncoder : public SentenceEncoder {
+ public:
+  int dim() const override { return 512; }
+  std::string name() const override { return "fake"; }
+  std::string id() const override { return "fake:1"; }
+  void encode(std::string_view text, float* out) override {
+    ++calls;
+    uint64_t h = 1469598103934665603ull;
+    for (char c : text) h = (h ^ uint8_t(c)) * 1099511628211ull;
+    Rng r(h);
+    for (int i = 0; i < 512; ++i) out[i] = float(r.uniform() - 0.5);
+  }
+  std::vector<float> of(std::string_view text) {
+    std::vector<float> v(512);
+    encode(text, v.data());
+    --calls;
+    return v;
+  }
+  std::atomic<int> calls{0};
+};
+
+// play: 2 shards of 2 episodes (600 frames in all); demos: 6 demos of 3 tasks (40..70 frames);
+// 30 annotations of the play windows, 5 distinct instructions.
+struct Data {
+  TempDir tmp;
+  std::string play = tmp / "play", demos = tmp / "demos", ann = tmp / "ann.bin";
+  int demo_frames = 0;
+  std::vector<std::string> texts = {"open the drawer", "push the red button", "lift the block",
+                                    "close the sliding door", "turn the light on"};
+  Data() {
+    fs::create_directories(play);
+    fs::create_directories(demos);
+    write_shard(play + "/play-a000-00000.shard", {200, 100}, 0, {play_meta(), play_meta()});
+    write_shard(play + "/play-a000-00001.shard", {150, 150}, 300, {play_meta(), play_meta()});
+    const std::vector<int> dl = {40, 55, 70, 48, 63, 41};
+    write_shard(demos + "/demo-open_drawer-000.shard", {dl[0], dl[1]}, 10000,
+                {demo_meta("open_drawer", 0), demo_meta("open_drawer", 1)});
+    write_shard(demos + "/demo-push_red-000.shard", {dl[2], dl[3]}, 20000, {demo_meta("push_red", 0), demo_meta("push_red", 1)});
+    write_shard(demos + "/demo-grasp_lift-000.shard", {dl[4], dl[5]}, 30000,
+                {demo_meta("grasp_lift", 0), demo_meta("grasp_lift", 1)});
+    for (int n : dl) demo_frames += n;
+    const ShardSet set = ShardSet::open_dir(play);
+    proto::AnnotationSet a;
+    for (size_t s = 0; s < set.num_shards(); ++s) {
+      auto* sh = a.add_shards();
+      sh->set_name(set.shard_name(s));
+      sh->set_states_crc32(set.shard(s).header().states().crc32());
+      sh->set_frames(set.shard(s).frames());
+    }
+    for (int i = 0; i < 30; ++i) {
+      auto* x = a.add_annotations();
+      x->set_shard(i % 2);
+      x->set_episode((i / 2) % 2);
+      x->set_start(2 * i);
+      x->set_length(16 + i % 17);
+      x->set_instruction(texts[i % texts.size()]);
+      x->set_label("open_drawer");
+    }
+    write_annotations(ann, a);
+  }
+  proto::Config config(const std::vector<std::pair<std::string, std::string>>& datasets) const {
+    proto::Config c = load_config("cpu");
+    c.mutable_replay()->set_play_dir(play);
+    c.mutable_replay()->set_demo_dir(demos);
+    c.mutable_replay()->set_annotations(ann);
+    c.mutable_lang()->set_embedding_cache("");
+    c.mutable_train()->clear_datasets();
+    for (const auto& [goal, windows] : datasets) {
+      auto* d = c.mutable_train()->add_datasets();
+      d->set_name(goal + "_" + windows);
+      d->set_goal(goal);
+      d->set_windows(windows);
+    }
+    return c;
+  }
+};
+
+bool same_batch(const model::Batch& x, const model::Batch& y) {
+  return x.lengths == y.lengths && x.states == y.states && x.actions == y.actions && x.lang_embed == y.lang_embed &&
+         x.task_ids == y.task_ids && x.tokens == y.tokens && x.goal_states == y.goal_states;
+}
+
+TEST(BatchBuilder, LangPretrainedGoalIsTheEmbeddingOfEachWindowsInstruction) {
+  Data data;
+  FakeEncoder enc;
+  const proto::Config cfg = data.config({{"state", "play"}, {"lang_pretrained", "annotations"}});
+  BatchBuilder bb(cfg, nullptr, 5, 0, &enc);
+  EXPECT_EQ(enc.calls.load(), int(data.texts.size())) << "each distinct instruction is embedded once";
+  ASSERT_EQ(bb.num_windows(1), 30u);
+  EXPECT_EQ(bb.goal(1), model::GoalKind::kLangPretrained);
+  // (first frame id, length) -> instruction
+  const ShardSet set = ShardSet::open_dir(data.play);
+  const proto::AnnotationSet ann = read_annotations(data.ann);
+  std::map<std::pair<float, int>, std::string> text_of;
+  for (int i = 0; i < ann.annotations_size(); ++i) {
+    const Window w = resolve_annotation(ann, i, set);
+    text_of[{set.frames(size_t(w.episode), w.start, 1).states[kIdDim], w.length}] = ann.annotations(i).instruction();
+  }
+  const int B = 12, T = cfg.train().window_max();
+  model::Batch b, again;
+  bb.set_step(3);
+  bb.build(1, B, b);
+  ASSERT_EQ(b.B, B);
+  ASSERT_EQ(b.T, T);
+  ASSERT_EQ(b.goal, model::GoalKind::kLangPretrained);
+  ASSERT_EQ(b.lang_embed.size(), size_t(B) * 512);
+  ASSERT_EQ(b.actions.size(), size_t(B) * T * model::kActionDim);
+  std::set<std::string> seen;
+  for (int r = 0; r < B; ++r) {
+    const auto it = text_of.find({b.states[size_t(r) * T * model::kStateDim + kIdDim], b.lengths[r]});
+    ASSERT_NE(it, text_of.end()) << "row " << r << " is no annotated window";
+    const std::vector<float> want = enc.of(it->second);
+    EXPECT_TRUE(std::equal(want.begin(), want.end(), b.lang_embed.begin() + size_t(r) * 512)) << "row " << r;
+    seen.insert(it->second);
+  }
+  EXPECT_GT(seen.size(), 1u);
+  // a pure function of (seed, stream, step, dataset)
+  BatchBuilder bb2(cfg, nullptr, 5, 0, &enc);
+  bb2.set_step(3);
+  bb2.build(1, B, again);
+  EXPECT_TRUE(same_batch(b, again));
+  bb2.set_step(4);
+  bb2.build(1, B, again);
+  EXPECT_FALSE(same_batch(b, again));
+  model::BatchShape shape;
+  shape.max_B = B;
+  shape.vocab = 512;
+  EXPECT_NO_THROW(model::check_batch(b, shape));
+}
+
+TEST(BatchBuilder, DemoLangPairsEachDemoWithATrainingPhrasingOfItsTask) {
+  Data data;
+  FakeEncoder enc;
+  const proto::Config cfg = data.config({{"lang_pretrained", "demos"}, {"task_id", "demos"}, {"lang_scratch", "demos"}});
+  const lang::Tokenizer tok = training_tokenizer(cfg);
+  BatchBuilder bb(cfg, &tok, 9, 1, &enc);
+  EXPECT_EQ(bb.num_frames(0), data.demo_frames);
+  const ShardSet set = ShardSet::open_dir(data.demos);
+  const lang::Phrasebook& pb = lang::Phrasebook::get();
+  // episode of a frame id
+  auto episode_of = [&](float id) -> int64_t {
+    for (size_t e = 0; e < set.num_episodes(); ++e) {
+      const FrameSpan f = set.frames(e, 0, set.episode(e).frames);
+      if (id >= f.states[kIdDim] && id <= f.states[size_t(f.count - 1) * kShardStateDim + kIdDim]) return int64_t(e);
+    }
+    return -1;
+  };
+  for (size_t e = 0; e < set.num_episodes(); ++e) {
+    const std::string& text = bb.demo_instruction(0, int64_t(e));
+    const auto task = sim::task_from_name(set.episode_meta(e).task());
+    ASSERT_TRUE(task);
+    const auto& train = pb.train(*task);
+    EXPECT_TRUE(std::binary_search(train.begin(), train.end(), text)) << "'" << text << "' is no training phrasing of "
+                                                                      << set.episode_meta(e).task();
+  }
+  const int B = 16, T = cfg.train().window_max();
+  model::Batch b, t, s;
+  bb.set_step(0);
+  bb.build(0, B, b);
+  bb.build(1, B, t);
+  bb.build(2, B, s);
+  ASSERT_EQ(b.goal, model::GoalKind::kLangPretrained);
+  ASSERT_EQ(t.goal, model::GoalKind::kTaskId);
+  ASSERT_EQ(s.goal, model::GoalKind::kLangScratch);
+  ASSERT_EQ(t.task_ids.size(), size_t(B));
+  for (int r = 0; r < B; ++r) {
+    const float* st = &b.states[size_t(r) * T * model::kStateDim];
+    const int64_t e = episode_of(st[kIdDim]);
+    ASSERT_GE(e, 0);
+    // the whole window inside that demo, frames consecutive
+    EXPECT_EQ(episode_of(st[size_t(b.lengths[r] - 1) * model::kStateDim + kIdDim]), e);
+    EXPECT_GE(b.lengths[r], cfg.train().window_min());
+    const std::vector<float> want = enc.of(bb.demo_instruction(0, e));
+    EXPECT_TRUE(std::equal(want.begin(), want.end(), b.lang_embed.begin() + size_t(r) * 512)) << "row " << r;
+    // the task-id and scratch datasets draw their own windows: check their goals against their rows
+    const int64_t et = episode_of(t.states[size_t(r) * T * model::kStateDim + kIdDim]);
+    ASSERT_GE(et, 0);
+    EXPECT_EQ(t.task_ids[r], int(*sim::task_from_name(set.episode_meta(size_t(et)).task())));
+    const int64_t es = episode_of(s.states[size_t(r) * T * model::kStateDim + kIdDim]);
+    ASSERT_GE(es, 0);
+    std::vector<int32_t> ids(size_t(s.L), 0);
+    const int n = tok.encode_padded(bb.demo_instruction(0, es), ids.data(), s.L);
+    EXPECT_EQ(s.token_lengths[r], n);
+    EXPECT_TRUE(std::equal(ids.begin(), ids.end(), s.tokens.begin() + size_t(r) * s.L)) << "row " << r;
+  }
+  BatchBuilder bb2(cfg, &tok, 9, 1, &enc);
+  model::Batch b2;
+  bb2.set_step(0);
+  bb2.build(0, B, b2);
+  EXPECT_TRUE(same_batch(b, b2));
+}
+
+TEST(BatchBuilder, RestrictedPlayDrawsFromAFixedSubsampleOfTheDemoSetsSize) {
+  Data data;
+  proto::Config cfg = data.config({{"state", "play"}, {"state", "play"}});
+  cfg.mutable_train()->mutable_datasets(1)->set_match_demo_frames(true);
+  BatchBuilder a(cfg, nullptr, 1, 0), b(cfg, nullptr, 2, 0);
+  EXPECT_EQ(a.num_frames(0), 600);
+  EXPECT_EQ(a.num_frames(1), data.demo_frames);
+  EXPECT_EQ(a.num_windows(1), b.num_windows(1)) << "the subsample does not depend on the run's seed";
+  EXPECT_LT(a.num_windows(1), a.num_windows(0));
+  // every frame the restricted windows touch, over many batches of two differently seeded builders
+  std::set<float> frames;
+  model::Batch x;
+  const int T = cfg.train().window_max();
+  for (BatchBuilder* bb : {&a, &b})
+    for (int step = 0; step < 40; ++step) {
+      bb->set_step(step);
+      bb->build(1, 32, x);
+      for (int r = 0; r < 32; ++r) {
+        const float* st = &x.states[size_t(r) * T * model::kStateDim];
+        for (int t = 0; t < x.lengths[r]; ++t) {
+          frames.insert(st[size_t(t) * model::kStateDim + kIdDim]);
+          if (t) ASSERT_EQ(st[size_t(t) * model::kStateDim + kIdDim], st[size_t(t - 1) * model::kStateDim + kIdDim] + 1);
+        }
+      }
+    }
+  EXPECT_LE(int(frames.size()), data.demo_frames);
+  EXPECT_GT(int(frames.size()), data.demo_frames / 2);
+  // an explicit budget
+  cfg.mutable_train()->mutable_datasets(1)->set_match_demo_frames(false);
+  cfg.mutable_train()->mutable_datasets(1)->set_max_frames(100);
+  EXPECT_EQ(BatchBuilder(cfg, nullptr, 1, 0).num_frames(1), 100);
+}
+
+TEST(BatchBuilder, BadDatasetsAreRefusedWithAMessage) {
+  Data data;
+  FakeEncoder enc;
+  auto message = [&](const proto::Config& cfg) -> std::string {
+    try {
+      BatchBuilder bb(cfg, nullptr, 1, 0, &enc);
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "(no error)";
+  };
+  EXPECT_NE(message(data.config({{"task_id", "play"}})).find("task_id needs windows demos"), std::string::npos);
+  EXPECT_NE(message(data.config({{"lang_pretrained", "play"}})).find("language goal needs"), std::string::npos);
+  EXPECT_NE(message(data.config({{"state", "bogus"}})).find("windows \"bogus\""), std::string::npos);
+  proto::Config c = data.config({{"lang_pretrained", "demos"}});
+  c.mutable_replay()->set_demo_dir(data.play);  // play shards only
+  EXPECT_NE(message(c).find("holds no demonstration"), std::string::npos);
+  c = data.config({{"lang_pretrained", "annotations"}});
+  c.mutable_model()->set_pretrained_dim(256);
+  EXPECT_NE(message(c).find("model.pretrained_dim is 256"), std::string::npos);
+}
+
+TEST(BatchBuilder, MissingEncoderDirectoryNamesItAndTheFetchScript) {
+  Data data;
+  proto::Config cfg = data.config({{"state", "play"}, {"lang_pretrained", "annotations"}});
+  const std::string dir = data.tmp / "no-encoder-here";
+  cfg.mutable_lang()->set_pretrained_dir(dir);
+  try {
+    BatchBuilder bb(cfg, nullptr, 1, 0);
+    FAIL() << "no error for a missing encoder directory";
+  } catch (const std::runtime_error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(dir), std::string::npos) << m;
+    EXPECT_NE(m.find("deploy/fetch-encoder.sh"), std::string::npos) << m;
+    EXPECT_NE(m.find("lang_pretrained_annotations"), std::string::npos) << m;  // the dataset
+  }
+}
+
+TEST(BatchBuilder, RealEncoderEmbeddingsReachTheBatchAndTheCacheFile) {
+  const std::string dir = MCIL_SOURCE_DIR "/data/encoders/use-lite";
+  if (!fs::exists(dir + "/model.json")) GTEST_SKIP() << dir << " not fetched (deploy/fetch-encoder.sh)";
+  Data data;
+  proto::Config cfg = data.config({{"state", "play"}, {"lang_pretrained", "annotations"}});
+  cfg.mutable_lang()->set_pretrained_dir(dir);
+  cfg.mutable_lang()->set_embedding_cache(data.tmp / "emb.cache");
+  model::Batch b;
+  {
+    BatchBuilder bb(cfg, nullptr, 1, 0);
+    bb.build(1, 8, b);
+  }
+  ASSERT_TRUE(fs::exists(data.tmp / "emb.cache")) << "the embeddings are kept for the next run";
+  // an independently opened encoder behind the same cache file: every instruction is a hit
+  CachedSentenceEncoder enc(open_sentence_encoder(dir), data.tmp / "emb.cache");
+  std::vector<std::vector<float>> want;
+  for (const auto& t : data.texts) {
+    want.emplace_back(512);
+    enc.encode(t, want.back().data());
+  }
+  EXPECT_EQ(enc.hits(), int64_t(data.texts.size()));
+  // and the cached vectors are the encoder's own
+  std::vector<float> fresh(512);
+  enc.inner().encode(data.texts[0], fresh.data());
+  EXPECT_GT(cosine(fresh.data(), want[0].data(), 512), 0.9999f);
+  for (int r = 0; r < 8; ++r) {
+    float best = -1;
+    for (const auto& w : want) best = std::max(best, cosine(w.data(), &b.lang_embed[size_t(r) * 512], 512));
+    EXPECT_GT(best, 0.9999f) << "row " << r << " is the embedding of one of the instructions";
+  }
+}
+
+TEST(BatchBuilder, TheTransferLangBcAndRestrictedConfigsParseAndValidate) {
+  for (const char* name : {"transfer", "langbc", "restricted"}) {
+    SCOPED_TRACE(name);
+    proto::Config c;
+    ASSERT_NO_THROW(c = load_config(name));
+    EXPECT_EQ(c.name(), name);
+    EXPECT_GT(c.train().datasets_size(), 0);
+  }
+  const proto::Config t = load_config("transfer");
+  bool pre = false;
+  for (const auto& d : t.train().datasets()) pre |= d.goal() == "lang_pretrained";
+  EXPECT_TRUE(pre) << "TransferLangLfP conditions on the pretrained embedding";
+  EXPECT_EQ(t.lang().encoder(), "pretrained");
+  const proto::Config bc = load_config("langbc");
+  for (const auto& d : bc.train().datasets()) EXPECT_EQ(d.windows(), "demos") << d.name();
+  const proto::Config r = load_config("restricted");
+  bool restricted = false;
+  for (const auto& d : r.train().datasets()) restricted |= d.match_demo_frames();
+  EXPECT_TRUE(restricted);
+}
+
+}  // namespace
+}  // namespace mcil::replay

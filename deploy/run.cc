@@ -84,25 +84,6 @@ int run_child(const std::vector<std::string>& argv, const std::string& log = "")
   return wait_child(spawn_logged(argv, log));
 }
 
-// starts argv without waiting (the loaders beside the learner); returns its pid.
-pid_t spawn_child(const std::vector<std::string>& argv) {
-  std::string line;
-  for (const auto& a : argv) line += (line.empty() ? "" : " ") + a;
-  MCIL_LOG(info) << "run (background): " << line;
-  const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    std::signal(SIGINT, SIG_DFL);
-    std::vector<char*> args;
-    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
-    ::execvp(args[0], args.data());
-    std::perror(args[0]);
-    _exit(127);
-  }
-  return pid;
-}
-
 // SIGTERM to each child, then SIGKILL to any still running after 5 s; reaps them all.
 void stop_children(const std::vector<pid_t>& pids) {
   for (pid_t p : pids) ::kill(p, SIGTERM);
@@ -136,9 +117,9 @@ int cmd_run(int argc, char** argv) {
   f.add("minutes", "45", "training wall time in minutes");
   f.add("ranks", "1", "learner ranks (mpirun -np N when N > 1)");
   f.add("episodes-per-task", "", "evaluation episodes per task (eval.episodes_per_task)");
-  f.add_bool("use-loaders",
-             "train from replay.loaders `mcil loader` processes started beside the learner (default: batches "
-             "built in-process)");
+  f.add_bool("in-process",
+             "build batches inside the learner (default: replay.loaders `mcil loader` processes started beside "
+             "it feed it over ZeroMQ)");
   f.add("live-evaluators", "1",
         "`mcil eval --live` processes beside the learner: each new parameter version gets a benchmark round, "
         "results in <dir>/live-results.jsonl (0: none)");
@@ -186,16 +167,6 @@ int cmd_run(int argc, char** argv) {
       ::setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 0);
     }
   }
-  std::vector<pid_t> loader_pids;
-  if (f.on("use-loaders")) {
-    const int n = cfg.replay().loaders();
-    if (n < 1) throw FlagError("run: --use-loaders needs replay.loaders >= 1");
-    const std::string ranks_set = "net.learner_ranks=" + std::to_string(ranks);
-    learn.insert(learn.end(), {"--loaders", std::to_string(n), "--set", ranks_set});
-    for (int k = 0; k < n; ++k)
-      loader_pids.push_back(spawn_child(with_common(
-          {exe, "loader", "--loader-id", std::to_string(k), "--play", play, "--annotations", ann, "--set", ranks_set})));
-  }
   // live evaluators and the dashboard: they connect to the learner's addresses and may start first
   const int live_evaluators = static_cast<int>(f.i64("live-evaluators"));
   if (live_evaluators < 0 || live_evaluators > 64) throw FlagError("run: --live-evaluators must be in 0..64");
@@ -205,6 +176,18 @@ int cmd_run(int argc, char** argv) {
     throw FlagError("run: --dashboard must be auto, tui, plain or off, got '" + dash + "'");
   const std::string logs = dash == "tui" ? dir + "/logs/" : "";
   if (!logs.empty()) fs::create_directories(logs);
+  std::vector<pid_t> loader_pids;
+  if (!f.on("in-process")) {
+    const int n = cfg.replay().loaders();
+    if (n < 1) throw FlagError("run: replay.loaders must be >= 1 (or pass --in-process)");
+    const std::string ranks_set = "net.learner_ranks=" + std::to_string(ranks);
+    learn.insert(learn.end(), {"--loaders", std::to_string(n), "--set", ranks_set});
+    for (int k = 0; k < n; ++k)
+      loader_pids.push_back(spawn_logged(
+          with_common({exe, "loader", "--loader-id", std::to_string(k), "--play", play, "--annotations", ann, "--set",
+                       ranks_set}),
+          logs.empty() ? "" : logs + "loader-" + std::to_string(k) + ".log"));
+  }
   std::vector<pid_t> side_pids;  // live evaluators, then the dashboard
   for (int e = 0; e < live_evaluators; ++e) {
     std::vector<std::string> ev =

@@ -102,6 +102,14 @@ int cmd_fit_check(int argc, char** argv) {
     d0 += start, d1 += end, dmin += best;
     closer += end < start;
   }
+  {
+    model::LossTerms post, prior;
+    tm.model->plan_loss(batch, false, &post);
+    tm.model->plan_loss(batch, true, &prior);
+    std::printf("action nll per frame with the posterior's mean plan %.3f, with the prior's mean plan %.3f "
+                "(KL %.2f nats per window)\n",
+                post.nll, prior.nll, post.kl);
+  }
   std::printf("teacher-forced mean |action error| per dim (policy / hold-still baseline), %ld frames:\n", frames);
   const char* names[8] = {"x", "y", "z", "roll", "pitch", "yaw", "f1", "f2"};
   for (int j = 0; j < 8; ++j) {

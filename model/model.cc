@@ -541,7 +541,10 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
   const F* rawp = w.pacts[d_.prior_layers].data();
 
   std::copy_n(eps, size_t(B) * P, w.eps.data());
-  nn::gaussian_sample_forward(w.zp.data(), w.muq.data(), w.sdq.data(), w.eps.data(), size_t(B) * P);
+  if (plan_from_prior_ && !grad)
+    nn::gaussian_sample_forward(w.zp.data(), w.mup.data(), w.sdp.data(), w.eps.data(), size_t(B) * P);
+  else
+    nn::gaussian_sample_forward(w.zp.data(), w.muq.data(), w.sdq.data(), w.eps.data(), size_t(B) * P);
   nn::gaussian_kl_forward(w.kl.data(), w.muq.data(), w.sdq.data(), w.mup.data(), w.sdp.data(), B, P);
   double kl = 0;
   for (int bb = 0; bb < B; ++bb) kl += double(w.kl[bb]);
@@ -682,6 +685,23 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
       break;
   }
   if (d_.pixels) vision_backward(w, b.pixels.data(), obs_goal ? b.goal_pixels.data() : nullptr, N, NF - N);
+  return loss;
+}
+
+template <class F>
+double ModelT<F>::plan_loss(const Batch& b, bool from_prior, LossTerms* terms) {
+  const std::vector<F> zeros(size_t(b.B) * d_.P, F(0));
+  const F* eps[1] = {zeros.data()};
+  const Batch* bp[1] = {&b};
+  plan_from_prior_ = from_prior;
+  double loss;
+  try {
+    loss = loss_and_grad_eps(bp, 1, eps, terms, false);
+  } catch (...) {
+    plan_from_prior_ = false;
+    throw;
+  }
+  plan_from_prior_ = false;
   return loss;
 }
 

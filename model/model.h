@@ -92,6 +92,11 @@ class ModelT {
   double loss_and_grad_eps(const Batch* const* batches, int K, const F* const* eps,
                            LossTerms* terms, bool grad = true);
 
+  // the loss of one batch (no gradient) with the plan set to the posterior's mean (the training
+  // path with eps = 0) or, from_prior, to the prior's mean (what acting does): how much worse the
+  // prior's plans are than the posterior's (`mcil fit-check`).
+  double plan_loss(const Batch& b, bool from_prior, LossTerms* terms);
+
   // ---- pieces shared with the acting Policy (model/policy.h); all read-only on the model.
   // perception of n raw frames into out [n, S]. state: states [n,19]; pixels: pixels
   // [n,S,S,3] + proprio [n,8].
@@ -136,6 +141,7 @@ class ModelT {
                                   bool grad, LossTerms* t);
 
   ModelDims d_;
+  bool plan_from_prior_ = false;  // plan_loss(from_prior): z_p = prior mean in the loss-only path
   nn::ParamsT<F> p_;
   int norm_mean_ = -1, norm_std_ = -1;
   Linear conv_[3];  // vision convs: w [OC,KH,KW,C]

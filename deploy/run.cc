@@ -10,6 +10,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <csignal>
 #include <cstdlib>
@@ -21,6 +22,7 @@
 #include "common/flags.h"
 #include "common/log.h"
 #include "learner/checkpoints.h"
+#include "replay/annotations.h"
 #include "proto/config.h"
 
 namespace mcil {
@@ -149,6 +151,26 @@ int cmd_run(int argc, char** argv) {
     MCIL_LOG(info) << "run: using the play shards in " << play;
   }
   if (g_interrupted) return 130;
+  if (fs::exists(ann)) {
+    // an annotation file written for another window range (train.window_min/max or
+    // model.control_stride changed) would be refused by the learner: set it aside, write anew.
+    const int stride = std::max(1, cfg.model().control_stride());
+    const int want_min = cfg.train().window_min() * stride, want_max = cfg.train().window_max() * stride;
+    int have_min = -1, have_max = -1;
+    try {
+      const proto::AnnotationSet a = replay::read_annotations(ann);
+      have_min = a.window_min(), have_max = a.window_max();
+    } catch (const std::exception& e) {
+      throw std::runtime_error("run: " + std::string(e.what()) + " (move it away to annotate the play anew)");
+    }
+    if (have_min != want_min || have_max != want_max) {
+      const std::string aside = ann + ".frames" + std::to_string(have_min) + "-" + std::to_string(have_max);
+      MCIL_LOG(warn) << "run: " << ann << " holds windows of " << have_min << ".." << have_max << " frames, this config needs "
+                     << want_min << ".." << want_max << " (train.window_min/max x model.control_stride); moved it to "
+                     << aside << " and annotating anew";
+      fs::rename(ann, aside);
+    }
+  }
   if (!fs::exists(ann)) {
     const int rc = run_child(with_common({exe, "annotate", "--play", play, "--out", ann}));
     if (rc != 0) throw std::runtime_error("annotate failed (exit " + std::to_string(rc) + ")");

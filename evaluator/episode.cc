@@ -141,7 +141,8 @@ class PolicyAgent : public Agent {
                 model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
                 model::PolicyOptions{.replan_every = std::max(1, tm.cfg.eval().replan_every()),
                                      .sample_plan = tm.cfg.eval().sample_plan(),
-                                     .sample_action = tm.cfg.eval().sample_actions()}) {
+                                     .sample_action = tm.cfg.eval().sample_actions(),
+                                     .control_stride = std::max(1, tm.cfg.model().control_stride())}) {
     const auto& d = tm.model->dims();
     auto need = [&](model::GoalKind k, const char* what) {
       if (!d.has_goal[static_cast<int>(k)])

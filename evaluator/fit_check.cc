@@ -57,7 +57,11 @@ int cmd_fit_check(int argc, char** argv) {
   po.replan_every = f.given("replan") ? int(f.i64("replan")) : cfg.eval().replan_every();
   po.sample_plan = po.sample_action = f.on("sample");
   po.reset_on_replan = f.on("reset-on-replan");
-  model::Policy pol(*tm.model, q, po);
+  model::Policy pol(*tm.model, q, po);  // teacher-forced: one call per policy step of the batch
+  const int stride = std::max(1, cfg.model().control_stride());
+  model::PolicyOptions po_cl = po;
+  po_cl.control_stride = stride;  // closed loop: one call per control step
+  model::Policy pol_cl(*tm.model, q, po_cl);
   auto scene = sim::Scene::load(cfg.sim());
   proto::SimConfig sc = cfg.sim();
   sc.set_pixels(false);
@@ -65,6 +69,9 @@ int cmd_fit_check(int argc, char** argv) {
   const int T = batch.T;
   double err[8] = {}, hold[8] = {}, dmax[8] = {};
   std::vector<float> dev[8];
+  // the constant-velocity baseline: action - pose = c_j (pose_t - pose_{t-1}), c_j fitted by least
+  // squares over the same frames (t >= 1): how much of the motion the last step already tells
+  std::vector<float> vel_d[8], vel_v[8];
   long frames = 0;
   double d0 = 0, d1 = 0, dmin = 0;
   int closer = 0;
@@ -81,19 +88,22 @@ int cmd_fit_check(int argc, char** argv) {
       for (int j = 0; j < 8; ++j) err[j] += std::fabs(a[j] - truth[j]), hold[j] += std::fabs(st[t * 19 + j] - truth[j]),
         dmax[j] = std::max(dmax[j], double(std::fabs(st[t * 19 + j] - truth[j]))),
         dev[j].push_back(std::fabs(st[t * 19 + j] - truth[j]));
+      if (t > 0)
+        for (int j = 0; j < 8; ++j)
+          vel_d[j].push_back(truth[j] - st[t * 19 + j]), vel_v[j].push_back(st[t * 19 + j] - st[(t - 1) * 19 + j]);
       ++frames;
     }
     // closed loop
     env.pose(st);
-    pol.reset();
-    pol.set_goal_state(goal);
+    pol_cl.reset();
+    pol_cl.set_goal_state(goal);
     float s[19], a[8];
     env.state(s);
     const double start = goal_dist(s, goal);
     double best = start;
-    for (int t = 0; t < 2 * L; ++t) {
+    for (int t = 0; t < 2 * L * stride; ++t) {
       env.state(s);
-      pol.act(s, nullptr, nullptr, a);
+      pol_cl.act(s, nullptr, nullptr, a);
       env.step(a);
       env.state(s);
       best = std::min(best, goal_dist(s, goal));
@@ -110,12 +120,18 @@ int cmd_fit_check(int argc, char** argv) {
                 "(KL %.2f nats per window)\n",
                 post.nll, prior.nll, post.kl);
   }
-  std::printf("teacher-forced mean |action error| per dim (policy / hold-still baseline), %ld frames:\n", frames);
+  std::printf("teacher-forced mean |action error| per dim (policy / hold-still / constant-velocity baselines), %ld frames:\n",
+              frames);
   const char* names[8] = {"x", "y", "z", "roll", "pitch", "yaw", "f1", "f2"};
   for (int j = 0; j < 8; ++j) {
     std::sort(dev[j].begin(), dev[j].end());
-    std::printf("  %-5s %.4f / %.4f   |action - pose| p99 %.4f p99.9 %.4f max %.4f\n", names[j], err[j] / frames,
-                hold[j] / frames, dev[j][dev[j].size() * 99 / 100], dev[j][dev[j].size() * 999 / 1000], dmax[j]);
+    double dv = 0, vv = 0, ve = 0;
+    for (size_t i = 0; i < vel_d[j].size(); ++i) dv += double(vel_d[j][i]) * vel_v[j][i], vv += double(vel_v[j][i]) * vel_v[j][i];
+    const double c = vv > 0 ? dv / vv : 0;
+    for (size_t i = 0; i < vel_d[j].size(); ++i) ve += std::fabs(vel_d[j][i] - c * vel_v[j][i]);
+    std::printf("  %-5s %.4f / %.4f / %.4f (c %.2f)   |action - pose| p99 %.4f p99.9 %.4f max %.4f\n", names[j],
+                err[j] / frames, hold[j] / frames, vel_d[j].empty() ? 0.0 : ve / double(vel_d[j].size()), c,
+                dev[j][dev[j].size() * 99 / 100], dev[j][dev[j].size() * 999 / 1000], dmax[j]);
   }
   std::printf("closed loop over %d windows (2x window length): goal distance start %.4f -> end %.4f (best %.4f); "
               "%d/%d end closer than they started\n",

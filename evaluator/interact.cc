@@ -172,10 +172,13 @@ int cmd_interact(int argc, char** argv) {
   f.add("seed", "1", "scene and policy sampling seed");
   f.add("max-bytes", "1000", "longer instructions are cut to this many bytes");
   f.add_bool("quiet", "no prompt and no per-instruction summary (events are still printed)");
+  f.add("trace", "0", "print the scene state every N control steps (gripper, fingers, block, door, drawer, buttons; 0: off)");
   if (!f.parse(argc, argv)) return 0;
   if (f.str("checkpoint").empty())
     throw FlagError("--checkpoint is required (`mcil eval --untrained PATH` writes one)");
   const int64_t steps = f.i64("steps"), every = f.i64("frame-every"), max_bytes = f.i64("max-bytes");
+  const int64_t trace = f.i64("trace");
+  if (trace < 0) throw FlagError("interact: --trace must be >= 0");
   if (steps < 1) throw FlagError("--steps must be >= 1");
   if (every < 1) throw FlagError("--frame-every must be >= 1");
   if (max_bytes < 1) throw FlagError("--max-bytes must be >= 1");
@@ -329,6 +332,11 @@ int cmd_interact(int argc, char** argv) {
         std::fflush(stdout);
       }
       if (total_steps % every == 0) save_frame();
+      if (trace > 0 && (t + 1) % trace == 0)
+        std::printf("  step %4lld  gripper %+.3f %+.3f %+.3f  rpy %+.2f %+.2f %+.2f  fingers %.3f %.3f  block %+.3f %+.3f %+.3f  "
+                    "door %.3f drawer %.3f buttons %.3f %.3f %.3f\n",
+                    static_cast<long long>(t + 1), s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[14],
+                    s[15], s[16], s[17], s[18]);
       // on a terminal the next typed line takes over at once
       if (tty && reader.next(&pending, 0, &truncated) == eval::LineReader::Got::kLine) {
         have_pending = true;

@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "model/workspace.h"
+#include "sim/action_space.h"
 
 namespace mcil::model {
 
@@ -56,6 +57,16 @@ ModelDims dims_from_config(const proto::Config& cfg) {
   d.Dpre = m.pretrained_dim();
   d.M = m.mixtures();
   d.NB = m.action_bins();
+  d.velocity = m.velocity_input();
+  if (m.action_residual()) {
+    if (m.action_coding() != "absolute")
+      throw std::invalid_argument("model.action_residual needs model.action_coding absolute");
+    d.residual = true;
+    for (int j = 0; j < kActionDim; ++j) {
+      d.res_a[j] = 2.0f / (sim::kActionHi[j] - sim::kActionLo[j]);
+      d.res_b[j] = -1.0f - sim::kActionLo[j] * d.res_a[j];
+    }
+  }
   d.beta = m.beta();
   d.post_layers = m.posterior_layers();
   d.prior_layers = m.prior_layers();
@@ -395,14 +406,17 @@ void ModelT<F>::perceive(Workspace<F>& w, int n, const float* states, const uint
   const F* mean = p_.value(norm_mean_);
   const F* sd = p_.value(norm_std_);
   if (!d_.pixels) {
-    for (int i = 0; i < n; ++i)
+    for (int i = 0; i < n; ++i) {
       for (int j = 0; j < nd; ++j) out[i * S + j] = (F(states[i * nd + j]) - mean[j]) / sd[j];
+      set_velocity(out + size_t(i) * S, states + size_t(i) * nd, nullptr);  // the caller knows the previous pose
+    }
     return;
   }
   vision_forward(w, n, pixels, nullptr, 0);
   for (int i = 0; i < n; ++i) {
     std::copy_n(w.fc2.data() + size_t(i) * kVisionOut, kVisionOut, out + size_t(i) * S);
     for (int j = 0; j < nd; ++j) out[i * S + kVisionOut + j] = (F(proprio[i * nd + j]) - mean[j]) / sd[j];
+    set_velocity(out + size_t(i) * S, proprio + size_t(i) * nd, nullptr);
   }
 }
 
@@ -464,6 +478,30 @@ void ModelT<F>::policy_step(Workspace<F>& w, int B, const F* x, F* h, F* c, F* m
   nn::linear_forward(mix, in, p_.value(policy_out_.w), p_.value(policy_out_.b), B, H, policy_out_.out);
 }
 
+template <class F>
+void ModelT<F>::add_residual(F* mix, const float* pose, size_t pose_stride, int N) const {
+  if (!d_.residual) return;
+  const int M = d_.M, MX = kActionDim * 3 * M;
+  for (int i = 0; i < N; ++i) {
+    const float* p = pose + size_t(i) * pose_stride;
+    for (int a = 0; a < kActionDim; ++a) {
+      const F v = std::clamp(F(d_.res_a[a]) * F(p[a]) + F(d_.res_b[a]), F(-1), F(1));
+      F* mu = mix + size_t(i) * MX + size_t(a) * 3 * M + M;
+      for (int k = 0; k < M; ++k) mu[k] += v;
+    }
+  }
+}
+
+template <class F>
+void ModelT<F>::set_velocity(F* s_row, const float* pose, const float* prev_pose) const {
+  if (!d_.velocity) return;
+  constexpr float kVelocityGain = 10.0f;  // a 3-step move of ~0.1-0.5 std is O(1) after the gain
+  const F* sd = p_.value(norm_std_);
+  F* v = s_row + d_.S_base();  // the pose is the first 8 normalized floats (state or proprio)
+  for (int j = 0; j < kProprioDim; ++j)
+    v[j] = prev_pose ? F(kVelocityGain) * (F(pose[j]) - F(prev_pose[j])) / sd[j] : F(0);
+}
+
 // ---- one dataset's LMP loss -----------------------------------------------------------------
 
 template <class F>
@@ -494,6 +532,18 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
       std::copy_n(w.fc2.data() + size_t(i) * kVisionOut, kVisionOut, w.s_all.data() + size_t(i) * S);
       for (int j = 0; j < nd; ++j) w.s_all[size_t(i) * S + kVisionOut + j] = (F(pr[j]) - mean[j]) / sd[j];
     }
+  }
+  if (d_.velocity) {
+    // pose velocity between consecutive steps of a window (0 at its first step and for goals)
+    const float* pose = d_.pixels ? b.proprio.data() : b.states.data();
+    const size_t ps = d_.pixels ? kProprioDim : kStateDim;
+    for (int bb = 0; bb < B; ++bb)
+      for (int t = 0; t < T; ++t) {
+        const size_t i = size_t(bb) * T + t;
+        set_velocity(w.s_all.data() + i * S, pose + i * ps, t > 0 ? pose + (i - 1) * ps : nullptr);
+      }
+    if (obs_goal)
+      for (int i = 0; i < B; ++i) set_velocity(w.s_all.data() + size_t(N + i) * S, pose, nullptr);
   }
   const F* s = w.s_all.data();
   const F* sg = w.s_all.data() + size_t(N) * S;
@@ -563,6 +613,11 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
   }
   const int MX = A * 3 * M;
   nn::linear_forward(w.mix.data(), w.ph[Lp - 1].data(), p_.value(policy_out_.w), p_.value(policy_out_.b), N, Hr, MX);
+  // the residual mean is a constant shift of the means: the backward below needs nothing more
+  if (d_.pixels)
+    add_residual(w.mix.data(), b.proprio.data(), kProprioDim, N);
+  else
+    add_residual(w.mix.data(), b.states.data(), kStateDim, N);
   nn::logistic_mixture_forward(w.logp.data(), w.mix.data(), w.tgt.data(), N, A, M, NB);
   double nll = 0;
   for (int bb = 0; bb < B; ++bb)

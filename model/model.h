@@ -32,7 +32,13 @@ struct ModelDims {
   int num_tasks = 18, vocab = 512;
   bool has_goal[kNumGoalKinds] = {true, false, false, false};  // encoders present (GoalKind)
   int max_B = 64, max_T = 32, max_L = 32;                      // initial workspace capacity
-  int S() const { return pixels ? 64 + kProprioDim : kStateDim; }  // perception width
+  // model.action_residual: mixture means += the pose in [-1,1] action units, a*pose + b per
+  // dimension over the sim's action range (sim/action_space.h); off: the paper's head.
+  bool residual = false;
+  float res_a[kActionDim] = {}, res_b[kActionDim] = {};
+  bool velocity = false;  // model.velocity_input: 8 pose-velocity floats after the perception
+  int S_base() const { return pixels ? 64 + kProprioDim : kStateDim; }
+  int S() const { return S_base() + (velocity ? kProprioDim : 0); }  // perception width
   int norm_dim() const { return pixels ? kProprioDim : kStateDim; }
 };
 
@@ -110,6 +116,14 @@ class ModelT {
   // one policy step for B rows: x [B, S+G+P] → mixture params [B, A*3M]; h, c [policy_layers,
   // B, Hr] carried in place.
   void policy_step(Workspace<F>& w, int B, const F* x, F* h, F* c, F* mix) const;
+  // model.action_residual (dims().residual): adds row i's pose (pose + i * pose_stride, 8
+  // floats: gripper position, euler, fingers) in [-1,1] action units to every component mean
+  // of mix row i ([N, 8, 3M]); a no-op when off. The loss and the acting policy both call it.
+  void add_residual(F* mix, const float* pose, size_t pose_stride, int N) const;
+  // model.velocity_input (dims().velocity): writes the 8 velocity floats of one perceived row
+  // (s_row + S_base()) from the pose now and the previous step's pose (null: zeros); a no-op
+  // when off.
+  void set_velocity(F* s_row, const float* pose, const float* prev_pose) const;
 
  private:
   struct Linear {

@@ -13,6 +13,7 @@ Policy::Policy(const Model& model, const ActionQuantizer& quantizer, PolicyOptio
     : m_(model), q_(quantizer), opt_(opt), w_(std::make_unique<Workspace<float>>(model.dims())), rng_(opt.seed) {
   const ModelDims& d = m_.dims();
   if (opt_.replan_every < 1) throw std::invalid_argument("PolicyOptions.replan_every must be >= 1");
+  if (opt_.control_stride < 1) throw std::invalid_argument("PolicyOptions.control_stride must be >= 1");
   if (q_.bins != d.NB)
     throw std::invalid_argument("ActionQuantizer has " + std::to_string(q_.bins) + " bins, the model " +
                                 std::to_string(d.NB));
@@ -37,6 +38,8 @@ void Policy::reset() {
   std::fill(c_.begin(), c_.end(), 0.f);
   steps_ = 0;
   since_plan_ = 0;
+  hold_left_ = 0;
+  have_prev_ = false;
   need_plan_ = true;
 }
 
@@ -104,7 +107,16 @@ void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8
   const ModelDims& d = m_.dims();
   if (d.pixels ? (!rgb || !proprio8) : !state19)
     throw std::invalid_argument(d.pixels ? "Policy::act: pixel model needs rgb and proprio" : "Policy::act: state model needs state19");
+  if (hold_left_ > 0 && !need_plan_) {
+    --hold_left_;
+    std::copy_n(held_, kActionDim, action8);
+    return;
+  }
   m_.perceive(*w_, 1, state19, rgb, proprio8, s_.data());
+  const float* pose = d.pixels ? proprio8 : state19;
+  m_.set_velocity(s_.data(), pose, have_prev_ ? prev_pose_ : nullptr);
+  std::copy_n(pose, kProprioDim, prev_pose_);
+  have_prev_ = true;
   if (need_plan_ || since_plan_ >= opt_.replan_every) {
     m_.prior(*w_, 1, s_.data(), z_.data(), mu_.data(), sd_.data());
     for (int i = 0; i < d.P; ++i) zp_[i] = opt_.sample_plan ? mu_[i] + sd_[i] * float(rng_.normal()) : mu_[i];
@@ -118,11 +130,14 @@ void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8
   }
   nn::concat_forward<float>(x_.data(), {{s_.data(), d.S()}, {z_.data(), d.G}, {zp_.data(), d.P}}, 1);
   m_.policy_step(*w_, 1, x_.data(), h_.data(), c_.data(), mix_.data());
+  m_.add_residual(mix_.data(), d.pixels ? proprio8 : state19, 0, 1);
   if (opt_.sample_action)
     nn::logistic_mixture_sample(bins_, mix_.data(), rng_, 1, kActionDim, d.M, d.NB);
   else
     nn::logistic_mixture_mode(bins_, mix_.data(), 1, kActionDim, d.M, d.NB);
   q_.dequantize(bins_, d.pixels ? proprio8 : state19, action8);
+  std::copy_n(action8, kActionDim, held_);
+  hold_left_ = opt_.control_stride - 1;
   ++steps_;
   ++since_plan_;
 }

@@ -22,6 +22,7 @@ struct PolicyOptions {
   bool sample_plan = true;      // sample z_p from the prior (false: its mean)
   bool sample_action = true;    // sample the logistic mixture (false: its mode)
   bool reset_on_replan = false; // zero the LSTM state at every replan (training windows start from zero)
+  int control_stride = 1;       // model.control_stride: a new action every this many act() calls, held between
   uint64_t seed = 1;
 };
 
@@ -47,11 +48,12 @@ class Policy {
 
   // one control step: observation (state19 for state obs; rgb [S,S,3] + proprio8 for pixels;
   // the other pointer may be null) → action8 in the quantizer's range. throws std::logic_error
-  // if no goal was set.
+  // if no goal was set. With control_stride N the model runs on every N-th call (and on the
+  // first call after a new goal) and the calls between return the same action.
   void act(const float* state19, const uint8_t* rgb, const float* proprio8, float* action8);
   // the bins chosen at the last act() (for tests and logging).
   const int32_t* last_bins() const { return bins_; }
-  int64_t steps() const { return steps_; }
+  int64_t steps() const { return steps_; }  // policy steps (model evaluations), not act() calls
   int64_t plans() const { return plans_; }  // plans sampled so far
   const float* latent_goal() const { return z_.data(); }  // [G]
 
@@ -66,6 +68,10 @@ class Policy {
   Batch goal_;                               // a one-row batch holding the goal fields
   std::vector<float> z_, s_, mu_, sd_, zp_, x_, h_, c_, mix_;
   int32_t bins_[kActionDim] = {};
+  float held_[kActionDim] = {};
+  float prev_pose_[kProprioDim] = {};  // model.velocity_input: the pose at the previous decision
+  bool have_prev_ = false;
+  int hold_left_ = 0;  // act() calls left that return held_
   bool has_goal_ = false, need_plan_ = true;
   int64_t steps_ = 0, plans_ = 0, since_plan_ = 0;
 };

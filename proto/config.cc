@@ -216,6 +216,9 @@ void validate_config(const proto::Config& c) {
     bad("model.relative_range", "needs 8 values (or none for the defaults)");
   for (float r : m.relative_range())
     if (!(r > 0)) bad("model.relative_range", "values must be positive");
+  if (m.control_stride() < 1 || m.control_stride() > 30) bad("model.control_stride", "must be in 1..30");
+  if (m.action_residual() && m.action_coding() != "absolute")
+    bad("model.action_residual", "needs model.action_coding absolute (relative coding already codes the motion)");
   for (auto [name, v] : {std::pair{"model.posterior_layers", m.posterior_layers()}, {"model.policy_layers", m.policy_layers()},
                          {"model.prior_layers", m.prior_layers()}, {"model.goal_layers", m.goal_layers()}}) {
     if (v < 1 || v > 8) bad(name, "must be in 1..8");

@@ -18,7 +18,7 @@ namespace mcil {
 
 int cmd_annotate(int argc, char** argv) {
   Flags f("annotate",
-          "Pair a random share of play windows (train.window_min..window_max frames) with hindsight "
+          "Pair a random share of play windows (train.window_min..window_max policy steps, times model.control_stride frames) with hindsight "
           "instructions and write a versioned, checksummed annotation file.");
   f.add_config_flags();
   f.add("play", "", "directory of play shards (default: replay.play_dir)");
@@ -41,7 +41,9 @@ int cmd_annotate(int argc, char** argv) {
     throw FlagError("annotate: --phrases must be train, test or ood_syn, got '" + f.str("phrases") + "'");
   const uint64_t seed = static_cast<uint64_t>(f.i64("seed"));
   const auto& rc = cfg.replay();
-  const int wmin = cfg.train().window_min(), wmax = cfg.train().window_max();
+  // windows in recorded frames: the learner's policy steps times model.control_stride.
+  const int stride = std::max(1, cfg.model().control_stride());
+  const int wmin = cfg.train().window_min() * stride, wmax = cfg.train().window_max() * stride;
 
   const auto t0 = std::chrono::steady_clock::now();
   replay::ShardSet shards = replay::ShardSet::open_dir(rc.play_dir());

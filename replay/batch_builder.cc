@@ -118,10 +118,17 @@ constexpr uint64_t kRestrictTag = 0x7265737472696374ull;  // "restrict"
 
 BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok, uint64_t seed, uint64_t stream,
                            SentenceEncoder* enc)
-    : T_(cfg.train().window_max()), wmin_(cfg.train().window_min()), seed_(seed), stream_(stream) {
-  if (cfg.model().obs() != "state")
-    throw std::invalid_argument("learner batch builder: model.obs \"" + cfg.model().obs() +
-                                "\" is not supported yet (state observations only)");
+    : T_(cfg.train().window_max()),
+      wmin_(cfg.train().window_min()),
+      stride_(std::max(1, cfg.model().control_stride())),
+      pixels_(cfg.model().obs() == "pixels"),
+      S_(pixels_ ? cfg.sim().image_size() : 0),
+      raw_min_(wmin_ * stride_),
+      raw_max_(T_ * stride_),
+      seed_(seed),
+      stream_(stream) {
+  if (cfg.model().obs() != "state" && cfg.model().obs() != "pixels")
+    throw std::invalid_argument("learner batch builder: model.obs \"" + cfg.model().obs() + "\" must be state or pixels");
   const sim::ActionBounds& ab = sim::action_bounds();
   quant_ = std::make_unique<model::ActionQuantizer>(model::action_quantizer(cfg.model(), ab.lo, ab.hi));
   if (cfg.train().datasets_size() == 0) throw std::invalid_argument("train.datasets is empty: nothing to train on");
@@ -154,9 +161,10 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
     if (windows != "play" && windows != "annotations" && windows != "demos")
       throw std::invalid_argument("dataset '" + dc.name() + "': windows \"" + windows +
                                   "\" must be play, annotations or demos");
-    if (dc.goal() == "image")
-      throw std::invalid_argument("dataset '" + dc.name() +
-                                  "': goal \"image\" is not supported by the learner's batch builder yet");
+    if (dc.goal() == "image" && !pixels_)
+      throw std::invalid_argument("dataset '" + dc.name() + "': goal \"image\" needs model.obs \"pixels\" (a state model's goal is \"state\")");
+    if (dc.goal() == "state" && pixels_)
+      throw std::invalid_argument("dataset '" + dc.name() + "': goal \"state\" with model.obs \"pixels\": a pixel model's goal is \"image\"");
     if ((dc.max_frames() != 0 || dc.match_demo_frames()) && windows != "play")
       throw std::invalid_argument("dataset '" + dc.name() + "': max_frames / match_demo_frames restrict play windows only");
     if (dc.max_frames() < 0) throw std::invalid_argument("dataset '" + dc.name() + "': max_frames must be >= 0");
@@ -170,7 +178,7 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
       const std::string dir = dc.source().empty() ? cfg.replay().play_dir() : dc.source();
       d->set = &open_set(dir);
       if (dc.max_frames() == 0 && !dc.match_demo_frames()) {
-        d->sampler = std::make_unique<replay::WindowSampler>(replay::episode_lengths(*d->set, "play"), wmin_, T_, seed);
+        d->sampler = std::make_unique<replay::WindowSampler>(replay::episode_lengths(*d->set, "play"), raw_min_, raw_max_, seed);
         d->frames = d->set->total_frames();
       } else {
         int64_t budget = dc.max_frames();
@@ -203,10 +211,11 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
       std::vector<std::string> texts(n);
       for (int i = 0; i < n; ++i) {
         replay::Window w = replay::resolve_annotation(ann, i, *d->set);
-        if (w.length < 2 || w.length > T_)
+        if (w.length < 2 * stride_ || w.length > raw_max_)
           throw std::invalid_argument("annotation " + std::to_string(i) + " of " + file + ": window length " +
-                                      std::to_string(w.length) + " outside 2.." + std::to_string(T_) +
-                                      " (train.window_max)");
+                                      std::to_string(w.length) + " frames outside " + std::to_string(2 * stride_) + ".." +
+                                      std::to_string(raw_max_) + " (train.window_max x model.control_stride; annotate with the "
+                                      "learner's config)");
         d->windows[i] = w;
         d->frames += w.length;
         texts[i] = ann.annotations(i).instruction();
@@ -259,7 +268,7 @@ void BatchBuilder::init_demos(Dataset& d, const proto::DatasetConfig& dc, const 
       throw std::invalid_argument("dataset '" + dc.name() + "': demo episode " + std::to_string(e) + " in " + dir +
                                   " names an unknown task '" + m.task() + "'");
     ++demos;
-    short_demos += frames[e] < wmin_;
+    short_demos += frames[e] < raw_min_;
     d.frames += frames[e];
     d.task_of[e] = static_cast<int32_t>(*task);
     // one instruction per demo, a function of the demo alone (not of the set or the run seed).
@@ -271,31 +280,31 @@ void BatchBuilder::init_demos(Dataset& d, const proto::DatasetConfig& dc, const 
                                 " holds no demonstration (collect some with `mcil collect --mode demos`)");
   if (short_demos > 0)
     MCIL_LOG(warn) << "dataset " << dc.name() << ": " << short_demos << " of " << demos << " demos are shorter than "
-                   << wmin_ << " frames (train.window_min) and hold no window";
-  d.sampler = std::make_unique<replay::WindowSampler>(frames, wmin_, T_, seed);
+                   << raw_min_ << " frames (train.window_min x model.control_stride) and hold no window";
+  d.sampler = std::make_unique<replay::WindowSampler>(frames, raw_min_, raw_max_, seed);
 }
 
 void BatchBuilder::init_restricted_play(Dataset& d, int64_t budget, uint64_t seed) {
   // chunks of the play episodes in a fixed random order (the same for every run and rank),
   // taken until the budget is spent; the last one is cut to fit.
   const std::vector<int32_t> frames = replay::episode_lengths(*d.set, "play");
-  const int32_t chunk = 8 * T_;
+  const int32_t chunk = 8 * raw_max_;
   std::vector<std::pair<int64_t, int32_t>> chunks;  // (episode, offset)
   for (size_t e = 0; e < frames.size(); ++e)
-    for (int32_t o = 0; frames[e] - o >= wmin_; o += chunk) chunks.push_back({int64_t(e), o});
+    for (int32_t o = 0; frames[e] - o >= raw_min_; o += chunk) chunks.push_back({int64_t(e), o});
   replay::Rng rng(replay::derive_seed({kRestrictTag, uint64_t(budget)}));
   for (size_t i = chunks.size(); i > 1; --i) std::swap(chunks[i - 1], chunks[rng.below(i)]);
   std::vector<std::tuple<int64_t, int32_t, int32_t>> take;  // (episode, offset, frames)
   int64_t left = budget;
   for (const auto& [e, o] : chunks) {
     const int32_t n = int32_t(std::min<int64_t>({chunk, frames[e] - o, left}));
-    if (n < wmin_) break;
+    if (n < raw_min_) break;
     take.push_back({e, o, n});
     left -= n;
   }
   if (take.empty())
     throw std::invalid_argument("dataset '" + d.name + "': restricted play of " + std::to_string(budget) +
-                                " frames holds no window of " + std::to_string(wmin_) + " frames");
+                                " frames holds no window of " + std::to_string(raw_min_) + " frames");
   std::sort(take.begin(), take.end());
   std::vector<int32_t> seg_frames;
   for (const auto& [e, o, n] : take) {
@@ -306,7 +315,7 @@ void BatchBuilder::init_restricted_play(Dataset& d, int64_t budget, uint64_t see
   }
   MCIL_LOG(info) << "dataset " << d.name << ": restricted play, " << d.frames << " of " << d.set->total_frames()
                  << " play frames in " << take.size() << " chunks";
-  d.sampler = std::make_unique<replay::WindowSampler>(std::move(seg_frames), wmin_, T_, seed);
+  d.sampler = std::make_unique<replay::WindowSampler>(std::move(seg_frames), raw_min_, raw_max_, seed);
 }
 
 BatchBuilder::~BatchBuilder() = default;
@@ -314,7 +323,18 @@ BatchBuilder::~BatchBuilder() = default;
 const replay::ShardSet& BatchBuilder::open_set(const std::string& dir) {
   for (size_t i = 0; i < set_dirs_.size(); ++i)
     if (set_dirs_[i] == dir) return *sets_[i];
-  sets_.push_back(std::make_unique<replay::ShardSet>(replay::ShardSet::open_dir(dir)));
+  auto set = std::make_unique<replay::ShardSet>(replay::ShardSet::open_dir(dir));
+  if (pixels_)
+    for (size_t i = 0; i < set->num_shards(); ++i) {
+      const Shard& sh = set->shard(i);
+      if (!sh.has_pixels())
+        throw std::invalid_argument(sh.path() + " holds no pixels, but model.obs is \"pixels\" (collect with sim.pixels: true)");
+      if (sh.image_size() != S_)
+        throw std::invalid_argument(sh.path() + " holds " + std::to_string(sh.image_size()) + "x" +
+                                    std::to_string(sh.image_size()) + " images, the config's sim.image_size is " +
+                                    std::to_string(S_));
+    }
+  sets_.push_back(std::move(set));
   set_dirs_.push_back(dir);
   return *sets_.back();
 }
@@ -374,20 +394,38 @@ void BatchBuilder::build(int k, int B, model::Batch& out) {
       d.draw[b] = d.windows[d.pick[b]];
     }
   }
-  out.resize(B, T_, false);
+  out.resize(B, T_, pixels_, S_);
+  const size_t frame_bytes = size_t(S_) * S_ * 3;
   for (int b = 0; b < B; ++b) {
     const replay::Window& w = d.draw[b];
     const replay::FrameSpan f = d.set->frames(size_t(w.episode), w.start, w.length);
-    out.lengths[b] = w.length;
-    float* st = &out.states[size_t(b) * T_ * model::kStateDim];
+    // policy step t observes recorded frame t*N and acts with the target commanded on frame
+    // t*N + N-1, the last one before its next observation (N = model.control_stride).
+    const int N = stride_, len = w.length / N;
+    out.lengths[b] = len;
     int32_t* ac = &out.actions[size_t(b) * T_ * model::kActionDim];
-    std::copy_n(f.states, size_t(w.length) * model::kStateDim, st);
-    for (int t = 0; t < w.length; ++t) quant_->quantize(f.actions + size_t(t) * model::kActionDim, f.states + size_t(t) * model::kStateDim,
-                                                    ac + size_t(t) * model::kActionDim);
-    // padding past the length is ignored by the model; repeat the last frame to keep it finite.
-    for (int t = w.length; t < T_; ++t) {
-      std::copy_n(st + size_t(w.length - 1) * model::kStateDim, model::kStateDim, st + size_t(t) * model::kStateDim);
-      std::copy_n(ac + size_t(w.length - 1) * model::kActionDim, model::kActionDim, ac + size_t(t) * model::kActionDim);
+    for (int t = 0; t < len; ++t) {
+      const float* s = f.states + size_t(t) * N * model::kStateDim;
+      quant_->quantize(f.actions + (size_t(t) * N + N - 1) * model::kActionDim, s, ac + size_t(t) * model::kActionDim);
+    }
+    // padding past the length is ignored by the model; repeat the last frame to keep it finite
+    // (and every batch a function of its windows alone).
+    for (int t = len; t < T_; ++t)
+      std::copy_n(ac + size_t(len - 1) * model::kActionDim, model::kActionDim, ac + size_t(t) * model::kActionDim);
+    if (pixels_) {
+      // images from the memory-mapped shard (paged in as touched), proprio = the state's first 8
+      uint8_t* px = &out.pixels[size_t(b) * T_ * frame_bytes];
+      float* pr = &out.proprio[size_t(b) * T_ * model::kProprioDim];
+      for (int t = 0; t < T_; ++t) {
+        const int from = std::min(t, len - 1) * N;
+        std::copy_n(f.pixels + size_t(from) * frame_bytes, frame_bytes, px + size_t(t) * frame_bytes);
+        std::copy_n(f.states + size_t(from) * model::kStateDim, model::kProprioDim, pr + size_t(t) * model::kProprioDim);
+      }
+    } else {
+      float* st = &out.states[size_t(b) * T_ * model::kStateDim];
+      for (int t = 0; t < T_; ++t)
+        std::copy_n(f.states + size_t(std::min(t, len - 1)) * N * model::kStateDim, model::kStateDim,
+                    st + size_t(t) * model::kStateDim);
     }
   }
   if (d.goal == model::GoalKind::kObs) {

@@ -18,7 +18,11 @@
 //                         derive_seed({task, demo_index}) (the paper pairs each demo with one).
 //   task_id x demos       the same windows, goal = the demo's task id.
 //   state x demos         the same windows, goal = the window's last state.
-//   "image" is refused with a message naming the dataset (not built here yet).
+//   image  x play / demos  (model.obs "pixels") the same windows with the shard's images and
+//                         proprio (state[0,8)) as observations, goal = the window's last image +
+//                         proprio. a pixel model's obs goal is "image", a state model's "state";
+//                         the other way round is refused, as are shards without images of
+//                         sim.image_size.
 // every batch is padded to T = train.window_max (lengths[b] = the window length), actions are
 // quantized to the model's bins over sim::action_bounds(). DatasetConfig.source overrides the
 // play directory / annotation file / demo directory of that dataset.
@@ -91,7 +95,11 @@ class BatchBuilder {
   std::vector<std::unique_ptr<Dataset>> ds_;
   std::vector<std::unique_ptr<replay::ShardSet>> sets_;  // owned shard sets (by directory)
   std::vector<std::string> set_dirs_;
-  int T_ = 0, wmin_ = 0;
+  int T_ = 0, wmin_ = 0;                // policy steps
+  int stride_ = 1;                      // model.control_stride
+  bool pixels_ = false;                 // model.obs "pixels": images + proprio instead of states
+  int S_ = 0;                           // sim.image_size for pixel batches
+  int raw_min_ = 0, raw_max_ = 0;       // window bounds in recorded frames
   uint64_t seed_, stream_;
   std::unique_ptr<model::ActionQuantizer> quant_;
   const replay::ShardSet& open_set(const std::string& dir);

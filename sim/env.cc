@@ -121,10 +121,12 @@ std::shared_ptr<const Scene> Scene::load(const proto::SimConfig& cfg) {
 }
 
 const ActionBounds& action_bounds() {
-  // the actuators' ctrlrange (playroom_xml.cc), in action order. roll reaches +-90 deg so a
-  // held block can be stood on its end; pitch stays small.
-  static const ActionBounds b = {{-0.55f, -0.6f, -0.12f, -1.6f, -0.6f, -3.1416f, 0.0f, 0.0f},
-                                 {0.6f, 0.42f, 0.4f, 1.6f, 0.6f, 3.1416f, 0.05f, 0.05f}};
+  // the actuators' ctrlrange (playroom_xml.cc), in action order (sim/action_space.h).
+  static const ActionBounds b = [] {
+    ActionBounds x;
+    for (int i = 0; i < kActionDim; ++i) x.lo[i] = kActionLo[i], x.hi[i] = kActionHi[i];
+    return x;
+  }();
   return b;
 }
 

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "proto/config.pb.h"
+#include "sim/action_space.h"
 
 namespace mcil::sim {
 

@@ -131,19 +131,23 @@ TEST_F(Learner, BatchesComeFromTheShardsAndAreSeededPerStepAndStream) {
       else
         EXPECT_GE(x.token_lengths[i], 1);
     }
-    // every window is a run of consecutive shard frames whose actions quantize to the batch's bins
+    // every window is a run of shard frames model.control_stride (N) apart whose actions (the
+    // command on the last frame before the next step) quantize to the batch's bins
+    const int N = std::max(1, cfg.model().control_stride());
     int found = 0;
     for (int i = 0; i < x.B; ++i) {
       const float* s0 = &x.states[size_t(i) * x.T * 19];
       for (size_t e = 0; e < set.num_episodes() && !found; ++e) {
         const replay::FrameSpan f = set.frames(e, 0, set.episode(e).frames);
-        for (int t = 0; t + x.lengths[i] <= f.count; ++t) {
+        for (int t = 0; t + N * x.lengths[i] <= f.count; ++t) {
           if (!std::equal(s0, s0 + 19, f.states + size_t(t) * 19)) continue;
-          bool ok = std::equal(s0, s0 + size_t(x.lengths[i]) * 19, f.states + size_t(t) * 19);
+          bool ok = true;
           for (int u = 0; u < x.lengths[i] && ok; ++u) {
+            const size_t fr = size_t(t) + size_t(N) * u;
             int32_t bins[8];
-            q.quantize(f.actions + size_t(t + u) * 8, f.states + size_t(t + u) * 19, bins);
-            ok = std::equal(bins, bins + 8, &x.actions[(size_t(i) * x.T + u) * 8]);
+            q.quantize(f.actions + (fr + N - 1) * 8, f.states + fr * 19, bins);
+            ok = std::equal(f.states + fr * 19, f.states + fr * 19 + 19, &x.states[(size_t(i) * x.T + u) * 19]) &&
+                 std::equal(bins, bins + 8, &x.actions[(size_t(i) * x.T + u) * 8]);
           }
           found += ok;
           break;
@@ -244,8 +248,10 @@ TEST_F(Learner, SigkillThenResumeGivesTheUninterruptedParameters) {
   {
     const std::string p = learner::checkpoint_path(d, 30);
     std::fstream f(p, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekg(-100, std::ios::end);
+    const char was = char(f.get());
     f.seekp(-100, std::ios::end);
-    f.put('\x5a');
+    f.put(char(was ^ 0x5a));  // flip bits (setting a value could leave the byte as it was)
   }
   ASSERT_EQ(sh(learn(d, 30, "--resume"), &out), 0) << out;
   EXPECT_NE(out.find("skipped damaged checkpoint " + learner::checkpoint_path(d, 30)), std::string::npos) << out;

@@ -121,6 +121,30 @@ TEST_F(ModelGradcheck, PixelObs) {
   check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch}, 16);
 }
 
+// model.action_residual: the means are shifted by the (constant) pose, so the same backward
+// must still match the finite differences.
+TEST_F(ModelGradcheck, ResidualActionMeans) {
+  ModelDims d = tiny_dims(false);
+  d.residual = true;
+  for (int j = 0; j < kActionDim; ++j) d.res_a[j] = 0.7f + 0.1f * float(j), d.res_b[j] = 0.05f * float(j) - 0.2f;
+  check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch, GoalKind::kLangPretrained, GoalKind::kTaskId}, 24);
+}
+
+// model.velocity_input: 8 more perception floats (data, no parameters) feed the posterior,
+// prior, policy and goal encoder; pixel models backpropagate into the vision net past them.
+TEST_F(ModelGradcheck, VelocityInputStateAndPixels) {
+  ModelDims d = tiny_dims(false);
+  d.velocity = true;
+  d.residual = true;
+  for (int j = 0; j < kActionDim; ++j) d.res_a[j] = 0.9f, d.res_b[j] = 0.1f;
+  check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch, GoalKind::kLangPretrained, GoalKind::kTaskId}, 16);
+  ModelDims p = tiny_dims(true);
+  p.velocity = true;
+  p.has_goal[int(GoalKind::kLangPretrained)] = false;
+  p.has_goal[int(GoalKind::kTaskId)] = false;
+  check_gradients(p, {GoalKind::kObs, GoalKind::kLangScratch}, 10);
+}
+
 TEST_F(ModelGradcheck, LossIgnoresPadding) {
   // frames past a sequence's length must not change the loss
   ModelDims d = tiny_dims(false);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -142,6 +143,125 @@ TEST_F(ModelTrain, PolicyGoalsReplanAndSwap) {
   const int32_t bad[1] = {d.vocab};
   EXPECT_THROW(a.set_goal_tokens(bad, 1), std::invalid_argument);
   EXPECT_THROW(a.set_goal_image(nullptr, nullptr), std::invalid_argument);
+}
+
+// control_stride 3: the model runs on calls 0, 3, 6, ... and the calls between repeat its action
+// (a state that changes every call shows that they do not look at it); a new goal acts at once.
+TEST_F(ModelTrain, PolicyControlStrideHoldsEachActionAndActsAtOnceOnANewGoal) {
+  ModelDims d = small_dims(20);
+  Model m(d, 4);
+  PolicyOptions po;
+  po.replan_every = 2;
+  po.control_stride = 3;
+  po.seed = 5;
+  const ActionQuantizer q = SyntheticPlay::quantizer(d.NB);
+  Policy a(m, q, po);
+  PolicyOptions po1 = po;
+  po1.control_stride = 1;
+  Policy ref(m, q, po1);  // the same model stepped once per decision
+  const int32_t ids[2] = {1, 2}, ids2[2] = {5, 6};
+  a.set_goal_tokens(ids, 2);
+  ref.set_goal_tokens(ids, 2);
+  float s[kStateDim] = {}, x[kActionDim], held[kActionDim], y[kActionDim];
+  for (int t = 0; t < 9; ++t) {
+    for (int i = 0; i < kStateDim; ++i) s[i] = 0.1f * float(t) - 0.03f * float(i);
+    a.act(s, nullptr, nullptr, x);
+    if (t % 3 == 0) {
+      ref.act(s, nullptr, nullptr, y);
+      for (int k = 0; k < kActionDim; ++k) ASSERT_EQ(x[k], y[k]) << "decision at call " << t;
+      std::copy_n(x, kActionDim, held);
+    } else {
+      for (int k = 0; k < kActionDim; ++k) ASSERT_EQ(x[k], held[k]) << "held at call " << t;
+    }
+  }
+  EXPECT_EQ(a.steps(), 3);
+  EXPECT_EQ(a.plans(), 2);  // decisions 0 and 2 (replan_every counts decisions)
+  a.act(s, nullptr, nullptr, x);  // call 9: a decision
+  EXPECT_EQ(a.steps(), 4);
+  a.set_goal_tokens(ids2, 2);  // mid-hold: the next call decides with the new goal
+  a.act(s, nullptr, nullptr, x);
+  EXPECT_EQ(a.steps(), 5);
+  EXPECT_EQ(a.plans(), 3);
+  a.reset();
+  a.act(s, nullptr, nullptr, x);
+  EXPECT_EQ(a.steps(), 1);
+  po.control_stride = 0;
+  EXPECT_THROW(Policy(m, q, po), std::invalid_argument);
+}
+
+// model.action_residual: with every weight zero the network outputs zero, so each component's
+// mean is the pose and the mode action holds the gripper where it is (to within a bin); the
+// same model without the residual puts every dimension at the middle of its range instead.
+TEST_F(ModelTrain, ResidualMeansHoldThePoseWhenTheNetworkOutputsZero) {
+  proto::Config cfg = load_config("cpu");
+  cfg.mutable_model()->set_mlp_hidden(16);
+  cfg.mutable_model()->set_rnn_hidden(16);
+  const float lo[kActionDim] = {-0.55f, -0.6f, -0.12f, -1.6f, -0.6f, -3.1416f, 0.0f, 0.0f},
+              hi[kActionDim] = {0.6f, 0.42f, 0.4f, 1.6f, 0.6f, 3.1416f, 0.05f, 0.05f};  // sim/action_space.h
+  const float pose[kStateDim] = {0.3f, -0.2f, 0.15f, 0.4f, -0.1f, 1.2f, 0.01f, 0.045f};
+  for (bool residual : {true, false}) {
+    cfg.mutable_model()->set_action_residual(residual);
+    Model m(dims_from_config(cfg), 3);
+    std::fill_n(m.params().value(), m.params().size(), 0.0f);
+    std::vector<float> mean(kStateDim, 0.f), sd(kStateDim, 1.f);
+    m.set_normalization(mean.data(), sd.data());
+    PolicyOptions po;
+    po.sample_action = false, po.sample_plan = false;
+    Policy pol(m, action_quantizer(cfg.model(), lo, hi), po);
+    pol.set_goal_state(pose);
+    float a[kActionDim];
+    pol.act(pose, nullptr, nullptr, a);
+    for (int j = 0; j < kActionDim; ++j) {
+      const float bin = (hi[j] - lo[j]) / 255.f;
+      if (residual)
+        EXPECT_NEAR(a[j], pose[j], 0.51f * bin) << "dim " << j;
+      else
+        EXPECT_NEAR(a[j], 0.5f * (lo[j] + hi[j]), 0.51f * bin) << "dim " << j;
+    }
+  }
+  cfg.mutable_model()->set_action_residual(true);
+  cfg.mutable_model()->set_action_coding("relative");
+  EXPECT_THROW(dims_from_config(cfg), std::invalid_argument);
+}
+
+// model.velocity_input: the acting policy feeds the pose change since its previous decision, so
+// two policies that see the same observation after different previous ones act differently,
+// and after reset() (no previous pose) they act alike again. (The loss side is in
+// ModelGradcheck.VelocityInputStateAndPixels.)
+TEST_F(ModelTrain, VelocityInputUsesThePreviousDecisionsPose) {
+  proto::Config cfg = load_config("cpu");
+  cfg.mutable_model()->set_mlp_hidden(16);
+  cfg.mutable_model()->set_rnn_hidden(16);
+  cfg.mutable_model()->set_velocity_input(true);
+  cfg.mutable_model()->set_control_stride(1);
+  const ModelDims d = dims_from_config(cfg);
+  EXPECT_EQ(d.S(), kStateDim + kProprioDim);
+  Model m(d, 3);
+  std::vector<float> mean(kStateDim, 0.f), sd(kStateDim, 0.1f);
+  m.set_normalization(mean.data(), sd.data());
+  const float lo[kActionDim] = {-1, -1, -1, -1, -1, -1, 0, 0}, hi[kActionDim] = {1, 1, 1, 1, 1, 1, 0.05f, 0.05f};
+  PolicyOptions po;
+  po.sample_action = false, po.sample_plan = false, po.replan_every = 100;
+  Policy a(m, action_quantizer(cfg.model(), lo, hi), po), b(m, action_quantizer(cfg.model(), lo, hi), po);
+  float s0[kStateDim] = {}, s1[kStateDim] = {}, s2[kStateDim] = {};
+  for (int i = 0; i < kStateDim; ++i) s0[i] = 0.01f * i, s1[i] = s0[i], s2[i] = s0[i];
+  s1[0] += 0.3f, s1[2] -= 0.2f;  // a different previous pose
+  a.set_goal_state(s0);
+  b.set_goal_state(s0);
+  float x[kActionDim], y[kActionDim];
+  a.act(s0, nullptr, nullptr, x);
+  b.act(s1, nullptr, nullptr, y);
+  a.act(s2, nullptr, nullptr, x);
+  b.act(s2, nullptr, nullptr, y);
+  const int32_t* pa = a.last_bins();
+  std::vector<int32_t> bins_a(pa, pa + kActionDim), bins_b(b.last_bins(), b.last_bins() + kActionDim);
+  // the LSTM state differs too (its first inputs differed); a fresh start isolates the velocity
+  a.reset();
+  b.reset();
+  a.act(s2, nullptr, nullptr, x);
+  b.act(s2, nullptr, nullptr, y);
+  for (int k = 0; k < kActionDim; ++k) EXPECT_EQ(x[k], y[k]) << "after reset both see no velocity";
+  EXPECT_NE(bins_a, bins_b) << "the same observation after different previous poses";
 }
 
 TEST(ModelBatch, BadBatchesAreRefusedByName) {

@@ -10,6 +10,7 @@
 
 #include "common/atomic_file.h"
 #include "lang/annotator.h"
+#include "proto/config.h"
 #include "replay/annotations.h"
 
 namespace mcil::replay {
@@ -57,20 +58,24 @@ TEST_F(AnnotateCli, WritesDistinctWindowsWithAgreeingLabels) {
       << out;
   const proto::AnnotationSet set = read_annotations(file("a.bin"));
   ASSERT_EQ(set.annotations_size(), 300);
-  EXPECT_EQ(set.window_min(), 16);
-  EXPECT_EQ(set.window_max(), 32);
+  // windows in recorded frames: the cpu config's 16..32 policy steps x model.control_stride
+  const proto::Config cfg = load_config("cpu");
+  const int N = std::max(1, cfg.model().control_stride());
+  const int wmin = cfg.train().window_min() * N, wmax = cfg.train().window_max() * N;
+  EXPECT_EQ(set.window_min(), wmin);
+  EXPECT_EQ(set.window_max(), wmax);
   ShardSet shards = ShardSet::open_dir(play());
-  // windows of 16..32 inside 1800-frame episodes: (1800 - w + 1) summed over w, per episode
+  // windows of wmin..wmax inside 1800-frame episodes: (1800 - w + 1) summed over w, per episode
   uint64_t expect_total = 0;
   for (size_t e = 0; e < shards.num_episodes(); ++e)
-    for (int w = 16; w <= 32; ++w) expect_total += std::max(0, shards.episode(e).frames - w + 1);
+    for (int w = wmin; w <= wmax; ++w) expect_total += std::max(0, shards.episode(e).frames - w + 1);
   EXPECT_EQ(set.total_windows(), expect_total);
   std::set<std::tuple<int64_t, int, int>> seen;
   int agree = 0, tasks = 0;
   for (int i = 0; i < set.annotations_size(); ++i) {
     const Window w = resolve_annotation(set, i, shards);
-    EXPECT_GE(w.length, 16);
-    EXPECT_LE(w.length, 32);
+    EXPECT_GE(w.length, wmin);
+    EXPECT_LE(w.length, wmax);
     EXPECT_TRUE(seen.insert({w.episode, w.start, w.length}).second) << "window annotated twice";
     const auto& a = set.annotations(i);
     EXPECT_FALSE(a.instruction().empty());

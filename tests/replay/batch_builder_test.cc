@@ -17,7 +17,9 @@
 
 #include "lang/phrases.h"
 #include "proto/config.h"
+#include "model/model.h"
 #include "replay/annotations.h"
+#include "sim/env.h"
 
 namespace mcil::replay {
 namespace {
@@ -47,7 +49,7 @@ void write_shard(const std::string& path, const std::vector<int>& lengths, float
     for (int t = 0; t < lengths[e]; ++t, id += 1) {
       for (int i = 0; i < kShardStateDim; ++i) s[i] = 0.01f * float(i) + 0.001f * float(t % 7);
       s[kIdDim] = id;
-      for (int i = 0; i < kShardActionDim; ++i) a[i] = s[i] + 0.002f * float((t + i) % 5);
+      for (int i = 0; i < kShardActionDim; ++i) a[i] = s[i] + 0.02f * float((t + i) % 5);
       w.add_frame(s, a, nullptr);
     }
     w.end_episode(metas[e]);
@@ -132,6 +134,7 @@ struct Data {
   }
   proto::Config config(const std::vector<std::pair<std::string, std::string>>& datasets) const {
     proto::Config c = load_config("cpu");
+    c.mutable_model()->set_control_stride(1);  // consecutive frames; ControlStride* sets its own
     c.mutable_replay()->set_play_dir(play);
     c.mutable_replay()->set_demo_dir(demos);
     c.mutable_replay()->set_annotations(ann);
@@ -293,6 +296,159 @@ TEST(BatchBuilder, RestrictedPlayDrawsFromAFixedSubsampleOfTheDemoSetsSize) {
   cfg.mutable_train()->mutable_datasets(1)->set_match_demo_frames(false);
   cfg.mutable_train()->mutable_datasets(1)->set_max_frames(100);
   EXPECT_EQ(BatchBuilder(cfg, nullptr, 1, 0).num_frames(1), 100);
+}
+
+// model.control_stride N: a window of L policy steps holds every N-th recorded frame, each step's
+// action is the target commanded on the last frame before the next observation (frame t*N + N-1),
+// and the goal is the last observed frame.
+TEST(BatchBuilder, ControlStrideTakesEveryNthFrameAndTheLastActionBeforeTheNext) {
+  Data data;
+  proto::Config cfg = data.config({{"state", "play"}, {"lang_scratch", "annotations"}});
+  const int N = 3;
+  cfg.mutable_model()->set_control_stride(N);
+  const lang::Tokenizer tok = training_tokenizer(cfg);
+  BatchBuilder bb(cfg, &tok, 7, 0);
+  const ShardSet set = ShardSet::open_dir(data.play);
+  // frame id -> (episode, frame) of the set
+  std::map<int, std::pair<size_t, int32_t>> where;
+  for (size_t e = 0; e < set.num_episodes(); ++e) {
+    const int32_t n = set.episode(e).frames;
+    const FrameSpan f = set.frames(e, 0, n);
+    for (int32_t t = 0; t < n; ++t) where[int(f.states[size_t(t) * kShardStateDim + kIdDim])] = {e, t};
+  }
+  const sim::ActionBounds& ab = sim::action_bounds();
+  const model::ActionQuantizer q = model::action_quantizer(cfg.model(), ab.lo, ab.hi);
+  const int T = cfg.train().window_max(), wmin = cfg.train().window_min();
+  model::Batch x;
+  std::set<int> lengths;
+  int telling = 0;
+  for (int k = 0; k < 2; ++k)
+    for (int step = 0; step < 10; ++step) {
+      bb.set_step(step);
+      bb.build(k, 16, x);
+      ASSERT_EQ(x.T, T);
+      for (int r = 0; r < 16; ++r) {
+        const int L = x.lengths[r];
+        lengths.insert(L);
+        if (k == 0) {
+          ASSERT_GE(L, wmin);
+        } else {
+          ASSERT_GE(L, 16 / N);  // the fixture's annotations are 16..32 recorded frames
+        }
+        ASSERT_LE(L, T);
+        const float* st = &x.states[size_t(r) * T * model::kStateDim];
+        const int id0 = int(st[kIdDim]);
+        ASSERT_TRUE(where.count(id0));
+        const auto [e, f0] = where.at(id0);
+        for (int t = 0; t < L; ++t) {
+          ASSERT_EQ(int(st[size_t(t) * model::kStateDim + kIdDim]), id0 + N * t) << "row " << r << " step " << t;
+          const FrameSpan f = set.frames(e, f0 + N * t, N);
+          int32_t want[model::kActionDim], first[model::kActionDim];
+          q.quantize(f.actions + size_t(N - 1) * kShardActionDim, f.states, want);
+          q.quantize(f.actions, f.states, first);
+          for (int j = 0; j < model::kActionDim; ++j) {
+            ASSERT_EQ(x.actions[(size_t(r) * T + t) * model::kActionDim + j], want[j]) << "row " << r << " step " << t;
+            telling += first[j] != want[j];
+          }
+        }
+        if (k == 0)
+          for (int i = 0; i < model::kStateDim; ++i)
+            ASSERT_EQ(x.goal_states[size_t(r) * model::kStateDim + i], st[size_t(L - 1) * model::kStateDim + i]);
+      }
+    }
+  EXPECT_GT(lengths.size(), 5u) << "window lengths vary";
+  EXPECT_GT(telling, 100) << "the actions of frames t*N and t*N+N-1 differ often enough to tell them apart";
+  // a play window needs window_min * N recorded frames: an episode set shorter than that holds none
+  cfg.mutable_model()->set_control_stride(30);
+  EXPECT_THROW(BatchBuilder(cfg, &tok, 7, 0), std::exception);
+}
+
+// model.obs "pixels": every step's image is its frame's image from the (memory-mapped) shard, its
+// proprio the frame's state[0,8), the goal the last step's image + proprio; with a stride too.
+// a state-only shard, a wrong image size and a "state" goal are refused with a message.
+TEST(BatchBuilder, PixelObservationsComeFromTheShardsImages) {
+  TempDir tmp;
+  const int S = 8;
+  const size_t F = size_t(S) * S * 3;
+  const std::string play = tmp / "play";
+  fs::create_directories(play);
+  {
+    ShardWriter w(play + "/play-a000-00000.shard", S);
+    float st[kShardStateDim], a[kShardActionDim];
+    std::vector<uint8_t> px(F);
+    for (int t = 0; t < 300; ++t) {
+      for (int i = 0; i < kShardStateDim; ++i) st[i] = 0.01f * float(i) + 0.001f * float(t % 7);
+      st[kIdDim] = float(t);
+      for (int i = 0; i < kShardActionDim; ++i) a[i] = st[i];
+      for (size_t i = 0; i < F; ++i) px[i] = uint8_t((t * 7 + int(i)) % 251);  // frame t's image,
+      px[0] = uint8_t(t % 256), px[1] = uint8_t(t / 256);                     // named by its first 2 bytes
+      w.add_frame(st, a, px.data());
+    }
+    w.end_episode(play_meta());
+    w.finish({});
+  }
+  proto::Config cfg = load_config("cpu");
+  cfg.mutable_model()->set_obs("pixels");
+  cfg.mutable_sim()->set_pixels(true);
+  cfg.mutable_sim()->set_image_size(S);
+  cfg.mutable_replay()->set_play_dir(play);
+  cfg.mutable_train()->clear_datasets();
+  auto* d = cfg.mutable_train()->add_datasets();
+  d->set_name("play_image");
+  d->set_goal("image");
+  for (int N : {1, 3}) {
+    cfg.mutable_model()->set_control_stride(N);
+    BatchBuilder bb(cfg, nullptr, 3, 0);
+    model::Batch x, y;
+    bb.set_step(4);
+    bb.build(0, 6, x);
+    bb.set_step(4);
+    bb.build(0, 6, y);
+    EXPECT_TRUE(x.pixels == y.pixels && x.proprio == y.proprio && x.goal_pixels == y.goal_pixels) << "a batch is a function of its step";
+    const int T = x.T;
+    ASSERT_EQ(x.image_size, S);
+    ASSERT_EQ(x.pixels.size(), size_t(6) * T * F);
+    ASSERT_EQ(x.goal, model::GoalKind::kObs);
+    for (int r = 0; r < 6; ++r) {
+      const int L = x.lengths[r];
+      // proprio holds no frame id (state[10] is not proprio): the first image names the frame
+      const uint8_t* img0 = &x.pixels[size_t(r) * T * F];
+      const int t0 = img0[0] + 256 * img0[1];
+      ASSERT_LT(t0 + N * (L - 1), 300);
+      for (int t = 0; t < L; ++t) {
+        const int fr = t0 + N * t;
+        const uint8_t* img = &x.pixels[(size_t(r) * T + t) * F];
+        ASSERT_EQ(img[0] + 256 * img[1], fr) << "row " << r << " step " << t;
+        for (size_t i = 2; i < F; i += 37) ASSERT_EQ(img[i], uint8_t((fr * 7 + int(i)) % 251)) << "row " << r << " step " << t;
+        for (int i = 0; i < model::kProprioDim; ++i)
+          ASSERT_FLOAT_EQ(x.proprio[(size_t(r) * T + t) * model::kProprioDim + i], 0.01f * float(i) + 0.001f * float(fr % 7));
+      }
+      ASSERT_TRUE(std::equal(&x.goal_pixels[r * F], &x.goal_pixels[r * F] + F, &x.pixels[(size_t(r) * T + L - 1) * F]));
+      ASSERT_TRUE(std::equal(&x.goal_proprio[size_t(r) * 8], &x.goal_proprio[size_t(r) * 8] + 8,
+                             &x.proprio[(size_t(r) * T + L - 1) * model::kProprioDim]));
+    }
+  }
+  cfg.mutable_model()->set_control_stride(1);
+  auto message = [](const proto::Config& c) {
+    try {
+      BatchBuilder bb(c, nullptr, 1, 0);
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  proto::Config wrong_size = cfg;
+  wrong_size.mutable_sim()->set_image_size(16);
+  EXPECT_NE(message(wrong_size).find("sim.image_size is 16"), std::string::npos) << message(wrong_size);
+  proto::Config state_goal = cfg;
+  state_goal.mutable_train()->mutable_datasets(0)->set_goal("state");
+  EXPECT_NE(message(state_goal).find("goal is \"image\""), std::string::npos) << message(state_goal);
+  Data data;  // state-only shards
+  proto::Config no_pixels = cfg;
+  no_pixels.mutable_replay()->set_play_dir(data.play);
+  EXPECT_NE(message(no_pixels).find("holds no pixels"), std::string::npos) << message(no_pixels);
+  proto::Config image_goal_state_model = data.config({{"image", "play"}});
+  EXPECT_NE(message(image_goal_state_model).find("needs model.obs"), std::string::npos) << message(image_goal_state_model);
 }
 
 TEST(BatchBuilder, BadDatasetsAreRefusedWithAMessage) {

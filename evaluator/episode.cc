@@ -216,7 +216,8 @@ class PolicyAgent : public Agent {
     if (tm_.model->dims().pixels) {
       float p[sim::kProprioDim];
       env.proprio(p);
-      policy_.act(nullptr, env.pixels(), p, a);
+      // between decisions (model.control_stride) the policy holds its action: no frame to render
+      policy_.act(nullptr, policy_.holding() ? nullptr : env.pixels(), p, a);
     } else {
       policy_.act(s, nullptr, nullptr, a);
     }

@@ -104,14 +104,14 @@ void Policy::set_goal_task(int task_id) {
 
 void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8, float* action8) {
   if (!has_goal_) throw std::logic_error("Policy::act: no goal set (set_goal_* first)");
-  const ModelDims& d = m_.dims();
-  if (d.pixels ? (!rgb || !proprio8) : !state19)
-    throw std::invalid_argument(d.pixels ? "Policy::act: pixel model needs rgb and proprio" : "Policy::act: state model needs state19");
-  if (hold_left_ > 0 && !need_plan_) {
+  if (holding()) {  // the observation is not looked at (callers may skip rendering it)
     --hold_left_;
     std::copy_n(held_, kActionDim, action8);
     return;
   }
+  const ModelDims& d = m_.dims();
+  if (d.pixels ? (!rgb || !proprio8) : !state19)
+    throw std::invalid_argument(d.pixels ? "Policy::act: pixel model needs rgb and proprio" : "Policy::act: state model needs state19");
   m_.perceive(*w_, 1, state19, rgb, proprio8, s_.data());
   const float* pose = d.pixels ? proprio8 : state19;
   m_.set_velocity(s_.data(), pose, have_prev_ ? prev_pose_ : nullptr);

@@ -51,6 +51,9 @@ class Policy {
   // if no goal was set. With control_stride N the model runs on every N-th call (and on the
   // first call after a new goal) and the calls between return the same action.
   void act(const float* state19, const uint8_t* rgb, const float* proprio8, float* action8);
+  // true when the next act() repeats the held action without looking at its observation
+  // (control_stride > 1, between decisions): a pixel caller need not render that frame.
+  bool holding() const { return hold_left_ > 0 && !need_plan_; }
   // the bins chosen at the last act() (for tests and logging).
   const int32_t* last_bins() const { return bins_; }
   int64_t steps() const { return steps_; }  // policy steps (model evaluations), not act() calls

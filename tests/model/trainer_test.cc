@@ -165,7 +165,11 @@ TEST_F(ModelTrain, PolicyControlStrideHoldsEachActionAndActsAtOnceOnANewGoal) {
   float s[kStateDim] = {}, x[kActionDim], held[kActionDim], y[kActionDim];
   for (int t = 0; t < 9; ++t) {
     for (int i = 0; i < kStateDim; ++i) s[i] = 0.1f * float(t) - 0.03f * float(i);
-    a.act(s, nullptr, nullptr, x);
+    ASSERT_EQ(a.holding(), t % 3 != 0) << "call " << t;
+    if (t % 3 == 0)
+      a.act(s, nullptr, nullptr, x);
+    else
+      a.act(nullptr, nullptr, nullptr, x);  // a held step does not look at its observation
     if (t % 3 == 0) {
       ref.act(s, nullptr, nullptr, y);
       for (int k = 0; k < kActionDim; ++k) ASSERT_EQ(x[k], y[k]) << "decision at call " << t;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <algorithm>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -15,6 +16,7 @@
 #include "evaluator/trained_model.h"
 #include "replay/batch_builder.h"
 #include "model/policy.h"
+#include "nn/layers.h"
 #include "proto/config.h"
 #include "sim/env.h"
 
@@ -72,6 +74,10 @@ int cmd_fit_check(int argc, char** argv) {
   // the constant-velocity baseline: action - pose = c_j (pose_t - pose_{t-1}), c_j fitted by least
   // squares over the same frames (t >= 1): how much of the motion the last step already tells
   std::vector<float> vel_d[8], vel_v[8];
+  // per-dimension NLL of the recorded bin under the acting policy's mixture (prior plan), and
+  // per frame, to see whether a few frames carry most of it
+  double nll_dim[8] = {};
+  std::vector<float> nll_frame;
   long frames = 0;
   double d0 = 0, d1 = 0, dmin = 0;
   int closer = 0;
@@ -85,6 +91,14 @@ int cmd_fit_check(int argc, char** argv) {
       float a[8], truth[8];
       pol.act(st + t * 19, nullptr, nullptr, a);
       q.dequantize(&batch.actions[(size_t(b) * T + t) * 8], st + t * 19, truth);
+      {
+        float lp[8];
+        nn::logistic_mixture_forward<float>(lp, pol.last_mixture(), &batch.actions[(size_t(b) * T + t) * 8], 1, 8,
+                                            tm.model->dims().M, tm.model->dims().NB);
+        float sum = 0;
+        for (int j = 0; j < 8; ++j) nll_dim[j] -= lp[j], sum -= lp[j];
+        nll_frame.push_back(sum);
+      }
       for (int j = 0; j < 8; ++j) err[j] += std::fabs(a[j] - truth[j]), hold[j] += std::fabs(st[t * 19 + j] - truth[j]),
         dmax[j] = std::max(dmax[j], double(std::fabs(st[t * 19 + j] - truth[j]))),
         dev[j].push_back(std::fabs(st[t * 19 + j] - truth[j]));
@@ -132,6 +146,17 @@ int cmd_fit_check(int argc, char** argv) {
     std::printf("  %-5s %.4f / %.4f / %.4f (c %.2f)   |action - pose| p99 %.4f p99.9 %.4f max %.4f\n", names[j],
                 err[j] / frames, hold[j] / frames, vel_d[j].empty() ? 0.0 : ve / double(vel_d[j].size()), c,
                 dev[j][dev[j].size() * 99 / 100], dev[j][dev[j].size() * 999 / 1000], dmax[j]);
+  }
+  {
+    std::printf("acting policy's NLL per frame by dimension (prior plan):");
+    double tot = 0;
+    for (int j = 0; j < 8; ++j) std::printf(" %s %.2f", names[j], nll_dim[j] / frames), tot += nll_dim[j];
+    std::sort(nll_frame.begin(), nll_frame.end(), std::greater<float>());
+    double top = 0;
+    const size_t k = std::max<size_t>(1, nll_frame.size() / 100);
+    for (size_t i = 0; i < k; ++i) top += nll_frame[i];
+    std::printf("; total %.2f; the worst 1%% of frames (%zu) carry %.1f%% of it (worst frame %.1f)\n", tot / frames, k,
+                tot > 0 ? 100.0 * top / tot : 0.0, nll_frame.empty() ? 0.0 : nll_frame[0]);
   }
   std::printf("closed loop over %d windows (2x window length): goal distance start %.4f -> end %.4f (best %.4f); "
               "%d/%d end closer than they started\n",

@@ -56,6 +56,8 @@ class Policy {
   bool holding() const { return hold_left_ > 0 && !need_plan_; }
   // the bins chosen at the last act() (for tests and logging).
   const int32_t* last_bins() const { return bins_; }
+  // the mixture parameters of the last decision ([8, 3M], nn/layers.h layout), for diagnostics.
+  const float* last_mixture() const { return mix_.data(); }
   int64_t steps() const { return steps_; }  // policy steps (model evaluations), not act() calls
   int64_t plans() const { return plans_; }  // plans sampled so far
   const float* latent_goal() const { return z_.data(); }  // [G]

@@ -20,22 +20,15 @@
 #include "model/model.h"
 #include "replay/annotations.h"
 #include "sim/env.h"
+#include "tests/common/temp_dir.h"
 
 namespace mcil::replay {
 namespace {
 
 namespace fs = std::filesystem;
 
-struct TempDir {
-  fs::path p;
-  TempDir() {
-    p = fs::temp_directory_path() / ("mcil_bb_test_" + std::to_string(::getpid()) + "_" +
-                                     ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(p);
-    fs::create_directories(p);
-  }
-  ~TempDir() { fs::remove_all(p); }
-  std::string operator/(const std::string& n) const { return (p / n).string(); }
+struct TempDir : mcil::testing::TempDir {
+  TempDir() : mcil::testing::TempDir("mcil_bb_test") {}
 };
 
 // state[10] holds a frame id unique over every shard of a test: a batch row names its frames.

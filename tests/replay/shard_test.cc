@@ -7,22 +7,15 @@
 #include <fstream>
 
 #include "common/atomic_file.h"
+#include "tests/common/temp_dir.h"
 
 namespace mcil::replay {
 namespace {
 
 namespace fs = std::filesystem;
 
-struct TempDir {
-  fs::path p;
-  TempDir() {
-    p = fs::temp_directory_path() / ("mcil_shard_test_" + std::to_string(::getpid()) + "_" +
-                                     ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(p);
-    fs::create_directories(p);
-  }
-  ~TempDir() { fs::remove_all(p); }
-  std::string operator/(const std::string& n) const { return (p / n).string(); }
+struct TempDir : mcil::testing::TempDir {
+  TempDir() : mcil::testing::TempDir("mcil_shard_test") {}
 };
 
 // synthetic frame contents that differ per frame and per dimension.

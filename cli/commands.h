@@ -19,6 +19,7 @@ int cmd_train_synthetic(int argc, char** argv);  // model/: train on in-memory s
 int cmd_eval(int argc, char** argv);     // evaluator/: Multi-18 and Chain-N from a checkpoint in parallel evaluators
 int cmd_results(int argc, char** argv);
 int cmd_fit_check(int argc, char** argv);  // evaluator/: teacher-forced and closed-loop checks on play windows  // evaluator/: paper-style table (and PNG) of a results file
+int cmd_overfit(int argc, char** argv);    // evaluator/: fit one fixed batch of play windows (docs/learning.md)
 int cmd_dashboard(int argc, char** argv);  // evaluator/: live terminal view of metrics, eval results, process health
 int cmd_interact(int argc, char** argv);   // evaluator/: type instructions while a checkpoint's policy acts
 int cmd_run(int argc, char** argv);    // deploy/: collect, annotate, learn, eval on one machine

@@ -50,6 +50,7 @@ const Command kCommands[] = {
     {"train-synthetic", cmd_train_synthetic, "train the model on in-memory synthetic play; print the loss curve"},
     {"eval", cmd_eval, "run Multi-18 and Chain-N from a checkpoint (or --method scripted) in parallel evaluators"},
     {"fit-check", cmd_fit_check, "teacher-forced and closed-loop checks of a checkpoint on relabeled play windows"},
+    {"overfit", cmd_overfit, "train a fresh model on one fixed batch of play windows: how far below holding still"},
     {"dashboard", cmd_dashboard, "live terminal view: loss curves, throughput, Multi-18/Chain-N success, who is alive"},
     {"interact", cmd_interact, "type instructions one after another while a checkpoint's policy acts; oracle events, frames"},
     {"results", cmd_results, "paper-style table (and --png bar chart) of an eval results file"},

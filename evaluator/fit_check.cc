@@ -94,7 +94,7 @@ int cmd_fit_check(int argc, char** argv) {
       {
         float lp[8];
         nn::logistic_mixture_forward<float>(lp, pol.last_mixture(), &batch.actions[(size_t(b) * T + t) * 8], 1, 8,
-                                            tm.model->dims().M, tm.model->dims().NB);
+                                            tm.model->dims().M, tm.model->dims().NB, tm.model->dims().ls_min);
         float sum = 0;
         for (int j = 0; j < 8; ++j) nll_dim[j] -= lp[j], sum -= lp[j];
         nll_frame.push_back(sum);

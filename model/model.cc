@@ -68,6 +68,9 @@ ModelDims dims_from_config(const proto::Config& cfg) {
     }
   }
   d.beta = m.beta();
+  d.ls_min = m.log_scale_min();
+  if (!(d.ls_min < 0) || !std::isfinite(d.ls_min))
+    throw std::invalid_argument("model.log_scale_min " + std::to_string(d.ls_min) + " must be negative and finite");
   d.post_layers = m.posterior_layers();
   d.prior_layers = m.prior_layers();
   d.policy_layers = m.policy_layers();
@@ -618,7 +621,7 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
     add_residual(w.mix.data(), b.proprio.data(), kProprioDim, N);
   else
     add_residual(w.mix.data(), b.states.data(), kStateDim, N);
-  nn::logistic_mixture_forward(w.logp.data(), w.mix.data(), w.tgt.data(), N, A, M, NB);
+  nn::logistic_mixture_forward(w.logp.data(), w.mix.data(), w.tgt.data(), N, A, M, NB, d_.ls_min);
   double nll = 0;
   for (int bb = 0; bb < B; ++bb)
     for (int t = 0; t < lens[bb]; ++t)
@@ -645,7 +648,7 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
     for (int t = 0; t < T; ++t)
       for (int a = 0; a < A; ++a) w.dlogp[(size_t(bb) * T + t) * A + a] = t < lens[bb] ? dn : F(0);
   zero(w.dmix, size_t(N) * MX);
-  nn::logistic_mixture_backward(w.dmix.data(), w.dlogp.data(), w.mix.data(), w.tgt.data(), N, A, M, NB);
+  nn::logistic_mixture_backward(w.dmix.data(), w.dlogp.data(), w.mix.data(), w.tgt.data(), N, A, M, NB, d_.ls_min);
   zero(w.dph[Lp - 1], size_t(N) * Hr);
   nn::linear_backward<F>(w.dph[Lp - 1].data(), p_.grad(policy_out_.w), p_.grad(policy_out_.b), w.dmix.data(),
                       w.ph[Lp - 1].data(), p_.value(policy_out_.w), N, Hr, MX);

@@ -28,6 +28,7 @@ struct ModelDims {
   int image_size = 64;       // S x S RGB frames when pixels
   int Hm = 256, Hr = 256, P = 32, G = 32, E = 8, Dpre = 512, M = 10, NB = 256;
   float beta = 0.01f;
+  double ls_min = -7.0;  // model.log_scale_min: the mixture components' log-scale floor
   int post_layers = 1, prior_layers = 2, policy_layers = 1, goal_layers = 2;
   int num_tasks = 18, vocab = 512;
   bool has_goal[kNumGoalKinds] = {true, false, false, false};  // encoders present (GoalKind)

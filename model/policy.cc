@@ -132,9 +132,9 @@ void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8
   m_.policy_step(*w_, 1, x_.data(), h_.data(), c_.data(), mix_.data());
   m_.add_residual(mix_.data(), d.pixels ? proprio8 : state19, 0, 1);
   if (opt_.sample_action)
-    nn::logistic_mixture_sample(bins_, mix_.data(), rng_, 1, kActionDim, d.M, d.NB);
+    nn::logistic_mixture_sample(bins_, mix_.data(), rng_, 1, kActionDim, d.M, d.NB, d.ls_min);
   else
-    nn::logistic_mixture_mode(bins_, mix_.data(), 1, kActionDim, d.M, d.NB);
+    nn::logistic_mixture_mode(bins_, mix_.data(), 1, kActionDim, d.M, d.NB, d.ls_min);
   q_.dequantize(bins_, d.pixels ? proprio8 : state19, action8);
   std::copy_n(action8, kActionDim, held_);
   hold_left_ = opt_.control_stride - 1;

@@ -827,69 +827,6 @@ void check_mix(const int32_t* target, int B, int A, int K, int NB) {
                                 std::to_string(NB) + ")");
 }
 
-// log P_k(bin i) of one logistic component and its derivatives wrt the mean and the raw log-scale.
-template <class F>
-F comp_logprob(int i, int NB, F mu, F ls_raw, F* dmu, F* dls) {
-  const bool clamped = ls_raw < F(kLogScaleMin);
-  const F ls = clamped ? F(kLogScaleMin) : ls_raw;
-  const F inv_s = std::exp(-ls);
-  const F hw = F(1) / F(NB - 1);
-  const F cen = F(bin_center(i, NB)) - mu;
-  const F p = inv_s * (cen + hw), m = inv_s * (cen - hw);
-  F lp, a, gls;  // a: d lp / d(shift of both scaled inputs); gls: d lp / d log-scale
-  if (i == 0) {  // integrates from -inf: log sigmoid(p)
-    lp = p - softplus(p);
-    const F dp = sigm(-p);
-    a = dp;
-    gls = -p * dp;
-  } else if (i == NB - 1) {  // integrates to +inf: log(1 - sigmoid(m))
-    lp = -softplus(m);
-    const F dm = -sigm(m);
-    a = dm;
-    gls = -m * dm;
-  } else {
-    // the difference of the two cdfs, taken on the side where it does not cancel
-    const F delta = m > 0 ? sigm(-m) - sigm(-p) : sigm(p) - sigm(m);
-    if (delta > F(1e-5)) {
-      lp = std::log(delta);
-      const F dp = sigm(p) * sigm(-p) / delta, dm = -sigm(m) * sigm(-m) / delta;
-      a = dp + dm;
-      gls = -(p * dp + m * dm);
-    } else {  // tiny mass: density at the centre times the bin width
-      const F z = inv_s * cen;
-      lp = z - ls - F(2) * softplus(z) - std::log(F(NB - 1) / F(2));
-      const F dz = F(1) - F(2) * sigm(z);
-      a = dz;
-      gls = F(-1) - z * dz;
-    }
-  }
-  *dmu = -inv_s * a;
-  *dls = clamped ? F(0) : gls;
-  return lp;
-}
-
-// log-likelihood of bin i for one (row, dim); fills per-component terms L[k], dmu[k], dls[k]
-// and returns logp. lse is the log-sum-exp of the logits.
-template <class F>
-F mix_logprob(const F* P, int K, int i, int NB, F* L, F* dmu, F* dls, F* lse_out) {
-  const F* logits = P;
-  const F* means = P + K;
-  const F* lss = P + 2 * K;
-  F mx = logits[0];
-  for (int k = 1; k < K; k++) mx = std::max(mx, logits[k]);
-  F se = 0;
-  for (int k = 0; k < K; k++) se += std::exp(logits[k] - mx);
-  const F lse = mx + std::log(se);
-  F lm = -INFINITY;
-  for (int k = 0; k < K; k++) {
-    L[k] = logits[k] - lse + comp_logprob(i, NB, means[k], lss[k], &dmu[k], &dls[k]);
-    lm = std::max(lm, L[k]);
-  }
-  F s = 0;
-  for (int k = 0; k < K; k++) s += std::exp(L[k] - lm);
-  *lse_out = lse;
-  return lm + std::log(s);
-}
 }  // namespace
 
 namespace {
@@ -899,7 +836,8 @@ namespace {
 constexpr int kMixChunk = 512;  // values (rows * K) per chunk, on the stack
 
 template <class F>
-void mix_chunk(F* logp, F* dparams, const F* dlogp, const F* params, const int32_t* target, int rows, int K, int NB) {
+void mix_chunk(F* logp, F* dparams, const F* dlogp, const F* params, const int32_t* target, int rows, int K, int NB,
+               F ls_min) {
   using A = Eigen::Array<F, Eigen::Dynamic, 1>;
   using M = Eigen::Map<A>;
   const int n = rows * K;
@@ -924,7 +862,7 @@ void mix_chunk(F* logp, F* dparams, const F* dlogp, const F* params, const int32
   M mu(mu_, n), lsr(lsr_, n), x(x_, n), lg(lg_, n), lp(lp_, n), dmu(dmu_, n), dls(dls_, n), ex(e_, n);
   M lo(edge_lo_, n), hi(edge_hi_, n);
   const auto softplus_v = [](const auto& v) { return v.cwiseMax(F(0)) + (-v.abs()).exp().log1p(); };
-  // component log-probabilities and their derivatives (see comp_logprob, the scalar twin).
+  // component log-probabilities and their derivatives .
   // temporaries live in stack buffers (Maps), so nothing is allocated.
   {
     alignas(64) F buf[15][kMixChunk];
@@ -932,7 +870,7 @@ void mix_chunk(F* logp, F* dparams, const F* dlogp, const F* params, const int32
     auto tmp = [&]() { return M(buf[nb++], n); };
     M ls = tmp(), inv = tmp(), cen = tmp(), p = tmp(), m = tmp(), sp = tmp(), sm = tmp(), snp = tmp(), snm = tmp(),
       delta = tmp(), dpm = tmp(), dmm = tmp(), z = tmp(), dz = tmp(), a = tmp();
-    ls = lsr.cwiseMax(F(kLogScaleMin));
+    ls = lsr.cwiseMax(ls_min);
     inv = (-ls).exp();
     cen = x - mu;
     p = inv * (cen + hw);
@@ -958,7 +896,7 @@ void mix_chunk(F* logp, F* dparams, const F* dlogp, const F* params, const int32
     a = (lo > F(0)).select(snp, (hi > F(0)).select(-sm, a));
     dls = (lo > F(0)).select(-p * snp, (hi > F(0)).select(m * sm, dls));
     dmu = -inv * a;
-    dls = (lsr < F(kLogScaleMin)).select(F(0), dls);
+    dls = (lsr < ls_min).select(F(0), dls);
   }
   // mixture: logp = logsumexp_k(log_softmax(logits)_k + lp_k), per row
   alignas(64) F lse_[kMixChunk];  // per row (rows <= kMixChunk)
@@ -1007,32 +945,34 @@ void mix_chunk(F* logp, F* dparams, const F* dlogp, const F* params, const int32
 }
 
 template <class F>
-void mix_all(F* logp, F* dparams, const F* dlogp, const F* params, const int32_t* target, int N, int K, int NB) {
+void mix_all(F* logp, F* dparams, const F* dlogp, const F* params, const int32_t* target, int N, int K, int NB,
+             double ls_min) {
   const int rows = std::max(1, kMixChunk / K);
   const int chunks = (N + rows - 1) / rows;
   parallel_for(chunks > 8, chunks, [&](int c) {
     const int r0 = c * rows, nr = std::min(rows, N - r0);
     mix_chunk<F>(logp ? logp + r0 : nullptr, dparams ? dparams + size_t(r0) * 3 * K : nullptr,
-                 dlogp ? dlogp + r0 : nullptr, params + size_t(r0) * 3 * K, target + r0, nr, K, NB);
+                 dlogp ? dlogp + r0 : nullptr, params + size_t(r0) * 3 * K, target + r0, nr, K, NB, F(ls_min));
   });
 }
 }  // namespace
 
 template <class F>
-void logistic_mixture_forward(F* logp, const F* params, const int32_t* target, int B, int A, int K, int NB) {
+void logistic_mixture_forward(F* logp, const F* params, const int32_t* target, int B, int A, int K, int NB,
+                              double ls_min) {
   check_mix(target, B, A, K, NB);
-  mix_all<F>(logp, nullptr, nullptr, params, target, B * A, K, NB);
+  mix_all<F>(logp, nullptr, nullptr, params, target, B * A, K, NB, ls_min);
 }
 
 template <class F>
 void logistic_mixture_backward(F* dparams, const F* dlogp, const F* params, const int32_t* target, int B, int A, int K,
-                               int NB) {
+                               int NB, double ls_min) {
   check_mix(target, B, A, K, NB);
-  mix_all<F>(nullptr, dparams, dlogp, params, target, B * A, K, NB);
+  mix_all<F>(nullptr, dparams, dlogp, params, target, B * A, K, NB, ls_min);
 }
 
 template <class F>
-void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, int A, int K, int NB) {
+void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, int A, int K, int NB, double ls_min) {
   check_mix(nullptr, B, A, K, NB);
   for (int r = 0; r < B * A; r++) {
     const F* P = params + size_t(r) * 3 * K;
@@ -1046,7 +986,7 @@ void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, in
       u -= std::exp(double(P[k] - mx));
       if (u <= 0) break;
     }
-    const double ls = std::max(double(P[2 * K + k]), kLogScaleMin);
+    const double ls = std::max(double(P[2 * K + k]), ls_min);
     const double v = rng.uniform();
     double x = double(P[K + k]) + std::exp(ls) * (std::log(v) - std::log1p(-v));
     x = std::clamp(x, -1.0, 1.0);
@@ -1055,7 +995,7 @@ void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, in
 }
 
 template <class F>
-void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, int NB) {
+void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, int NB, double ls_min) {
   check_mix(nullptr, B, A, K, NB);
   const double hw = 1.0 / (NB - 1);
   auto sig = [](double v) { return 1.0 / (1.0 + std::exp(-v)); };
@@ -1067,7 +1007,7 @@ void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, 
     for (int k = 0; k < K; k++) {
       pi[k] = std::exp(double(P[k]) - mx);
       se += pi[k];
-      inv_s[k] = std::exp(-std::max(double(P[2 * K + k]), double(kLogScaleMin)));
+      inv_s[k] = std::exp(-std::max(double(P[2 * K + k]), ls_min));
     }
     int best = 0;
     double best_mass = -1;
@@ -1120,10 +1060,10 @@ void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, 
   template void gaussian_sample_backward<F>(F*, F*, const F*, const F*, size_t);                                     \
   template void gaussian_kl_forward<F>(F*, const F*, const F*, const F*, const F*, int, int);                        \
   template void gaussian_kl_backward<F>(F*, F*, F*, F*, const F*, const F*, const F*, const F*, const F*, int, int); \
-  template void logistic_mixture_forward<F>(F*, const F*, const int32_t*, int, int, int, int);                       \
-  template void logistic_mixture_backward<F>(F*, const F*, const F*, const int32_t*, int, int, int, int);            \
-  template void logistic_mixture_sample<F>(int32_t*, const F*, Rng&, int, int, int, int);                            \
-  template void logistic_mixture_mode<F>(int32_t*, const F*, int, int, int, int);
+  template void logistic_mixture_forward<F>(F*, const F*, const int32_t*, int, int, int, int, double);               \
+  template void logistic_mixture_backward<F>(F*, const F*, const F*, const int32_t*, int, int, int, int, double);    \
+  template void logistic_mixture_sample<F>(int32_t*, const F*, Rng&, int, int, int, int, double);                    \
+  template void logistic_mixture_mode<F>(int32_t*, const F*, int, int, int, int, double);
 
 MCIL_NN_INSTANTIATE(float)
 MCIL_NN_INSTANTIATE(double)

@@ -235,7 +235,8 @@ void gaussian_kl_backward(nd<F*> dmu_q, nd<F*> ds_q, nd<F*> dmu_p, nd<F*> ds_p, 
 // discretized logistic mixture (PixelCNN++ / LMP) over NB bins per action dimension.
 // values are normalised to [-1,1]; bin i has centre x_i = -1 + 2i/(NB-1), half-width 1/(NB-1).
 // params [B,A,3K]: per row and action dim, K mixture logits, then K means, then K log-scales
-// (log-scales are clamped below at kLogScaleMin, with zero gradient there).
+// (log-scales are clamped below at ls_min, with zero gradient there: kLogScaleMin = -7 is
+// PixelCNN++'s floor; model.log_scale_min sets it per model, docs/learning.md finding 12).
 //   P_k(i) = sigmoid((x_i + hw - mu_k)/s_k) - sigmoid((x_i - hw - mu_k)/s_k) for 0 < i < NB-1,
 //   edge bins integrate to -inf (i = 0) and +inf (i = NB-1); when a middle bin's mass is below
 //   1e-5 the density at the centre times the bin width is used (as PixelCNN++).
@@ -243,20 +244,22 @@ void gaussian_kl_backward(nd<F*> dmu_q, nd<F*> ds_q, nd<F*> dmu_p, nd<F*> ds_p, 
 // target [B,A]: bin indices in [0,NB) (throws std::out_of_range otherwise).
 inline constexpr double kLogScaleMin = -7.0;
 template <class F>
-void logistic_mixture_forward(F* logp, const F* params, const int32_t* target, int B, int A, int K, int NB);
+void logistic_mixture_forward(F* logp, const F* params, const int32_t* target, int B, int A, int K, int NB,
+                              double ls_min = kLogScaleMin);
 template <class F>
 void logistic_mixture_backward(F* dparams, const F* dlogp, const F* params, const int32_t* target, int B, int A, int K,
-                               int NB);
+                               int NB, double ls_min = kLogScaleMin);
 // acting: sample a component from softmax(logits), then a logistic value, clip to [-1,1] and
 // round to its bin. bins [B,A].
 template <class F>
-void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, int A, int K, int NB);
+void logistic_mixture_sample(int32_t* bins, const F* params, Rng& rng, int B, int A, int K, int NB,
+                             double ls_min = kLogScaleMin);
 // acting: the most probable bin, where every bin (the edge bins too) counts only the mixture
 // mass over its own width. Not the argmax of the discretized probabilities the loss uses: those
 // give the edge bins the whole tail mass, so a wide component would put the "mode" at the range
 // end (model/README.md, docs/learning.md).
 template <class F>
-void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, int NB);
+void logistic_mixture_mode(int32_t* bins, const F* params, int B, int A, int K, int NB, double ls_min = kLogScaleMin);
 // bin <-> value in [-1,1].
 inline double bin_center(int i, int NB) { return -1.0 + 2.0 * i / (NB - 1); }
 // nearest bin, clipped to [0, NB-1] (NaN maps to bin 0).

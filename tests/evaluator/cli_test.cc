@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <memory>
 #include <set>
+#include <sstream>
 
 #include "common/atomic_file.h"
 #include "evaluator/results.h"
@@ -80,6 +81,54 @@ TEST(EvalCli, BadInputsGiveClearErrors) {
   r = run("results " + junk);
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.out.find(junk + ":1"), std::string::npos) << r.out;
+}
+
+// `mcil overfit` on a tiny collected play set and a small model: the loss on the one fixed batch
+// falls, the bin-error report is printed, --dump writes the batch in its documented layout, and
+// bad flags are refused.
+TEST(OverfitCli, FitsOneFixedBatchAndDumpsIt) {
+  const std::string play = tmp("overfit_play");
+  CmdOut r = run("collect --out " + play + " --hours 0.02 --actors 1 --seed 5");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const std::string small = " --set model.mlp_hidden=32 --set model.rnn_hidden=32 --set model.plan_dim=8";
+  r = run("overfit --play " + play + " --windows 4 --steps 200 --print-every 199 --threads 1" + small);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  // rows "step loss nll kl grad_norm ...": the first (step 1) and the last (step 200)
+  std::istringstream in(r.out);
+  std::string line;
+  double first = -1, last = -1;
+  while (std::getline(in, line)) {
+    std::istringstream ls(line);
+    long step;
+    double loss;
+    if (ls >> step >> loss) {
+      if (step == 1) first = loss;
+      if (step == 200) last = loss;
+    }
+  }
+  ASSERT_GT(first, 0) << r.out;
+  ASSERT_GT(last, 0) << r.out;
+  EXPECT_LT(last, first - 5.0) << r.out;
+  EXPECT_NE(r.out.find("mean |bin error| of the mode action"), std::string::npos) << r.out;
+
+  const std::string dump = tmp("batch.bin");
+  r = run("overfit --play " + play + " --windows 3 --dump " + dump + small);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  FILE* f = std::fopen(dump.c_str(), "rb");
+  ASSERT_NE(f, nullptr);
+  int32_t bt[2] = {0, 0};
+  ASSERT_EQ(std::fread(bt, 4, 2, f), 2u);
+  std::fclose(f);
+  EXPECT_EQ(bt[0], 3);
+  EXPECT_EQ(bt[1], 32);  // cpu's train.window_max
+  const size_t B = size_t(bt[0]), T = size_t(bt[1]);
+  EXPECT_EQ(std::filesystem::file_size(dump), 8 + 4 * (B * T * 19 + B * T * 8 + B + B * 19));
+
+  r = run("overfit --play " + play + " --windows 0");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.out.find("--windows"), std::string::npos) << r.out;
+  r = run("overfit --play " + play + " --set model.obs=pixels");
+  EXPECT_NE(r.rc, 0);
 }
 
 }  // namespace

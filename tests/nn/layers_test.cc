@@ -471,6 +471,41 @@ TEST(LogisticMixture, TinyMassBranchAndClampGradients) {
   fd_max_err("mixture tiny-mass", P.data(), dP.data(), 5, loss);  // all but the clamped entry
 }
 
+TEST(LogisticMixture, LogScaleFloorIsAParameter) {
+  // with ls_min = -4 a log-scale of -6 acts as -4 (same loss, zero gradient), one of -3 is free
+  // and finite-difference checked; sampling and the mode see the same floor.
+  const int K = 2, NB = 256;
+  V P = {0.1, -0.4, /*means*/ 0.2, -0.3, /*log-scales*/ -6.0, -3.0};
+  V Q = P;
+  Q[4] = -4.0;
+  std::vector<int32_t> target = {140};
+  double lp, lq, g = 1.0;
+  logistic_mixture_forward(&lq, Q.data(), target.data(), 1, 1, K, NB, -4.0);
+  auto loss = [&] {
+    logistic_mixture_forward(&lp, P.data(), target.data(), 1, 1, K, NB, -4.0);
+    return lp;
+  };
+  loss();
+  EXPECT_DOUBLE_EQ(lp, lq);
+  double l7;
+  logistic_mixture_forward(&l7, P.data(), target.data(), 1, 1, K, NB);  // default floor -7
+  EXPECT_NE(l7, lp);
+  V dP(P.size());
+  logistic_mixture_backward(dP.data(), &g, P.data(), target.data(), 1, 1, K, NB, -4.0);
+  EXPECT_EQ(dP[4], 0.0);
+  EXPECT_NE(dP[5], 0.0);
+  fd_max_err("mixture floor -4", P.data(), dP.data(), 4, loss);  // logits and means
+  fd_max_err("mixture floor -4 free log-scale", P.data() + 5, dP.data() + 5, 1, loss);
+  // one component at the floor: the mode is its mean's bin whatever the raw log-scale below
+  V W = {0.0, /*mean*/ 0.5, /*log-scale*/ -9.0};
+  int32_t m4, m4b;
+  logistic_mixture_mode(&m4, W.data(), 1, 1, 1, NB, -4.0);
+  W[2] = -4.0;
+  logistic_mixture_mode(&m4b, W.data(), 1, 1, 1, NB, -4.0);
+  EXPECT_EQ(m4, m4b);
+  EXPECT_EQ(m4, value_to_bin(0.5, NB));
+}
+
 TEST(LogisticMixture, ProbabilitiesSumToOneOverBins) {
   const int K = 3, NB = 256;
   for (double ls : {-1.0, -3.0, -4.5}) {

@@ -142,6 +142,7 @@ class PolicyAgent : public Agent {
                 model::PolicyOptions{.replan_every = std::max(1, tm.cfg.eval().replan_every()),
                                      .sample_plan = tm.cfg.eval().sample_plan(),
                                      .sample_action = tm.cfg.eval().sample_actions(),
+                                     .reset_on_replan = tm.cfg.eval().reset_on_replan(),
                                      .control_stride = std::max(1, tm.cfg.model().control_stride())}) {
     const auto& d = tm.model->dims();
     auto need = [&](model::GoalKind k, const char* what) {

@@ -147,6 +147,46 @@ TEST_F(ModelTrain, PolicyGoalsReplanAndSwap) {
 
 // control_stride 3: the model runs on calls 0, 3, 6, ... and the calls between repeat its action
 // (a state that changes every call shows that they do not look at it); a new goal acts at once.
+TEST_F(ModelTrain, PolicyResetOnReplanActsAsAFreshPolicyFromEachReplan) {
+  // eval.reset_on_replan: at every replan the LSTM state is zeroed, so from a replan on the policy
+  // gives what a fresh policy gives on the same observations; with the state carried it does not.
+  ModelDims d = small_dims(20);
+  Model m(d, 4);
+  PolicyOptions po;
+  po.replan_every = 2;
+  po.sample_plan = false;  // mean plans and mode actions: deterministic
+  po.sample_action = false;
+  const ActionQuantizer q = SyntheticPlay::quantizer(d.NB);
+  const int32_t ids[2] = {1, 2};
+  auto obs = [](int t, float* s) {
+    for (int i = 0; i < kStateDim; ++i) s[i] = 0.2f * std::sin(0.7f * float(t) + 0.3f * float(i));
+  };
+  auto mixtures = [&](bool reset, int from, int n) {
+    PolicyOptions o = po;
+    o.reset_on_replan = reset;
+    Policy p(m, q, o);
+    p.set_goal_tokens(ids, 2);
+    std::vector<float> out;
+    float s[kStateDim], a[kActionDim];
+    for (int t = from; t < from + n; ++t) {
+      obs(t, s);
+      p.act(s, nullptr, nullptr, a);
+      const float* mx = p.last_mixture();
+      out.insert(out.end(), mx, mx + kActionDim * 3 * d.M);
+    }
+    return out;
+  };
+  const size_t row = size_t(kActionDim) * 3 * d.M;
+  const std::vector<float> reset = mixtures(true, 0, 6), carried = mixtures(false, 0, 6);
+  for (int from : {2, 4}) {
+    const std::vector<float> fresh = mixtures(true, from, 2);
+    for (size_t k = 0; k < 2 * row; ++k) ASSERT_EQ(reset[from * row + k], fresh[k]) << "from step " << from;
+    double diff = 0;
+    for (size_t k = 0; k < 2 * row; ++k) diff = std::max(diff, double(std::fabs(carried[from * row + k] - fresh[k])));
+    EXPECT_GT(diff, 1e-4) << "with the state carried, step " << from << " should differ from a fresh start";
+  }
+}
+
 TEST_F(ModelTrain, PolicyControlStrideHoldsEachActionAndActsAtOnceOnANewGoal) {
   ModelDims d = small_dims(20);
   Model m(d, 4);

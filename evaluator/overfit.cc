@@ -10,11 +10,11 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <numeric>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "common/atomic_file.h"
 #include "common/flags.h"
 #include "common/log.h"
 #include "model/model.h"
@@ -121,15 +121,15 @@ int cmd_overfit(int argc, char** argv) {
   double hold[8];
   bin_errors(false, hold);
   if (!f.str("dump").empty()) {
-    std::FILE* out = std::fopen(f.str("dump").c_str(), "wb");
-    if (!out) throw std::runtime_error("cannot write " + f.str("dump"));
+    std::string bytes;
+    auto put = [&bytes](const void* p, size_t n) { bytes.append(static_cast<const char*>(p), n); };
     const int32_t bt[2] = {batch.B, batch.T};
-    std::fwrite(bt, 4, 2, out);
-    std::fwrite(batch.states.data(), 4, size_t(batch.B) * batch.T * model::kStateDim, out);
-    std::fwrite(batch.actions.data(), 4, size_t(batch.B) * batch.T * 8, out);
-    std::fwrite(batch.lengths.data(), 4, size_t(batch.B), out);
-    std::fwrite(batch.goal_states.data(), 4, size_t(batch.B) * model::kStateDim, out);
-    std::fclose(out);
+    put(bt, sizeof bt);
+    put(batch.states.data(), 4 * size_t(batch.B) * batch.T * model::kStateDim);
+    put(batch.actions.data(), 4 * size_t(batch.B) * batch.T * 8);
+    put(batch.lengths.data(), 4 * size_t(batch.B));
+    put(batch.goal_states.data(), 4 * size_t(batch.B) * model::kStateDim);
+    write_file_atomic(f.str("dump"), bytes);  // throws naming the path
     std::printf("wrote %s; hold-still |bin error| x %.2f y %.2f z %.2f\n", f.str("dump").c_str(), hold[0], hold[1], hold[2]);
     return 0;
   }
@@ -144,11 +144,10 @@ int cmd_overfit(int argc, char** argv) {
       bb.build(0, B, batch);
     }
     const model::Batch* bs[1] = {&batch};
-    // the shares are read before the step clips and applies the gradient
     const model::StepResult& r = trainer.step(bs, 1);
     if (!std::isfinite(r.loss)) throw std::runtime_error("loss is not finite at step " + std::to_string(s));
     if (s == 1 || s % every == 0 || s == steps) {
-      const auto sh = grad_shares(m);
+      const auto sh = grad_shares(m);  // clipping scales every tensor alike: the shares hold
       std::printf("%6lld %9.3f %9.3f %8.3f %11.1f ", (long long)s, r.loss, r.terms[0].nll, r.terms[0].kl, r.grad_norm);
       for (int i = 0; i < 3 && i < int(sh.size()); ++i) std::printf(" %s %.0f%%", sh[i].second.c_str(), 100 * sh[i].first);
       std::printf("\n");

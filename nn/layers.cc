@@ -862,7 +862,7 @@ void mix_chunk(F* logp, F* dparams, const F* dlogp, const F* params, const int32
   M mu(mu_, n), lsr(lsr_, n), x(x_, n), lg(lg_, n), lp(lp_, n), dmu(dmu_, n), dls(dls_, n), ex(e_, n);
   M lo(edge_lo_, n), hi(edge_hi_, n);
   const auto softplus_v = [](const auto& v) { return v.cwiseMax(F(0)) + (-v.abs()).exp().log1p(); };
-  // component log-probabilities and their derivatives .
+  // component log-probabilities and their derivatives wrt the mean and the raw log-scale.
   // temporaries live in stack buffers (Maps), so nothing is allocated.
   {
     alignas(64) F buf[15][kMixChunk];

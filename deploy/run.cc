@@ -3,7 +3,9 @@
 // prints the results table. Each stage is a child `mcil` process, so a stage's failure is
 // reported with its exit status and the stages already done are kept (a rerun resumes).
 // Ctrl-C reaches the learner (same process group), which writes a final checkpoint; the run then
-// goes on to evaluate it. While it trains, --live-evaluators `mcil eval --live` processes (niced)
+// goes on to evaluate it. A SIGINT sent to the run process alone (kill -INT) is passed on to the
+// stage running (collect, annotate, learn, eval) with the same effect; SIGTERM (a scheduler's
+// stop) is passed on too, and the run then stops every child and exits 143 without evaluating. While it trains, --live-evaluators `mcil eval --live` processes (niced)
 // evaluate each published parameter version into <dir>/live-results.jsonl, and --dashboard starts
 // `mcil dashboard` (the terminal UI when stdout is a terminal; then the others log to <dir>/logs/);
 // all of them are stopped (SIGTERM) when training ends.
@@ -31,8 +33,19 @@ namespace {
 
 namespace fs = std::filesystem;
 
-volatile std::sig_atomic_t g_interrupted = 0;
-void on_sigint(int) { g_interrupted = 1; }
+volatile std::sig_atomic_t g_interrupted = 0;  // SIGINT or SIGTERM seen
+volatile std::sig_atomic_t g_terminated = 0;   // SIGTERM seen
+volatile pid_t g_stage = 0;                    // the stage child running now (0: none)
+
+// a signal from the terminal (Ctrl-C) already reached every process of the group; one sent to
+// this process alone (kill(2): SI_USER / SI_QUEUE) is passed on to the running stage, so that
+// `kill PID` stops the job as Ctrl-C does. (mpirun takes a second SIGINT as "abort now".)
+void on_signal(int sig, siginfo_t* info, void*) {
+  g_interrupted = 1;
+  if (sig == SIGTERM) g_terminated = 1;
+  const bool sent_to_us = info && (info->si_code == SI_USER || info->si_code == SI_QUEUE);
+  if ((sent_to_us || sig == SIGTERM) && g_stage > 0) ::kill(g_stage, sig);
+}
 
 std::string self_exe() {
   std::error_code ec;
@@ -52,6 +65,7 @@ pid_t spawn_logged(const std::vector<std::string>& argv, const std::string& log)
   if (pid < 0) throw std::runtime_error("fork failed");
   if (pid == 0) {
     std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
     if (!log.empty()) {
       FILE* f = std::fopen(log.c_str(), "a");
       if (!f) {
@@ -81,9 +95,15 @@ int wait_child(pid_t pid) {
   return 128 + WTERMSIG(status);
 }
 
-// runs argv and waits; returns the exit status (128+signal if killed).
+// runs argv as the stage child (the one signals are passed on to) and waits; returns the exit
+// status (128+signal if killed).
 int run_child(const std::vector<std::string>& argv, const std::string& log = "") {
-  return wait_child(spawn_logged(argv, log));
+  const pid_t pid = spawn_logged(argv, log);
+  g_stage = pid;
+  if (g_interrupted) ::kill(pid, g_terminated ? SIGTERM : SIGINT);  // a signal that came just before
+  const int rc = wait_child(pid);
+  g_stage = 0;
+  return rc;
 }
 
 // SIGTERM to each child, then SIGKILL to any still running after 5 s; reaps them all.
@@ -113,7 +133,9 @@ bool has_shards(const std::string& dir) {
 int cmd_run(int argc, char** argv) {
   Flags f("run",
           "The main job on one machine: collect play if none exists, annotate it, train a LangLfP policy,\n"
-          "evaluate it on Multi-18 and print the results table. Reruns reuse data and resume training.");
+          "evaluate it on Multi-18 and print the results table. Reruns reuse data and resume training.\n"
+          "Ctrl-C (or SIGINT to this process) ends training with a final checkpoint, then evaluates it;\n"
+          "SIGTERM ends training with a final checkpoint and stops everything without evaluating (exit 143).");
   f.add_config_flags();
   f.add("dir", "runs/default", "run directory (checkpoints, metrics, results)");
   f.add("minutes", "45", "training wall time in minutes");
@@ -142,7 +164,12 @@ int cmd_run(int argc, char** argv) {
     v.insert(v.begin() + 2, common.begin(), common.end());
     return v;
   };
-  std::signal(SIGINT, on_sigint);  // the children handle Ctrl-C; we carry on to the next stage
+  struct sigaction sa {};
+  sa.sa_sigaction = on_signal;
+  sa.sa_flags = SA_SIGINFO;
+  sigemptyset(&sa.sa_mask);
+  ::sigaction(SIGINT, &sa, nullptr);   // the children handle Ctrl-C; we carry on to the next stage
+  ::sigaction(SIGTERM, &sa, nullptr);  // passed on to the stage; then everything stops
 
   if (!has_shards(play)) {
     const int rc = run_child(with_common({exe, "collect", "--out", play}));
@@ -150,7 +177,7 @@ int cmd_run(int argc, char** argv) {
   } else {
     MCIL_LOG(info) << "run: using the play shards in " << play;
   }
-  if (g_interrupted) return 130;
+  if (g_interrupted) return g_terminated ? 143 : 130;
   if (fs::exists(ann)) {
     // an annotation file written for another window range (train.window_min/max or
     // model.control_stride changed) would be refused by the learner: set it aside, write anew.
@@ -177,7 +204,7 @@ int cmd_run(int argc, char** argv) {
   } else {
     MCIL_LOG(info) << "run: using the annotations in " << ann;
   }
-  if (g_interrupted) return 130;
+  if (g_interrupted) return g_terminated ? 143 : 130;
 
   std::vector<std::string> learn = with_common({exe, "learn", "--play", play, "--annotations", ann, "--checkpoint-dir",
                                                 ckpt, "--minutes", f.str("minutes")});
@@ -228,6 +255,11 @@ int cmd_run(int argc, char** argv) {
   stop_children(side_pids);  // a live round in progress is cut off (its in-flight episodes are marked lost)
   if (live_evaluators > 0) std::printf("run: live results %s/live-results.jsonl (mcil results FILE)\n", dir.c_str());
   if (lrc != 0 && !g_interrupted) throw std::runtime_error("learn failed (exit " + std::to_string(lrc) + ")");
+  if (g_terminated) {
+    MCIL_LOG(warn) << "run: stopped by SIGTERM after training (exit " << lrc << "); checkpoints in " << ckpt
+                   << ", not evaluated (rerun to resume)";
+    return 143;
+  }
 
   const auto ckpts = learner::list_checkpoints(ckpt);
   if (ckpts.empty()) throw std::runtime_error("no checkpoint in " + ckpt + " to evaluate");

@@ -117,7 +117,9 @@ void DashboardModel::on_metrics(std::string_view sender, const proto::Metrics& m
     if (it == metrics_.end()) it = metrics_.emplace(v.name(), Series()).first;
     it->second.add(step, v.value());
   }
-  Reported& r = reported_[std::string(sender)];
+  auto [it, fresh] = reported_.try_emplace(std::string(sender));
+  Reported& r = it->second;
+  if (!fresh) r.interval = now - r.at;
   r.peers.assign(m.peers().begin(), m.peers().end());
   r.at = now;
 }
@@ -244,7 +246,12 @@ std::vector<PeerView> DashboardModel::peers(Clock::time_point now) const {
   }
   const double timeout_s = std::chrono::duration<double>(timeout_).count();
   for (const auto& [reporter, r] : reported_) {
-    const bool reporter_alive = now - r.at < timeout_;
+    // what a reporter (the learner) says about its loaders holds while the reporter itself is
+    // heard and its reports keep coming at their usual period (it reports with its metrics,
+    // every few seconds, so a report may be older than the timeout without being stale).
+    const auto self = peers_.find(reporter);
+    const bool reporter_heard = self == peers_.end() || now - self->second.last < timeout_;
+    const bool reporter_alive = reporter_heard && now - r.at < timeout_ + 2 * r.interval;
     const double age = std::max(0.0, std::chrono::duration<double>(now - r.at).count());
     for (const auto& ps : r.peers) {
       if (ps.sender().empty() || peers_.count(ps.sender())) continue;
@@ -255,7 +262,7 @@ std::vector<PeerView> DashboardModel::peers(Clock::time_point now) const {
       v.via = reporter;
       v.last_heard_s = std::max<double>(0, ps.last_heard_ms_ago()) / 1000.0 + age;
       if (v.last_heard_s > std::chrono::duration<double>(forget_).count()) continue;
-      v.alive = ps.alive() && reporter_alive && v.last_heard_s < timeout_s;
+      v.alive = ps.alive() && reporter_alive && ps.last_heard_ms_ago() / 1000.0 < timeout_s;
       v.messages = ps.messages();
       out.push_back(std::move(v));
     }

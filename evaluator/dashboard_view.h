@@ -122,6 +122,7 @@ class DashboardModel {
   struct Reported {
     std::vector<proto::PeerStatus> peers;
     Clock::time_point at;
+    Clock::duration interval{};  // between its last two reports (the learner's log period)
   };
   std::map<std::string, Reported, std::less<>> reported_;
 };

@@ -58,6 +58,9 @@ ModelDims dims_from_config(const proto::Config& cfg) {
   d.M = m.mixtures();
   d.NB = m.action_bins();
   d.velocity = m.velocity_input();
+  if (m.policy() != "lstm" && m.policy() != "mlp")
+    throw std::invalid_argument("model.policy \"" + m.policy() + "\": expected lstm or mlp");
+  d.policy_mlp = m.policy() == "mlp";
   if (m.action_residual()) {
     if (m.action_coding() != "absolute")
       throw std::invalid_argument("model.action_residual needs model.action_coding absolute");
@@ -172,6 +175,14 @@ void Workspace<F>::reserve(int B, int T, int L) {
     grow(dph[l], N * Hr);
   }
   const size_t MX = size_t(kActionDim) * 3 * d.M;
+  if (d.policy_mlp) {
+    polacts.resize(Lp + 1);
+    dpolacts.resize(Lp + 1);
+    for (int i = 0; i <= Lp; ++i) {
+      grow(polacts[i], N * std::max<size_t>(d.Hm, MX));
+      grow(dpolacts[i], N * std::max<size_t>(d.Hm, MX));
+    }
+  }
   grow(mix, N * MX);
   grow(dmix, N * MX);
   grow(logp, N * kActionDim);
@@ -247,9 +258,13 @@ ModelT<F>::ModelT(const ModelDims& d, uint64_t seed) : d_(d) {
   }
   post_out_ = add_linear("posterior.out", 2 * d.Hr, 2 * d.P);
   prior_ = add_mlp("prior", S + d.G, d.Hm, d.prior_layers, 2 * d.P);
-  for (int l = 0; l < d.policy_layers; ++l)
-    policy_.push_back(add_lstm("policy.l" + std::to_string(l), l == 0 ? S + d.G + d.P : d.Hr, d.Hr));
-  policy_out_ = add_linear("policy.out", d.Hr, kActionDim * 3 * d.M);
+  if (d.policy_mlp) {
+    policy_mlp_ = add_mlp("policy", S + d.G + d.P, d.Hm, d.policy_layers, kActionDim * 3 * d.M);
+  } else {
+    for (int l = 0; l < d.policy_layers; ++l)
+      policy_.push_back(add_lstm("policy.l" + std::to_string(l), l == 0 ? S + d.G + d.P : d.Hr, d.Hr));
+    policy_out_ = add_linear("policy.out", d.Hr, kActionDim * 3 * d.M);
+  }
   p_.allocate();
   p_.init(seed);
   train_ws_ = std::make_unique<Workspace<F>>(d_);
@@ -464,6 +479,11 @@ void ModelT<F>::prior(Workspace<F>& w, int B, const F* s0, const F* z, F* mu, F*
 
 template <class F>
 void ModelT<F>::policy_step(Workspace<F>& w, int B, const F* x, F* h, F* c, F* mix) const {
+  if (d_.policy_mlp) {
+    w.reserve(B, 1, 1);
+    std::copy_n(mlp_forward(policy_mlp_, w.polacts, x, B), size_t(B) * kActionDim * 3 * d_.M, mix);
+    return;
+  }
   const int H = d_.Hr;
   const F* in = x;
   for (int l = 0; l < d_.policy_layers; ++l) {
@@ -606,16 +626,21 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
   // policy p(a_t | s_t, z, z_p)
   nn::concat_forward<F>(w.xpol.data(), {{s, S, 1}, {w.z.data(), G, T}, {w.zp.data(), P, T}}, N);
   const int Lp = d_.policy_layers;
-  for (int l = 0; l < Lp; ++l) {
-    const Lstm& L = policy_[l];
-    const nn::LstmDims dims{B, T, L.C, Hr, false};
-    w.pl[l].resize(dims);
-    nn::lstm_forward<F>(w.ph[l].data(), (F*)nullptr, (F*)nullptr, w.pl[l], l == 0 ? w.xpol.data() : w.ph[l - 1].data(),
-                     lens, (const F*)nullptr, (const F*)nullptr, p_.value(L.w_ih), p_.value(L.w_hh), p_.value(L.b),
-                     dims);
-  }
   const int MX = A * 3 * M;
-  nn::linear_forward(w.mix.data(), w.ph[Lp - 1].data(), p_.value(policy_out_.w), p_.value(policy_out_.b), N, Hr, MX);
+  if (d_.policy_mlp) {
+    // every frame on its own (padding frames too: their targets are never scored)
+    std::copy_n(mlp_forward(policy_mlp_, w.polacts, w.xpol.data(), N), size_t(N) * MX, w.mix.data());
+  } else {
+    for (int l = 0; l < Lp; ++l) {
+      const Lstm& L = policy_[l];
+      const nn::LstmDims dims{B, T, L.C, Hr, false};
+      w.pl[l].resize(dims);
+      nn::lstm_forward<F>(w.ph[l].data(), (F*)nullptr, (F*)nullptr, w.pl[l], l == 0 ? w.xpol.data() : w.ph[l - 1].data(),
+                       lens, (const F*)nullptr, (const F*)nullptr, p_.value(L.w_ih), p_.value(L.w_hh), p_.value(L.b),
+                       dims);
+    }
+    nn::linear_forward(w.mix.data(), w.ph[Lp - 1].data(), p_.value(policy_out_.w), p_.value(policy_out_.b), N, Hr, MX);
+  }
   // the residual mean is a constant shift of the means: the backward below needs nothing more
   if (d_.pixels)
     add_residual(w.mix.data(), b.proprio.data(), kProprioDim, N);
@@ -649,17 +674,25 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
       for (int a = 0; a < A; ++a) w.dlogp[(size_t(bb) * T + t) * A + a] = t < lens[bb] ? dn : F(0);
   zero(w.dmix, size_t(N) * MX);
   nn::logistic_mixture_backward(w.dmix.data(), w.dlogp.data(), w.mix.data(), w.tgt.data(), N, A, M, NB, d_.ls_min);
-  zero(w.dph[Lp - 1], size_t(N) * Hr);
-  nn::linear_backward<F>(w.dph[Lp - 1].data(), p_.grad(policy_out_.w), p_.grad(policy_out_.b), w.dmix.data(),
-                      w.ph[Lp - 1].data(), p_.value(policy_out_.w), N, Hr, MX);
-  for (int l = Lp - 1; l >= 0; --l) {
-    const Lstm& L = policy_[l];
-    const nn::LstmDims dims{B, T, L.C, Hr, false};
-    F* dx = l > 0 ? w.dph[l - 1].data() : w.dxpol.data();
-    std::fill_n(dx, size_t(N) * L.C, F(0));
-    nn::lstm_backward<F>(dx, (F*)nullptr, (F*)nullptr, p_.grad(L.w_ih), p_.grad(L.w_hh), p_.grad(L.b), w.pl[l],
-                      w.dph[l].data(), (const F*)nullptr, (const F*)nullptr,
-                      l == 0 ? w.xpol.data() : w.ph[l - 1].data(), lens, p_.value(L.w_ih), p_.value(L.w_hh), dims);
+  if (d_.policy_mlp) {
+    // padding frames went through the MLP too: whatever their mixture, they pass back nothing
+    for (int bb = 0; bb < B; ++bb)
+      std::fill(w.dmix.begin() + (size_t(bb) * T + lens[bb]) * MX, w.dmix.begin() + size_t(bb + 1) * T * MX, F(0));
+    zero(w.dxpol, size_t(N) * (S + G + P));
+    mlp_backward(policy_mlp_, w.polacts, w.dpolacts, w.xpol.data(), w.dmix.data(), w.dxpol.data(), N);
+  } else {
+    zero(w.dph[Lp - 1], size_t(N) * Hr);
+    nn::linear_backward<F>(w.dph[Lp - 1].data(), p_.grad(policy_out_.w), p_.grad(policy_out_.b), w.dmix.data(),
+                        w.ph[Lp - 1].data(), p_.value(policy_out_.w), N, Hr, MX);
+    for (int l = Lp - 1; l >= 0; --l) {
+      const Lstm& L = policy_[l];
+      const nn::LstmDims dims{B, T, L.C, Hr, false};
+      F* dx = l > 0 ? w.dph[l - 1].data() : w.dxpol.data();
+      std::fill_n(dx, size_t(N) * L.C, F(0));
+      nn::lstm_backward<F>(dx, (F*)nullptr, (F*)nullptr, p_.grad(L.w_ih), p_.grad(L.w_hh), p_.grad(L.b), w.pl[l],
+                        w.dph[l].data(), (const F*)nullptr, (const F*)nullptr,
+                        l == 0 ? w.xpol.data() : w.ph[l - 1].data(), lens, p_.value(L.w_ih), p_.value(L.w_hh), dims);
+    }
   }
   nn::concat_backward<F>({{ds, S, 1}, {w.dz.data(), G, T}, {w.dzp.data(), P, T}}, w.dxpol.data(), N);
 

@@ -37,6 +37,7 @@ struct ModelDims {
   // dimension over the sim's action range (sim/action_space.h); off: the paper's head.
   bool residual = false;
   float res_a[kActionDim] = {}, res_b[kActionDim] = {};
+  bool policy_mlp = false;  // model.policy "mlp": a memoryless MLP policy (else the LSTM)
   bool velocity = false;  // model.velocity_input: 8 pose-velocity floats after the perception
   int S_base() const { return pixels ? 64 + kProprioDim : kStateDim; }
   int S() const { return S_base() + (velocity ? kProprioDim : 0); }  // perception width
@@ -115,7 +116,7 @@ class ModelT {
   // prior p(z_p | s0, z): mu, sigma [B,P].
   void prior(Workspace<F>& w, int B, const F* s0, const F* z, F* mu, F* sigma) const;
   // one policy step for B rows: x [B, S+G+P] → mixture params [B, A*3M]; h, c [policy_layers,
-  // B, Hr] carried in place.
+  // B, Hr] carried in place (untouched by an MLP policy).
   void policy_step(Workspace<F>& w, int B, const F* x, F* h, F* c, F* mix) const;
   // model.action_residual (dims().residual): adds row i's pose (pose + i * pose_stride, 8
   // floats: gripper position, euler, fingers) in [-1,1] action units to every component mean
@@ -164,8 +165,8 @@ class ModelT {
   Mlp goal_obs_, goal_lang_, goal_pre_;
   int tok_embed_ = -1, task_embed_ = -1;
   std::vector<Lstm> post_f_, post_b_, policy_;
-  Linear post_out_, policy_out_;
-  Mlp prior_;
+  Linear post_out_, policy_out_;  // policy_out_: the LSTM policy's head
+  Mlp prior_, policy_mlp_;         // policy_mlp_: the whole policy when dims().policy_mlp
   std::unique_ptr<Workspace<F>> train_ws_;
 };
 

@@ -52,6 +52,7 @@ struct Workspace {
   Buf<F> xpol, dxpol;                         // [N,S+G+P]
   std::vector<nn::LstmWork<F>> pl;
   std::vector<Buf<F>> ph, dph;                // per layer [N,Hr]
+  std::vector<Buf<F>> polacts, dpolacts;      // MLP policy: per layer [N,Hm].. [N,A*3M]
   Buf<F> mix, dmix, logp, dlogp;              // [N,A*3M], [N,A]
   Buf<F> step_out, step_hn, step_cn;          // [B,Hr] one-step outputs (acting)
   std::vector<int32_t> ones;                  // [B] all 1 (task-id lookup lengths)

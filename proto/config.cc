@@ -216,6 +216,7 @@ void validate_config(const proto::Config& c) {
     bad("model.relative_range", "needs 8 values (or none for the defaults)");
   for (float r : m.relative_range())
     if (!(r > 0)) bad("model.relative_range", "values must be positive");
+  if (m.policy() != "lstm" && m.policy() != "mlp") bad("model.policy", "must be \"lstm\" or \"mlp\"");
   if (m.control_stride() < 1 || m.control_stride() > 30) bad("model.control_stride", "must be in 1..30");
   if (m.action_residual() && m.action_coding() != "absolute")
     bad("model.action_residual", "needs model.action_coding absolute (relative coding already codes the motion)");

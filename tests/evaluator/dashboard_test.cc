@@ -193,6 +193,33 @@ TEST(DashboardModel, LoadersReportedByTheLearner) {
   EXPECT_FALSE(peers[1].alive);
 }
 
+// the learner reports its loaders with its metrics, every ~4.5 s in a default run, and is heard
+// far more often (parameters, heartbeats): a loader it just heard must not show as dead in the
+// gap between two reports; when the reports stop for longer than their period, it must.
+TEST(DashboardModel, ReportedLoadersStayAliveBetweenSlowReports) {
+  const auto t0 = Clock::now();
+  DashboardModel m(3000, 600000, t0);
+  auto report = [&](int ms) {
+    mcil::proto::Metrics mm = metrics(1, {{"loss", 1}});
+    auto* p = mm.add_peers();
+    p->set_sender("loader-0");
+    p->set_role("loader");
+    p->set_alive(true);
+    p->set_last_heard_ms_ago(100);
+    m.on_metrics("learner-0", mm, t0 + milliseconds(ms));
+  };
+  auto loader_alive = [&](int ms) {
+    for (int t = 0; t <= ms; t += 500) m.on_heartbeat("learner-0", mcil::proto::Heartbeat(), t0 + milliseconds(t));
+    for (const auto& p : m.peers(t0 + milliseconds(ms)))
+      if (p.sender == "loader-0") return p.alive;
+    return false;
+  };
+  report(0);
+  report(4500);
+  EXPECT_TRUE(loader_alive(8500)) << "4 s after the last report, within its 4.5 s period";
+  EXPECT_FALSE(loader_alive(4500 + 3000 + 2 * 4500 + 500)) << "reports stopped for longer than 3 s + two periods";
+}
+
 TEST(Series, MergesPairsPastItsCapKeepingTheShape) {
   mcil::eval::Series s(16);
   for (int i = 0; i < 1000; ++i) s.add(i, i);

@@ -145,20 +145,39 @@ TEST_F(ModelGradcheck, VelocityInputStateAndPixels) {
   check_gradients(p, {GoalKind::kObs, GoalKind::kLangScratch}, 10);
 }
 
-TEST_F(ModelGradcheck, LossIgnoresPadding) {
-  // frames past a sequence's length must not change the loss
+// model.policy "mlp": policy_layers hidden ReLU layers over [perception, goal, plan] per frame
+// replace the policy LSTM and its head; state and pixel perception.
+TEST_F(ModelGradcheck, MlpPolicy) {
   ModelDims d = tiny_dims(false);
-  ModelT<double> m(d, 1);
-  Fixture f = make_fixture(d, {GoalKind::kObs, GoalKind::kLangScratch}, 9);
-  const double before = m.loss_and_grad_eps(f.bp.data(), 2, f.ep.data(), nullptr, false);
-  for (auto& b : f.batches)
-    for (int i = 0; i < b.B; ++i)
-      for (int t = b.lengths[i]; t < b.T; ++t) {
-        for (int j = 0; j < kStateDim; ++j) b.states[(size_t(i) * b.T + t) * kStateDim + j] = 1e3f;
-        for (int a = 0; a < kActionDim; ++a) b.actions[(size_t(i) * b.T + t) * kActionDim + a] = 255;
-      }
-  const double after = m.loss_and_grad_eps(f.bp.data(), 2, f.ep.data(), nullptr, false);
-  EXPECT_DOUBLE_EQ(before, after);
+  d.policy_mlp = true;
+  check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch, GoalKind::kLangPretrained, GoalKind::kTaskId}, 24);
+  ModelDims p = tiny_dims(true);
+  p.policy_mlp = true;
+  p.has_goal[int(GoalKind::kLangPretrained)] = false;
+  p.has_goal[int(GoalKind::kTaskId)] = false;
+  check_gradients(p, {GoalKind::kObs, GoalKind::kLangScratch}, 10);
+}
+
+TEST_F(ModelGradcheck, LossIgnoresPadding) {
+  // frames past a sequence's length must not change the loss or its gradient (LSTM and MLP policy)
+  for (bool mlp : {false, true}) {
+    ModelDims d = tiny_dims(false);
+    d.policy_mlp = mlp;
+    ModelT<double> m(d, 1);
+    Fixture f = make_fixture(d, {GoalKind::kObs, GoalKind::kLangScratch}, 9);
+    const double before = m.loss_and_grad_eps(f.bp.data(), 2, f.ep.data(), nullptr, true);
+    const std::vector<double> g0(m.params().grad(), m.params().grad() + m.params().size());
+    for (auto& b : f.batches)
+      for (int i = 0; i < b.B; ++i)
+        for (int t = b.lengths[i]; t < b.T; ++t) {
+          for (int j = 0; j < kStateDim; ++j) b.states[(size_t(i) * b.T + t) * kStateDim + j] = 1e3f;
+          for (int a = 0; a < kActionDim; ++a) b.actions[(size_t(i) * b.T + t) * kActionDim + a] = 255;
+        }
+    const double after = m.loss_and_grad_eps(f.bp.data(), 2, f.ep.data(), nullptr, true);
+    EXPECT_DOUBLE_EQ(before, after) << (mlp ? "mlp" : "lstm") << " policy";
+    const std::vector<double> g1(m.params().grad(), m.params().grad() + m.params().size());
+    EXPECT_EQ(g0, g1) << (mlp ? "mlp" : "lstm") << " policy";
+  }
 }
 
 }  // namespace

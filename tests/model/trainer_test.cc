@@ -59,12 +59,13 @@ double policy_bin_error(const Model& m, const SyntheticPlay& play, int n, uint64
 // frame at the start) must fall at least 1.4x (measured: 46 -> 29, 1.6x; the rest of the way,
 // exact bins, takes thousands of steps), and the acting policy's mode actions must be at least
 // 2x closer to the data than before training (measured: 133 -> 11 bins).
-TEST_F(ModelTrain, FitsSmallSyntheticDataset) {
+void fits_small_synthetic_dataset(bool mlp_policy) {
   SyntheticOptions so;
   so.episodes = 16;
   so.window_min = 8, so.window_max = 16, so.episode_steps = 24;
   SyntheticPlay play(so);
   ModelDims d = small_dims(play.vocab());
+  d.policy_mlp = mlp_policy;
   Model m(d, 1);
   proto::TrainConfig tc;
   tc.set_lr(1e-2f);
@@ -97,6 +98,52 @@ TEST_F(ModelTrain, FitsSmallSyntheticDataset) {
   const auto& p = m.params();
   EXPECT_FLOAT_EQ(p.value(p.id("norm.std"))[3], sd[3]);
   EXPECT_FLOAT_EQ(p.value(p.id("norm.mean"))[5], mean[5]);
+}
+
+TEST_F(ModelTrain, FitsSmallSyntheticDataset) { fits_small_synthetic_dataset(false); }
+
+// model.policy "mlp" (measured: loss 46 -> 27, policy 133 -> 9 bins).
+TEST_F(ModelTrain, MlpPolicyFitsSmallSyntheticDataset) { fits_small_synthetic_dataset(true); }
+
+// an MLP policy has no memory: with a plan from the current observation at every step (replan
+// every step, mean plans, mode actions), each step's mixture is what a fresh policy gives on that
+// observation alone. Its tensors replace the LSTM's.
+TEST_F(ModelTrain, MlpPolicyActsFromTheCurrentObservationOnly) {
+  ModelDims d = small_dims(20);
+  d.policy_mlp = true;
+  d.policy_layers = 2;
+  Model m(d, 4);
+  const auto& p = m.params();
+  EXPECT_GE(p.id("policy.fc3.w"), 0);
+  EXPECT_THROW(p.id("policy.l0.w_ih"), std::exception);
+  EXPECT_THROW(p.id("policy.out.w"), std::exception);
+  PolicyOptions po;
+  po.replan_every = 1;
+  po.sample_plan = false;
+  po.sample_action = false;
+  const ActionQuantizer q = SyntheticPlay::quantizer(d.NB);
+  const int32_t ids[2] = {1, 2};
+  auto obs = [](int t, float* s) {
+    for (int i = 0; i < kStateDim; ++i) s[i] = 0.2f * std::sin(0.7f * float(t) + 0.3f * float(i));
+  };
+  const size_t row = size_t(kActionDim) * 3 * d.M;
+  Policy run(m, q, po);
+  run.set_goal_tokens(ids, 2);
+  float s[kStateDim], a[kActionDim];
+  std::vector<float> first;
+  for (int t = 0; t < 5; ++t) {
+    obs(t, s);
+    run.act(s, nullptr, nullptr, a);
+    const std::vector<float> got(run.last_mixture(), run.last_mixture() + row);
+    Policy fresh(m, q, po);
+    fresh.set_goal_tokens(ids, 2);
+    fresh.act(s, nullptr, nullptr, a);
+    for (size_t k = 0; k < row; ++k) ASSERT_EQ(got[k], fresh.last_mixture()[k]) << "step " << t;
+    if (t == 0) first = got;
+    if (t == 4) {
+      EXPECT_NE(got, first) << "a different observation must give a different mixture";
+    }
+  }
 }
 
 TEST_F(ModelTrain, PolicyGoalsReplanAndSwap) {
@@ -366,6 +413,9 @@ TEST(ModelConfig, DimsFromConfigs) {
   bad.mutable_train()->mutable_datasets(0)->set_goal("state");
   EXPECT_THROW(dims_from_config(bad), std::invalid_argument);
   EXPECT_THROW(load_config("cpu", {"model.policy_layers=0"}), ConfigError);
+  EXPECT_THROW(load_config("cpu", {"model.policy=gru"}), ConfigError);
+  EXPECT_TRUE(dims_from_config(load_config("cpu", {"model.policy=mlp"})).policy_mlp);
+  EXPECT_FALSE(dims_from_config(load_config("cpu")).policy_mlp);
 }
 
 }  // namespace

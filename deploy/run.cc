@@ -5,7 +5,8 @@
 // Ctrl-C reaches the learner (same process group), which writes a final checkpoint; the run then
 // goes on to evaluate it. A SIGINT sent to the run process alone (kill -INT) is passed on to the
 // stage running (collect, annotate, learn, eval) with the same effect; SIGTERM (a scheduler's
-// stop) is passed on too, and the run then stops every child and exits 143 without evaluating. While it trains, --live-evaluators `mcil eval --live` processes (niced)
+// stop) is passed on too, and the run then stops every child and exits 143 without evaluating.
+// While it trains, --live-evaluators `mcil eval --live` processes (niced)
 // evaluate each published parameter version into <dir>/live-results.jsonl, and --dashboard starts
 // `mcil dashboard` (the terminal UI when stdout is a terminal; then the others log to <dir>/logs/);
 // all of them are stopped (SIGTERM) when training ends.

@@ -64,6 +64,15 @@ bool data_parallel_step(model::Model& m, nn::Adam& adam, const Dist& dist, const
   return true;
 }
 
+double scheduled_lr(const proto::TrainConfig& t, int64_t step) {
+  const double lr = t.lr();
+  const int64_t n = t.lr_decay_steps(), start = t.steps() - n;
+  if (n <= 0 || step < start) return lr;
+  const double x = std::min(1.0, double(step - start) / double(n));  // 0 at the decay's start, 1 at train.steps
+  const double lo = lr * t.lr_final();
+  return lo + (lr - lo) * 0.5 * (1 + std::cos(M_PI * x));
+}
+
 uint64_t param_checksum(const model::Model& m) {
   return crc32(m.params().value(), m.params().size() * sizeof(float));
 }
@@ -310,6 +319,7 @@ int cmd_learn(int argc, char** argv) {
     }
     step_data_wait_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_data).count();
     data_wait_since_log += step_data_wait_s;
+    adam->set_lr(scheduled_lr(tc, step));
     plan_rng = nn::Rng(replay::derive_seed({tc.seed(), uint64_t(rank), uint64_t(step), 0x706c616eull}));
     const bool ok = data_parallel_step(*m, *adam, dist, bp.data(), K, plan_rng, tc.grad_clip(), stats, nullptr,
                                        step == nan_at && rank == 0);

@@ -12,6 +12,7 @@
 #include "model/batch.h"
 #include "model/model.h"
 #include "nn/params.h"
+#include "proto/config.pb.h"
 
 namespace mcil::learner {
 
@@ -30,6 +31,10 @@ struct StepStats {
 bool data_parallel_step(model::Model& m, nn::Adam& adam, const Dist& dist, const model::Batch* const* batches, int K,
                         nn::Rng& rng, double clip, StepStats& out, const float* const* eps = nullptr,
                         bool inject_nan = false);
+
+// the learning rate of update `step` (0-based): train.lr, then over the last train.lr_decay_steps
+// before train.steps a cosine from train.lr down to train.lr_final * train.lr.
+double scheduled_lr(const proto::TrainConfig& t, int64_t step);
 
 // crc32 of the parameter values (replica identity check).
 uint64_t param_checksum(const model::Model& m);

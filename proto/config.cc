@@ -234,6 +234,9 @@ void validate_config(const proto::Config& c) {
   if (!(t.lr() > 0)) bad("train.lr", "must be positive");
   if (!(t.grad_clip() >= 0)) bad("train.grad_clip", "must be >= 0 (0 disables clipping)");
   if (t.steps() <= 0) bad("train.steps", "must be positive");
+  if (t.lr_decay_steps() < 0 || t.lr_decay_steps() > t.steps())
+    bad("train.lr_decay_steps", "must be in 0..train.steps (0: constant lr)");
+  if (!(t.lr_final() >= 0 && t.lr_final() <= 1)) bad("train.lr_final", "must be in [0, 1] (a fraction of train.lr)");
   if (t.minutes() < 0) bad("train.minutes", "must be >= 0");
   if (t.checkpoint_every() <= 0) bad("train.checkpoint_every", "must be positive");
   if (t.publish_every() <= 0) bad("train.publish_every", "must be positive");

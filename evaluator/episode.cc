@@ -141,6 +141,7 @@ class PolicyAgent : public Agent {
                 model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
                 model::PolicyOptions{.replan_every = std::max(1, tm.cfg.eval().replan_every()),
                                      .sample_plan = tm.cfg.eval().sample_plan(),
+                                     .plan_temperature = tm.cfg.eval().plan_temperature(),
                                      .sample_action = tm.cfg.eval().sample_actions(),
                                      .reset_on_replan = tm.cfg.eval().reset_on_replan(),
                                      .control_stride = std::max(1, tm.cfg.model().control_stride())}) {

@@ -64,11 +64,12 @@ bool data_parallel_step(model::Model& m, nn::Adam& adam, const Dist& dist, const
   return true;
 }
 
-double scheduled_lr(const proto::TrainConfig& t, int64_t step) {
+double scheduled_lr(const proto::TrainConfig& t, int64_t step, int64_t end_step) {
   const double lr = t.lr();
-  const int64_t n = t.lr_decay_steps(), start = t.steps() - n;
-  if (n <= 0 || step < start) return lr;
-  const double x = std::min(1.0, double(step - start) / double(n));  // 0 at the decay's start, 1 at train.steps
+  const double end = double(end_step > 0 ? std::min(end_step, t.steps()) : t.steps());
+  const double n = t.lr_decay_share() * end, start = end - n;
+  if (n <= 0 || double(step) < start) return lr;
+  const double x = std::min(1.0, (double(step) - start) / n);  // 0 at the decay's start, 1 at the end
   const double lo = lr * t.lr_final();
   return lo + (lr - lo) * 0.5 * (1 + std::cos(M_PI * x));
 }
@@ -270,7 +271,7 @@ int cmd_learn(int argc, char** argv) {
       std::fprintf(metrics, "step\tloss");
       for (int k = 0; k < data->num_datasets(); ++k)
         std::fprintf(metrics, "\tnll_%s\tkl_%s", data->name(k).c_str(), data->name(k).c_str());
-      std::fprintf(metrics, "\tgrad_norm\tframes_per_s\tseconds\tdata_ms\n");
+      std::fprintf(metrics, "\tgrad_norm\tframes_per_s\tseconds\tdata_ms\tlr\n");
     }
   }
 
@@ -293,6 +294,9 @@ int cmd_learn(int argc, char** argv) {
   std::vector<double> mean_terms(size_t(K) * 2, 0.0);
   int64_t since_log = 0;
   const double minutes = tc.minutes();
+  const int64_t step0 = step;  // this process's first step (a resumed run starts later)
+  int64_t end_step = tc.steps();
+  double lr_now = tc.lr();
   auto save = [&] {
     if (rank == 0) {
       last_ckpt = write_checkpoint(dir, step, *m, *adam, cfg, tok.get(), R, keep);
@@ -319,7 +323,23 @@ int cmd_learn(int argc, char** argv) {
     }
     step_data_wait_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_data).count();
     data_wait_since_log += step_data_wait_s;
-    adam->set_lr(scheduled_lr(tc, step));
+    // with a wall-time budget, the step it will stop at (from this process's speed so far, every
+    // 100 steps, rank 0's estimate for all): the lr decay ends there. never rises once lowered.
+    if (minutes > 0 && step > step0 && (step - step0) % 100 == 0) {
+      int64_t est = end_step;
+      if (rank == 0) {
+        const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count() / 60.0;
+        const double rate = double(step - step0) / std::max(1e-9, el);  // steps per minute
+        est = std::min<int64_t>(tc.steps(), step + int64_t(rate * std::max(0.0, minutes - el)));
+      }
+      dist.broadcast(&est, sizeof est, 0);
+      if (rank == 0 && est < tc.steps() && end_step == tc.steps())
+        MCIL_LOG(info) << "the " << minutes << "-minute budget will stop training near step " << est << " (train.steps "
+                       << tc.steps() << "): the learning-rate decay ends there";
+      end_step = est;
+    }
+    lr_now = std::min(lr_now, scheduled_lr(tc, step, end_step));
+    adam->set_lr(lr_now);
     plan_rng = nn::Rng(replay::derive_seed({tc.seed(), uint64_t(rank), uint64_t(step), 0x706c616eull}));
     const bool ok = data_parallel_step(*m, *adam, dist, bp.data(), K, plan_rng, tc.grad_clip(), stats, nullptr,
                                        step == nan_at && rank == 0);
@@ -368,8 +388,8 @@ int cmd_learn(int argc, char** argv) {
         std::fprintf(metrics, "%lld\t%.6f", static_cast<long long>(step), smooth_loss / since_log);
         for (int k = 0; k < K; ++k)
           std::fprintf(metrics, "\t%.6f\t%.6f", mean_terms[k * 2] / since_log, mean_terms[k * 2 + 1] / since_log);
-        std::fprintf(metrics, "\t%.6f\t%.1f\t%.1f\t%.3f\n", stats.grad_norm, fps, elapsed_min * 60,
-                     1e3 * data_wait_since_log / since_log);
+        std::fprintf(metrics, "\t%.6f\t%.1f\t%.1f\t%.3f\t%.3g\n", stats.grad_norm, fps, elapsed_min * 60,
+                     1e3 * data_wait_since_log / since_log, lr_now);
         std::fflush(metrics);
         if (pub) {
           LogPeriod lp;

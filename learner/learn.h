@@ -32,9 +32,11 @@ bool data_parallel_step(model::Model& m, nn::Adam& adam, const Dist& dist, const
                         nn::Rng& rng, double clip, StepStats& out, const float* const* eps = nullptr,
                         bool inject_nan = false);
 
-// the learning rate of update `step` (0-based): train.lr, then over the last train.lr_decay_steps
-// before train.steps a cosine from train.lr down to train.lr_final * train.lr.
-double scheduled_lr(const proto::TrainConfig& t, int64_t step);
+// the learning rate of update `step` (0-based) of a run that ends at `end_step` (train.steps,
+// or the earlier step where the wall-time budget is expected to run out; <= 0: train.steps):
+// train.lr, then over the last train.lr_decay_share of [0, end_step) a cosine from train.lr down
+// to train.lr_final * train.lr, which it keeps beyond end_step.
+double scheduled_lr(const proto::TrainConfig& t, int64_t step, int64_t end_step = 0);
 
 // crc32 of the parameter values (replica identity check).
 uint64_t param_checksum(const model::Model& m);

@@ -13,6 +13,7 @@ Policy::Policy(const Model& model, const ActionQuantizer& quantizer, PolicyOptio
     : m_(model), q_(quantizer), opt_(opt), w_(std::make_unique<Workspace<float>>(model.dims())), rng_(opt.seed) {
   const ModelDims& d = m_.dims();
   if (opt_.replan_every < 1) throw std::invalid_argument("PolicyOptions.replan_every must be >= 1");
+  if (!(opt_.plan_temperature >= 0)) throw std::invalid_argument("PolicyOptions.plan_temperature must be >= 0");
   if (opt_.control_stride < 1) throw std::invalid_argument("PolicyOptions.control_stride must be >= 1");
   if (q_.bins != d.NB)
     throw std::invalid_argument("ActionQuantizer has " + std::to_string(q_.bins) + " bins, the model " +
@@ -119,7 +120,8 @@ void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8
   have_prev_ = true;
   if (need_plan_ || since_plan_ >= opt_.replan_every) {
     m_.prior(*w_, 1, s_.data(), z_.data(), mu_.data(), sd_.data());
-    for (int i = 0; i < d.P; ++i) zp_[i] = opt_.sample_plan ? mu_[i] + sd_[i] * float(rng_.normal()) : mu_[i];
+    const float temp = opt_.plan_temperature;
+    for (int i = 0; i < d.P; ++i) zp_[i] = opt_.sample_plan ? mu_[i] + temp * sd_[i] * float(rng_.normal()) : mu_[i];
     if (opt_.reset_on_replan) {
       std::fill(h_.begin(), h_.end(), 0.f);
       std::fill(c_.begin(), c_.end(), 0.f);

@@ -20,6 +20,7 @@ namespace mcil::model {
 struct PolicyOptions {
   int replan_every = 8;         // steps between plans sampled from the prior (>= 1)
   bool sample_plan = true;      // sample z_p from the prior (false: its mean)
+  float plan_temperature = 1;   // sampled z_p = mean + plan_temperature * std * fresh noise
   bool sample_action = true;    // sample the logistic mixture (false: its mode)
   bool reset_on_replan = false; // zero the LSTM state at every replan (training windows start from zero)
   int control_stride = 1;       // model.control_stride: a new action every this many act() calls, held between

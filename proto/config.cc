@@ -196,6 +196,9 @@ void validate_config(const proto::Config& c) {
   if (co.mode() != "play" && co.mode() != "demos") bad("collect.mode", "must be \"play\" or \"demos\"");
   if (co.shard_steps() < 64) bad("collect.shard_steps", "must be at least 64");
   if (co.demos_per_task() <= 0) bad("collect.demos_per_task", "must be positive");
+  if (!(co.noise_pos() >= 0 && co.noise_pos() <= 0.1)) bad("collect.noise_pos", "must be in [0, 0.1] m");
+  if (!(co.noise_rot() >= 0 && co.noise_rot() <= 1)) bad("collect.noise_rot", "must be in [0, 1] rad");
+  if (!(co.noise_corr() >= 0 && co.noise_corr() < 1)) bad("collect.noise_corr", "must be in [0, 1)");
   const auto& l = c.lang();
   if (l.encoder() != "scratch" && l.encoder() != "pretrained") bad("lang.encoder", "must be \"scratch\" or \"pretrained\"");
   // byte-level BPE (lang/tokenizer.h): padding, 256 byte ids and 32 oov-word buckets, then merges.
@@ -234,8 +237,8 @@ void validate_config(const proto::Config& c) {
   if (!(t.lr() > 0)) bad("train.lr", "must be positive");
   if (!(t.grad_clip() >= 0)) bad("train.grad_clip", "must be >= 0 (0 disables clipping)");
   if (t.steps() <= 0) bad("train.steps", "must be positive");
-  if (t.lr_decay_steps() < 0 || t.lr_decay_steps() > t.steps())
-    bad("train.lr_decay_steps", "must be in 0..train.steps (0: constant lr)");
+  if (!(t.lr_decay_share() >= 0 && t.lr_decay_share() <= 1))
+    bad("train.lr_decay_share", "must be in [0, 1] (0: constant lr)");
   if (!(t.lr_final() >= 0 && t.lr_final() <= 1)) bad("train.lr_final", "must be in [0, 1] (a fraction of train.lr)");
   if (t.minutes() < 0) bad("train.minutes", "must be >= 0");
   if (t.checkpoint_every() <= 0) bad("train.checkpoint_every", "must be positive");
@@ -271,6 +274,7 @@ void validate_config(const proto::Config& c) {
   if (e.stage_timeout_steps() <= 0) bad("eval.stage_timeout_steps", "must be positive");
   if (e.pause_steps() < 0) bad("eval.pause_steps", "must be >= 0");
   if (e.replan_every() <= 0) bad("eval.replan_every", "must be positive");
+  if (!(e.plan_temperature() >= 0 && e.plan_temperature() <= 10)) bad("eval.plan_temperature", "must be in [0, 10]");
   for (int i = 0; i < e.chains_size(); ++i)
     if (e.chains(i) < 2 || e.chains(i) > 4) bad("eval.chains", "chain lengths must be 2, 3 or 4");
 }

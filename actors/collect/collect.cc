@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <random>
 
 #include "actors/collect/events.h"
 #include "actors/play_agent.h"
@@ -88,6 +89,9 @@ proto::CollectConfig plan_identity(const proto::CollectConfig& c) {
   if (id.mode() == "demos") {
     id.clear_hours();
     id.clear_shard_steps();
+    id.clear_noise_pos();  // demonstrations are recorded clean
+    id.clear_noise_rot();
+    id.clear_noise_corr();
   } else {
     id.clear_demos_per_task();
   }
@@ -116,6 +120,33 @@ std::string plan_mismatch(const proto::ShardHeader& h, const proto::CollectConfi
   return out;
 }
 
+namespace {
+// collect.noise_*: AR(1) noise on the executed pose command (position, rotation; not the fingers).
+class CommandNoise {
+ public:
+  CommandNoise(const proto::CollectConfig& c, uint64_t seed)
+      : rng_(seed), rho_(c.noise_corr()), on_(c.noise_pos() > 0 || c.noise_rot() > 0) {
+    for (int k = 0; k < 6; ++k) sd_[k] = k < 3 ? c.noise_pos() : c.noise_rot();
+    std::normal_distribution<float> g(0.f, 1.f);
+    for (int k = 0; k < 6; ++k) n_[k] = sd_[k] * g(rng_);  // start in the stationary distribution
+  }
+  void apply(float* a) {
+    if (!on_) return;
+    std::normal_distribution<float> g(0.f, 1.f);
+    const float w = std::sqrt(1 - rho_ * rho_);
+    for (int k = 0; k < 6; ++k) {
+      n_[k] = rho_ * n_[k] + w * sd_[k] * g(rng_);
+      a[k] += n_[k];
+    }
+  }
+
+ private:
+  std::mt19937_64 rng_;
+  float rho_, sd_[6] = {}, n_[6] = {};
+  bool on_;
+};
+}  // namespace
+
 int64_t run_job(const ShardJob& job, const proto::CollectConfig& c, const proto::SimConfig& simc, int event_lookback,
                 sim::Env& env, const std::string& out_dir) {
   const int px = simc.pixels() ? simc.image_size() : 0;
@@ -138,6 +169,8 @@ int64_t run_job(const ShardJob& job, const proto::CollectConfig& c, const proto:
           replay::derive_seed({c.seed(), kPlayTag, uint64_t(job.actor), uint64_t(job.index), uint64_t(episode), 1});
       env.reset(env_seed);
       actors::PlayAgent agent(agent_seed);
+      CommandNoise noise(c, replay::derive_seed({c.seed(), kPlayTag, uint64_t(job.actor), uint64_t(job.index),
+                                                 uint64_t(episode), 2}));
       proto::Episode meta;
       meta.set_seed(env_seed);
       meta.set_actor(job.actor);
@@ -158,6 +191,7 @@ int64_t run_job(const ShardJob& job, const proto::CollectConfig& c, const proto:
         }
         w.add_frame(s, a, px ? env.pixels() : nullptr);
         ep_states.insert(ep_states.end(), s, s + sim::kStateDim);
+        noise.apply(a);  // recorded clean above, executed perturbed
         env.step(a);
       }
       env.state(s);

@@ -6,11 +6,13 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <set>
 #include <thread>
+#include <vector>
 
 #include "actors/collect/events.h"
 #include "common/atomic_file.h"
@@ -210,6 +212,44 @@ TEST(CollectCli, KilledCollectLeavesWholeShardsAndRestartCompletesWithoutDuplica
     EXPECT_EQ(a->header().actions().crc32(), b->header().actions().crc32()) << n;
     EXPECT_EQ(a->num_episodes(), b->num_episodes()) << n;
   }
+}
+
+// collect.noise_pos / noise_rot: the executed command is perturbed, the recorded one is the play
+// agent's own. Same seed with and without noise: the first frame is the same; then the gripper
+// ends up much further from the command recorded the step before (it followed another one).
+TEST(CollectCli, CommandNoisePerturbsTheExecutedCommandNotTheRecordedOne) {
+  TempDir d;
+  std::string out;
+  const std::string args = " --hours 0.002 --actors 1 --seed 9";
+  ASSERT_EQ(run(kMcil + " collect --out " + d / "clean" + args + " --set collect.noise_pos=0 --set collect.noise_rot=0", &out),
+            0)
+      << out;
+  ASSERT_EQ(run(kMcil + " collect --out " + d / "noisy" + args +
+                    " --set collect.noise_pos=0.02 --set collect.noise_rot=0.1",
+                &out),
+            0)
+      << out;
+  auto tracking = [](const std::string& dir, std::vector<float>* first) {
+    replay::ShardSet set = replay::ShardSet::open_dir(dir, {replay::Verify::kFull, false});
+    const int n = set.episode(0).frames;
+    const auto sp = set.frames(0, 0, n);
+    first->assign(sp.states, sp.states + 19);
+    first->insert(first->end(), sp.actions, sp.actions + 8);
+    double err = 0;
+    for (int t = 0; t + 1 < n; ++t)
+      for (int k = 0; k < 3; ++k) err += std::abs(sp.states[(t + 1) * 19 + k] - sp.actions[t * 8 + k]);
+    return err / (n - 1);
+  };
+  std::vector<float> f_clean, f_noisy;
+  const double e_clean = tracking(d / "clean", &f_clean), e_noisy = tracking(d / "noisy", &f_noisy);
+  EXPECT_EQ(f_clean, f_noisy) << "the first state and the agent's first command do not depend on the noise";
+  EXPECT_GT(e_noisy, e_clean + 0.01) << "mean |pos_{t+1} - recorded command_t| summed over x, y, z (m): clean "
+                                     << e_clean << ", noisy " << e_noisy;
+  // another noise into the same directory is refused (it is part of the collection plan)
+  EXPECT_NE(run(kMcil + " collect --out " + d / "noisy" + args + " --set collect.noise_pos=0.01", &out), 0);
+  EXPECT_NE(out.find("noise_pos"), std::string::npos) << out;
+  EXPECT_NE(run(kMcil + " collect --out " + d / "x" + args + " --set collect.noise_corr=1", &out), 0);
+  EXPECT_NE(out.find("collect.noise_corr"), std::string::npos) << out;
 }
 
 TEST(CollectCli, DemosOfEveryTask) {

@@ -288,6 +288,36 @@ TEST_F(Learner, SigtermWritesACheckpointAndExitsCleanly) {
   EXPECT_NE(log.find("final checkpoint: " + ck.front()), std::string::npos) << log;
 }
 
+// train.minutes stops the run long before train.steps: the learner sees it coming and ends the
+// learning-rate decay there (metrics.tsv's lr column: train.lr first, near train.lr_final * lr last).
+TEST_F(Learner, ATimeBudgetEndsTheLearningRateDecayWhereItStops) {
+  const std::string d = dir("budget");
+  std::string out;
+  ASSERT_EQ(sh("MCIL_LEARN_TEST_STEP_DELAY_MS=20 " +
+                   learn(d, 1000000, "--minutes 0.12 --set train.lr_decay_share=0.5 --set train.lr=1e-3"),
+               &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("budget will stop training near step"), std::string::npos) << out;
+  std::ifstream tsv(d + "/metrics.tsv");
+  std::string header, line, first, last;
+  std::getline(tsv, header);
+  while (std::getline(tsv, line))
+    if (!line.empty()) (first.empty() ? first : last) = line;
+  ASSERT_FALSE(last.empty()) << out;
+  auto lr_of = [&](const std::string& row) {
+    std::vector<std::string> h, r;
+    std::stringstream hs(header), rs(row);
+    for (std::string x; std::getline(hs, x, '\t');) h.push_back(x);
+    for (std::string x; std::getline(rs, x, '\t');) r.push_back(x);
+    EXPECT_EQ(h.size(), r.size()) << row;
+    EXPECT_EQ(h.back(), "lr") << header;
+    return std::stod(r.back());
+  };
+  EXPECT_NEAR(lr_of(first), 1e-3, 1e-9) << first;
+  EXPECT_LT(lr_of(last), 2e-4) << last << "\n" << out;
+}
+
 TEST_F(Learner, NonFiniteLossStopsWithAMessageAndKeepsTheLastGoodCheckpoint) {
   std::string out;
   const std::string d = dir("nan");

@@ -234,6 +234,47 @@ TEST_F(ModelTrain, PolicyResetOnReplanActsAsAFreshPolicyFromEachReplan) {
   }
 }
 
+// eval.plan_temperature: plans are mean + t * std * noise. t = 0 acts exactly as mean plans; the
+// same noise at t = 1 and t = 2 moves the mixtures, t = 2 further from the mean plan's.
+TEST_F(ModelTrain, PolicyPlanTemperatureScalesThePlanNoise) {
+  ModelDims d = small_dims(20);
+  Model m(d, 4);
+  const ActionQuantizer q = SyntheticPlay::quantizer(d.NB);
+  const int32_t ids[2] = {1, 2};
+  auto mixtures = [&](bool sample, float temp) {
+    PolicyOptions o;
+    o.replan_every = 2;
+    o.sample_plan = sample;
+    o.plan_temperature = temp;
+    o.sample_action = false;
+    o.reset_on_replan = true;
+    o.seed = 9;
+    Policy p(m, q, o);
+    p.set_goal_tokens(ids, 2);
+    std::vector<float> out;
+    float s[kStateDim], a[kActionDim];
+    for (int t = 0; t < 6; ++t) {
+      for (int i = 0; i < kStateDim; ++i) s[i] = 0.2f * std::sin(0.7f * float(t) + 0.3f * float(i));
+      p.act(s, nullptr, nullptr, a);
+      out.insert(out.end(), p.last_mixture(), p.last_mixture() + kActionDim * 3 * d.M);
+    }
+    return out;
+  };
+  const std::vector<float> mean = mixtures(false, 1), t0 = mixtures(true, 0), t1 = mixtures(true, 1),
+                           t2 = mixtures(true, 2);
+  EXPECT_EQ(t0, mean);
+  auto dist = [&](const std::vector<float>& x) {
+    double s = 0;
+    for (size_t k = 0; k < x.size(); ++k) s += (x[k] - mean[k]) * double(x[k] - mean[k]);
+    return std::sqrt(s);
+  };
+  EXPECT_GT(dist(t1), 1e-4);
+  EXPECT_GT(dist(t2), 1.2 * dist(t1));
+  PolicyOptions bad;
+  bad.plan_temperature = -1;
+  EXPECT_THROW(Policy(m, q, bad), std::invalid_argument);
+}
+
 TEST_F(ModelTrain, PolicyControlStrideHoldsEachActionAndActsAtOnceOnANewGoal) {
   ModelDims d = small_dims(20);
   Model m(d, 4);

@@ -49,9 +49,10 @@ TEST(Config, BadValuesAreNamed) {
   expect_error({"model.rnn_hidden=abc"}, "model.rnn_hidden");
   expect_error({"model.rnn_hidden=-5"}, "model.rnn_hidden");
   expect_error({"train.window_max=8"}, "train.window_max");
-  expect_error({"train.lr_decay_steps=-1"}, "train.lr_decay_steps");
-  expect_error({"train.steps=100", "train.lr_decay_steps=101"}, "train.lr_decay_steps");
+  expect_error({"train.lr_decay_share=-0.1"}, "train.lr_decay_share");
+  expect_error({"train.lr_decay_share=1.5"}, "train.lr_decay_share");
   expect_error({"train.lr_final=1.5"}, "train.lr_final");
+  expect_error({"eval.plan_temperature=-0.5"}, "eval.plan_temperature");
   expect_error({"model.obs=lidar"}, "model.obs");
   expect_error({"net.batch_endpoint=localhost"}, "net.batch_endpoint");
   expect_error({"sim.pixels=maybe"}, "sim.pixels");

@@ -132,30 +132,36 @@ TEST_F(ModelGradcheck, ResidualActionMeans) {
 
 // model.velocity_input: 8 more perception floats (data, no parameters) feed the posterior,
 // prior, policy and goal encoder; pixel models backpropagate into the vision net past them.
-TEST_F(ModelGradcheck, VelocityInputStateAndPixels) {
+// an option checked on the state model with every goal encoder and on the pixel model with the
+// observation and scratch-language ones; `set` turns the option on in both.
+template <class Set>
+void check_state_and_pixels(Set set, int per_tensor_state) {
   ModelDims d = tiny_dims(false);
-  d.velocity = true;
-  d.residual = true;
-  for (int j = 0; j < kActionDim; ++j) d.res_a[j] = 0.9f, d.res_b[j] = 0.1f;
-  check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch, GoalKind::kLangPretrained, GoalKind::kTaskId}, 16);
+  set(d);
+  check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch, GoalKind::kLangPretrained, GoalKind::kTaskId},
+                  per_tensor_state);
   ModelDims p = tiny_dims(true);
-  p.velocity = true;
+  set(p);
   p.has_goal[int(GoalKind::kLangPretrained)] = false;
   p.has_goal[int(GoalKind::kTaskId)] = false;
   check_gradients(p, {GoalKind::kObs, GoalKind::kLangScratch}, 10);
 }
 
+TEST_F(ModelGradcheck, VelocityInputStateAndPixels) {
+  check_state_and_pixels(
+      [](ModelDims& d) {
+        d.velocity = true;
+        if (d.pixels) return;  // the residual head too, on the state model
+        d.residual = true;
+        for (int j = 0; j < kActionDim; ++j) d.res_a[j] = 0.9f, d.res_b[j] = 0.1f;
+      },
+      16);
+}
+
 // model.policy "mlp": policy_layers hidden ReLU layers over [perception, goal, plan] per frame
 // replace the policy LSTM and its head; state and pixel perception.
 TEST_F(ModelGradcheck, MlpPolicy) {
-  ModelDims d = tiny_dims(false);
-  d.policy_mlp = true;
-  check_gradients(d, {GoalKind::kObs, GoalKind::kLangScratch, GoalKind::kLangPretrained, GoalKind::kTaskId}, 24);
-  ModelDims p = tiny_dims(true);
-  p.policy_mlp = true;
-  p.has_goal[int(GoalKind::kLangPretrained)] = false;
-  p.has_goal[int(GoalKind::kTaskId)] = false;
-  check_gradients(p, {GoalKind::kObs, GoalKind::kLangScratch}, 10);
+  check_state_and_pixels([](ModelDims& d) { d.policy_mlp = true; }, 24);
 }
 
 TEST_F(ModelGradcheck, LossIgnoresPadding) {

@@ -1,4 +1,4 @@
-// scripted play and demonstrations (DESIGN.md §3).
+// scripted play and demonstrations (docs/design.md §3).
 #pragma once
 #include <cstdint>
 #include <memory>

@@ -1,4 +1,4 @@
-// mcil: one binary, one subcommand per process role (see README.md and ../DESIGN.md §1).
+// mcil: one binary, one subcommand per process role (see README.md and docs/design.md §1).
 #include <google/protobuf/stubs/common.h>
 
 #include <cstdio>

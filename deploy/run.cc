@@ -1,6 +1,7 @@
 // `mcil run`: the main job on one machine. collects play if none exists, annotates it, trains
-// (`mcil learn`, MPI ranks when --ranks > 1), then evaluates the final checkpoint on Multi-18 and
-// prints the results table. Each stage is a child `mcil` process, so a stage's failure is
+// (`mcil learn`, MPI ranks when --ranks > 1), then evaluates the final checkpoint on the standard
+// benchmark (evaluator/benchmark.h; Multi-18 alone with --episodes-per-task) and prints its table.
+// Each stage is a child `mcil` process, so a stage's failure is
 // reported with its exit status and the stages already done are kept (a rerun resumes).
 // Ctrl-C reaches the learner (same process group), which writes a final checkpoint; the run then
 // goes on to evaluate it. A SIGINT sent to the run process alone (kill -INT) is passed on to the
@@ -134,14 +135,16 @@ bool has_shards(const std::string& dir) {
 int cmd_run(int argc, char** argv) {
   Flags f("run",
           "The main job on one machine: collect play if none exists, annotate it, train a LangLfP policy,\n"
-          "evaluate it on Multi-18 and print the results table. Reruns reuse data and resume training.\n"
+          "evaluate it on the standard benchmark and print its table. Reruns reuse data and resume training.\n"
           "Ctrl-C (or SIGINT to this process) ends training with a final checkpoint, then evaluates it;\n"
           "SIGTERM ends training with a final checkpoint and stops everything without evaluating (exit 143).");
   f.add_config_flags();
   f.add("dir", "runs/default", "run directory (checkpoints, metrics, results)");
   f.add("minutes", "45", "training wall time in minutes");
   f.add("ranks", "1", "learner ranks (mpirun -np N when N > 1)");
-  f.add("episodes-per-task", "", "evaluation episodes per task (eval.episodes_per_task)");
+  f.add("episodes-per-task", "",
+        "evaluate the final checkpoint on Multi-18 alone with this many episodes per task (default: the standard "
+        "benchmark, `mcil eval --benchmark standard`, ~10 min on 2 cores)");
   f.add_bool("in-process",
              "build batches inside the learner (default: replay.loaders `mcil loader` processes started beside "
              "it feed it over ZeroMQ)");
@@ -149,6 +152,9 @@ int cmd_run(int argc, char** argv) {
         "`mcil eval --live` processes beside the learner: each new parameter version gets a benchmark round, "
         "results in <dir>/live-results.jsonl (0: none)");
   f.add("live-episodes-per-task", "2", "Multi-18 episodes per task in each live round");
+  f.add("live-every-steps", "2000",
+        "a live round for a parameter version at least this many steps past the last one evaluated (0: every "
+        "version; back-to-back rounds take ~13% of the learner's steps on 2 cores)");
   f.add("dashboard", "auto",
         "`mcil dashboard` beside the learner: tui (the terminal UI; the others' output goes to <dir>/logs/), "
         "plain (periodic lines), off; auto: tui when stdout is a terminal, else off");
@@ -242,7 +248,8 @@ int cmd_run(int argc, char** argv) {
   for (int e = 0; e < live_evaluators; ++e) {
     std::vector<std::string> ev =
         with_common({exe, "eval", "--live", "--id", std::to_string(e), "--evaluators", "1", "--episodes-per-task",
-                     f.str("live-episodes-per-task"), "--results", dir + "/live-results.jsonl"});
+                     f.str("live-episodes-per-task"), "--every-steps", f.str("live-every-steps"), "--results",
+                     dir + "/live-results.jsonl"});
     ev.insert(ev.begin(), {"nice", "-n", "10"});  // training keeps the cores it needs; evaluation takes the rest
     side_pids.push_back(spawn_logged(ev, logs.empty() ? "" : logs + "eval-live-" + std::to_string(e) + ".log"));
   }
@@ -266,7 +273,10 @@ int cmd_run(int argc, char** argv) {
   if (ckpts.empty()) throw std::runtime_error("no checkpoint in " + ckpt + " to evaluate");
   g_interrupted = 0;
   std::vector<std::string> eval = with_common({exe, "eval", "--checkpoint", ckpts.front(), "--results", dir + "/results.jsonl"});
-  if (!f.str("episodes-per-task").empty()) eval.insert(eval.end(), {"--episodes-per-task", f.str("episodes-per-task")});
+  if (!f.str("episodes-per-task").empty())
+    eval.insert(eval.end(), {"--episodes-per-task", f.str("episodes-per-task")});
+  else
+    eval.insert(eval.end(), {"--benchmark", "standard"});
   const int erc = run_child(eval);
   if (erc != 0) MCIL_LOG(warn) << "run: eval exited " << erc;
   std::printf("run: checkpoint %s, results %s/results.jsonl\n", ckpts.front().c_str(), dir.c_str());

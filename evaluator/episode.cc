@@ -6,6 +6,7 @@
 
 #include "actors/skills.h"
 #include "common/atomic_file.h"
+#include "lang/people.h"
 #include "lang/phrases.h"
 #include "model/policy.h"
 
@@ -49,12 +50,16 @@ Instructions load_instructions(const std::string& src) {
     for (int t = 0; t < sim::kNumTasks; ++t) ins.per_task[t] = pb.set(*set, static_cast<Task>(t));
     return ins;
   }
+  if (src == "people") {
+    for (int t = 0; t < sim::kNumTasks; ++t) ins.per_task[t] = lang::people_instructions(static_cast<Task>(t));
+    return ins;
+  }
   std::string text;
   try {
     text = read_file(src);
   } catch (const std::exception& e) {
     throw std::runtime_error("instructions '" + src +
-                             "': neither a phrase set (train, test, ood_syn) nor a readable file: " + e.what());
+                             "': neither a phrase set (train, test, ood_syn, people) nor a readable file: " + e.what());
   }
   std::istringstream in(text);
   std::string line;
@@ -71,16 +76,27 @@ Instructions load_instructions(const std::string& src) {
   return ins;
 }
 
+namespace {
+const std::string& pick_instruction(const Instructions& ins, Task t, sim::Rng& rng) {
+  const auto& v = ins.per_task[static_cast<int>(t)];
+  if (v.empty())
+    throw std::runtime_error("instructions '" + ins.source + "' have none for task " + std::string(sim::task_name(t)));
+  return v[rng() % v.size()];
+}
+}  // namespace
+
+const char* chain_protocol_name(ChainProtocol p) { return p == ChainProtocol::kPaper ? "paper" : "continue"; }
+
+ChainProtocol chain_protocol_from_name(const std::string& s) {
+  for (ChainProtocol p : {ChainProtocol::kPaper, ChainProtocol::kContinue})
+    if (s == chain_protocol_name(p)) return p;
+  throw std::invalid_argument("unknown chain protocol '" + s + "' (paper, continue)");
+}
+
 std::vector<EpisodeSpec> make_work_list(const BenchmarkOptions& opt, const Instructions& ins) {
   std::vector<EpisodeSpec> out;
   sim::Rng rng(opt.seed);
-  auto instruction = [&](Task t) -> const std::string& {
-    const auto& v = ins.per_task[static_cast<int>(t)];
-    if (v.empty())
-      throw std::runtime_error("instructions '" + ins.source + "' have none for task " +
-                               std::string(sim::task_name(t)));
-    return v[rng() % v.size()];
-  };
+  auto instruction = [&](Task t) -> const std::string& { return pick_instruction(ins, t, rng); };
   std::vector<Task> tasks = opt.tasks;
   if (tasks.empty())
     for (int t = 0; t < sim::kNumTasks; ++t) tasks.push_back(static_cast<Task>(t));
@@ -92,6 +108,8 @@ std::vector<EpisodeSpec> make_work_list(const BenchmarkOptions& opt, const Instr
       e.tasks = {t};
       e.instructions = {instruction(t)};
       e.seed = rng();
+      e.instruction_set = ins.source;
+      e.eval_seed = opt.seed;
       out.push_back(std::move(e));
     }
   for (int n : opt.chains) {
@@ -108,8 +126,49 @@ std::vector<EpisodeSpec> make_work_list(const BenchmarkOptions& opt, const Instr
       for (Task t : chain) e.instructions.push_back(instruction(t));
       e.tasks = std::move(chain);
       e.seed = rng();
+      e.instruction_set = ins.source;
+      e.eval_seed = opt.seed;
       out.push_back(std::move(e));
     }
+  }
+  return out;
+}
+
+std::vector<std::vector<Task>> stratified_chains(int n, int at_least, uint64_t seed) {
+  if (n < 2 || n > 4) throw std::invalid_argument("chain length must be 2, 3 or 4, got " + std::to_string(n));
+  std::vector<std::vector<Task>> all = sim::enumerate_chains(n);
+  if (static_cast<int>(all.size()) <= at_least) return all;
+  std::vector<std::vector<Task>> by_first[sim::kNumTasks];
+  for (auto& c : all) by_first[static_cast<int>(c[0])].push_back(std::move(c));
+  sim::Rng rng(seed);
+  for (auto& v : by_first) std::shuffle(v.begin(), v.end(), rng);  // seeded: the same sample every run
+  const size_t quota = static_cast<size_t>((at_least + sim::kNumTasks - 1) / sim::kNumTasks);
+  size_t take[sim::kNumTasks], total = 0;
+  for (int t = 0; t < sim::kNumTasks; ++t) total += take[t] = std::min(quota, by_first[t].size());
+  for (bool more = true; more && total < static_cast<size_t>(at_least);) {  // top up from the tasks that have spare
+    more = false;
+    for (int t = 0; t < sim::kNumTasks && total < static_cast<size_t>(at_least); ++t)
+      if (take[t] < by_first[t].size()) ++take[t], ++total, more = true;
+  }
+  std::vector<std::vector<Task>> out;
+  for (int t = 0; t < sim::kNumTasks; ++t) out.insert(out.end(), by_first[t].begin(), by_first[t].begin() + take[t]);
+  return out;
+}
+
+std::vector<EpisodeSpec> make_chain_work(const std::vector<std::vector<Task>>& sequences, const Instructions& ins,
+                                         uint64_t seed) {
+  std::vector<EpisodeSpec> out;
+  sim::Rng rng(seed);
+  for (const auto& chain : sequences) {
+    EpisodeSpec e;
+    e.index = static_cast<int>(out.size());
+    e.kind = EpisodeKind::kChain;
+    e.tasks = chain;
+    for (Task t : chain) e.instructions.push_back(pick_instruction(ins, t, rng));
+    e.seed = rng();
+    e.instruction_set = ins.source;
+    e.eval_seed = seed;
+    out.push_back(std::move(e));
   }
   return out;
 }
@@ -260,6 +319,7 @@ void run_episode(sim::Env& env, Agent& agent, const EpisodeSpec& ep, const Stage
     const Task task = ep.tasks[k];
     env.state(start);  // this stage's start: where the previous stage (and pause) left the scene
     StageResult& r = out[k];
+    r.attempted = true;
     r.valid = sim::task_valid(task, start);
     r.steps = timing.timeout_steps;
     agent.begin_stage(task, ep.instructions[k], start);
@@ -276,6 +336,8 @@ void run_episode(sim::Env& env, Agent& agent, const EpisodeSpec& ep, const Stage
         break;
       }
     }
+    // the paper's protocol: a stage not done in time ends the sequence (the rest stay unattempted)
+    if (!r.success && timing.chain_protocol == ChainProtocol::kPaper) break;
     if (k + 1 < ep.tasks.size())
       for (int t = 0; t < timing.pause_steps; ++t) {
         env.state(s);

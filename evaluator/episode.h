@@ -1,4 +1,4 @@
-// the benchmarks of DESIGN.md §5 as a list of episodes, the agents that act in them (learned
+// the benchmarks of docs/design.md §5 as a list of episodes, the agents that act in them (learned
 // policies for each method, and the scripted oracle), and the closed-loop episode runner.
 //
 // an episode is one Multi-18 attempt (one stage) or one Chain-N sequence (N stages). a stage:
@@ -36,13 +36,13 @@ Method default_method(const model::ModelDims&);
 
 // instructions per task (index = task id), each non-empty.
 struct Instructions {
-  std::string source;  // "test", "train", "ood_syn" or the file path
+  std::string source;  // "test", "train", "ood_syn", "people" (lang/people.h) or the file path
   std::vector<std::string> per_task[sim::kNumTasks];
 };
-// a phrase set name, or a file of "task<TAB>instruction" lines (# comments and blank lines
-// skipped). throws std::runtime_error naming the file and line for an unknown task or a bad
-// line, and when the file gives no instruction for a task the benchmark needs (checked later by
-// make_work_list).
+// a phrase set name (train, test, ood_syn; "people": the hand-written set of lang/people.h), or
+// a file of "task<TAB>instruction" lines (# comments and blank lines skipped). throws
+// std::runtime_error naming the file and line for an unknown task or a bad line, and when the
+// file gives no instruction for a task the benchmark needs (checked later by make_work_list).
 Instructions load_instructions(const std::string& set_or_file);
 
 enum class EpisodeKind { kMulti, kChain };
@@ -53,6 +53,8 @@ struct EpisodeSpec {
   std::vector<sim::Task> tasks;           // 1 for Multi-18, N for Chain-N
   std::vector<std::string> instructions;  // one per stage
   uint64_t seed = 0;                      // start state and agent sampling
+  std::string instruction_set;            // Instructions::source the instructions came from
+  uint64_t eval_seed = 0;                 // the benchmark seed that made this episode
 };
 
 struct BenchmarkOptions {
@@ -67,6 +69,16 @@ struct BenchmarkOptions {
 // each chain length. chain sequences are a seeded sample of sim::enumerate_chains(n) when
 // chain_samples > 0. throws std::runtime_error when a needed task has no instruction.
 std::vector<EpisodeSpec> make_work_list(const BenchmarkOptions& opt, const Instructions& ins);
+
+// a fixed sample of Chain-n sequences stratified over the first task: for each first task, up
+// to ceil(at_least / 18) of the sequences that start with it (a shuffle seeded by `seed`), then
+// more from the first tasks that have them, round robin, until `at_least`; every sequence when
+// there are no more than `at_least`. ordered by first task.
+std::vector<std::vector<sim::Task>> stratified_chains(int n, int at_least, uint64_t seed);
+// one Chain-N episode per sequence: start states, instructions and agent seeds from `seed`.
+// throws std::runtime_error when a needed task has no instruction.
+std::vector<EpisodeSpec> make_chain_work(const std::vector<std::vector<sim::Task>>& sequences, const Instructions& ins,
+                                         uint64_t seed);
 
 class Agent {
  public:
@@ -91,14 +103,26 @@ std::unique_ptr<Agent> make_policy_agent(const TrainedModel& tm, Method method, 
                                          const EmbeddingTable* embeddings);
 
 struct StageResult {
-  bool valid = false;    // task_valid at the stage start (later chain stages may not be after a failure)
-  bool success = false;  // valid and task_success within the timeout
-  int steps = 0;         // steps until success (timeout_steps if none)
+  bool attempted = false;  // false: a chain stage after a timed-out one under ChainProtocol::kPaper
+  bool valid = false;      // task_valid at the stage start (later chain stages may not be after a failure)
+  bool success = false;    // valid and task_success within the timeout
+  int steps = 0;           // steps until success (timeout_steps if none; 0 if not attempted)
 };
+
+// what a Chain-N sequence does after a stage that was not done within the timeout.
+enum class ChainProtocol {
+  kPaper,     // the sequence ends there: the later stages are not attempted and count as not done
+  kContinue,  // the later stages are still attempted from where the scene is (not the paper's
+              // protocol and higher scores: never the default, never in a reported table)
+};
+const char* chain_protocol_name(ChainProtocol);  // "paper", "continue"
+// throws std::invalid_argument naming the valid values.
+ChainProtocol chain_protocol_from_name(const std::string&);
 
 struct StageTiming {
   int timeout_steps = 240;
   int pause_steps = 15;
+  ChainProtocol chain_protocol = ChainProtocol::kPaper;
 };
 
 // runs one episode in closed loop; `out` is resized to the number of stages.

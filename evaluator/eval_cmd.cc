@@ -8,8 +8,10 @@
 #include <string>
 #include <vector>
 
+#include "common/atomic_file.h"
 #include "common/flags.h"
 #include "common/log.h"
+#include "evaluator/benchmark.h"
 #include "evaluator/episode.h"
 #include "evaluator/live.h"
 #include "evaluator/parallel.h"
@@ -46,13 +48,18 @@ int cmd_eval(int argc, char** argv) {
   Flags f("eval", "Run Multi-18 and Chain-N from a model checkpoint (or the scripted oracle) in parallel evaluators.");
   f.add_config_flags();
   f.add("checkpoint", "", "model checkpoint (eval::save_trained_model layout); not needed with --method scripted");
+  f.add("benchmark", "",
+        "standard: the benchmark every reported figure uses (evaluator/benchmark.h: eval seeds 100/303/404/505/606, "
+        "Multi-18 with the test and people's instructions, Chain-2/3/4 by the paper's protocol); it fixes the "
+        "episodes, so --episodes-per-task, --chains, --chain-samples, --tasks, --instructions and --seed are refused");
   f.add("method", "auto", "lang, pretrained, goal_state, task_id, scripted; auto: what the model was trained for");
   f.add("evaluators", "", "evaluator processes (default eval.evaluators)");
   f.add("episodes-per-task", "", "Multi-18 episodes per task (default eval.episodes_per_task; 0: no Multi-18)");
   f.add("chains", "", "chain lengths, e.g. 2,3,4 (default eval.chains)");
   f.add("chain-samples", "0", "sequences per chain length, a seeded sample (0: every valid sequence)");
   f.add("tasks", "", "Multi-18 only these tasks (comma-separated names); default all 18");
-  f.add("instructions", "", "test, train, ood_syn or a file of task<TAB>instruction lines (default eval.instructions)");
+  f.add("instructions", "",
+        "test, train, ood_syn, people or a file of task<TAB>instruction lines (default eval.instructions)");
   f.add("results", "", "results file, JSON lines (default eval.results_file)");
   f.add("seed", "", "benchmark seed (default eval.seed)");
   f.add_bool("append", "append to the results file instead of replacing it");
@@ -63,6 +70,8 @@ int cmd_eval(int argc, char** argv) {
              "until SIGTERM/SIGINT; --config/--set must be the learner's");
   f.add("id", "0", "--live: this evaluator's id (telemetry 'evaluator-<id>'; results carry id + worker)");
   f.add("rounds", "0", "--live: stop after this many rounds (0: until SIGTERM/SIGINT)");
+  f.add("every-steps", "0",
+        "--live: skip a version less than this many steps past the last one evaluated here (0: every version)");
   if (!f.parse(argc, argv)) return 0;
   const proto::Config cli_cfg = load_config(f.str("config"), f.overrides());
   const proto::EvalConfig& ec = cli_cfg.eval();
@@ -76,7 +85,8 @@ int cmd_eval(int argc, char** argv) {
     if (!f.str("checkpoint").empty() || !f.str("untrained").empty())
       throw FlagError("--live takes its parameters from the learner (net.params_endpoint), not --checkpoint/--untrained");
     if (mname == "scripted") throw FlagError("--live evaluates the learner's policy; --method scripted has no parameters");
-    if (f.i64("id") < 0 || f.i64("rounds") < 0) throw FlagError("--id and --rounds must be >= 0");
+    if (f.i64("id") < 0 || f.i64("rounds") < 0 || f.i64("every-steps") < 0)
+      throw FlagError("--id, --rounds and --every-steps must be >= 0");
     tm = eval::live_model(cli_cfg);
     method = mname == "auto" ? eval::default_method(tm.model->dims()) : eval::method_from_name(mname);
     MCIL_LOG(info) << "live: a " << tm.model->params().size() << "-parameter model of config " << cli_cfg.name()
@@ -103,33 +113,52 @@ int cmd_eval(int argc, char** argv) {
   // the eval settings (replan period) come from the command line, not the training run.
   *tm.cfg.mutable_eval() = ec;
 
-  eval::BenchmarkOptions bo;
-  bo.episodes_per_task =
-      static_cast<int>(f.given("episodes-per-task") ? f.i64("episodes-per-task") : ec.episodes_per_task());
-  if (bo.episodes_per_task < 0) throw FlagError("--episodes-per-task must be >= 0");
-  bo.chains = f.given("chains") ? parse_int_list("chains", f.str("chains"))
-                                : std::vector<int>(ec.chains().begin(), ec.chains().end());
-  for (int n : bo.chains)
-    if (n < 2 || n > 4) throw FlagError("--chains: lengths must be 2, 3 or 4, got " + std::to_string(n));
-  bo.chain_samples = static_cast<int>(f.i64("chain-samples"));
-  if (bo.chain_samples < 0) throw FlagError("--chain-samples must be >= 0");
-  bo.seed = f.given("seed") ? static_cast<uint64_t>(f.i64("seed")) : ec.seed();
-  if (!f.str("tasks").empty()) {
-    std::stringstream in(f.str("tasks"));
-    std::string name;
-    while (std::getline(in, name, ',')) {
-      auto t = sim::task_from_name(name);
-      if (!t) throw FlagError("--tasks: unknown task '" + name + "'");
-      bo.tasks.push_back(*t);
-    }
+  const std::string benchmark = f.str("benchmark");
+  if (!benchmark.empty() && benchmark != "standard")
+    throw FlagError("--benchmark: the only benchmark is 'standard', got '" + benchmark + "'");
+  const bool standard = benchmark == "standard";
+  if (standard) {
+    if (live) throw FlagError("--benchmark standard runs from a checkpoint, not --live");
+    for (const char* fixed : {"episodes-per-task", "chains", "chain-samples", "tasks", "instructions", "seed"})
+      if (f.given(fixed)) throw FlagError(std::string("--benchmark standard fixes the episodes; drop --") + fixed);
+    if (ec.chain_protocol() != "paper") throw FlagError("--benchmark standard scores chains by the paper's protocol");
+    if (ec.stage_timeout_steps() != 240 || ec.pause_steps() != 15)
+      throw FlagError("--benchmark standard times stages as the paper: eval.stage_timeout_steps 240, pause_steps 15");
+    for (const auto& o : f.overrides())
+      for (const char* fixed : {"eval.seed=", "eval.episodes_per_task=", "eval.chains=", "eval.instructions="})
+        if (o.rfind(fixed, 0) == 0) throw FlagError("--benchmark standard fixes the episodes; drop --set " + o);
   }
+  const bool language = method == eval::Method::kLang || method == eval::Method::kPretrained;
+  const std::vector<eval::EpisodeSpec> work = standard ? eval::standard_work_list(language) : [&] {
+    eval::BenchmarkOptions bo;
+    bo.episodes_per_task =
+        static_cast<int>(f.given("episodes-per-task") ? f.i64("episodes-per-task") : ec.episodes_per_task());
+    if (bo.episodes_per_task < 0) throw FlagError("--episodes-per-task must be >= 0");
+    bo.chains = f.given("chains") ? parse_int_list("chains", f.str("chains"))
+                                  : std::vector<int>(ec.chains().begin(), ec.chains().end());
+    for (int n : bo.chains)
+      if (n < 2 || n > 4) throw FlagError("--chains: lengths must be 2, 3 or 4, got " + std::to_string(n));
+    bo.chain_samples = static_cast<int>(f.i64("chain-samples"));
+    if (bo.chain_samples < 0) throw FlagError("--chain-samples must be >= 0");
+    bo.seed = f.given("seed") ? static_cast<uint64_t>(f.i64("seed")) : ec.seed();
+    if (!f.str("tasks").empty()) {
+      std::stringstream in(f.str("tasks"));
+      std::string name;
+      while (std::getline(in, name, ',')) {
+        auto t = sim::task_from_name(name);
+        if (!t) throw FlagError("--tasks: unknown task '" + name + "'");
+        bo.tasks.push_back(*t);
+      }
+    }
+    const eval::Instructions ins =
+        eval::load_instructions(f.given("instructions") ? f.str("instructions") : ec.instructions());
+    return eval::make_work_list(bo, ins);
+  }();
   const int M = static_cast<int>(f.given("evaluators") ? f.i64("evaluators") : ec.evaluators());
   if (M < 1) throw FlagError("--evaluators must be >= 1");
-  const eval::Instructions ins =
-      eval::load_instructions(f.given("instructions") ? f.str("instructions") : ec.instructions());
-  const std::vector<eval::EpisodeSpec> work = eval::make_work_list(bo, ins);
   if (work.empty()) throw FlagError("nothing to run: --episodes-per-task 0 and no --chains");
-  const eval::StageTiming timing{ec.stage_timeout_steps(), ec.pause_steps()};
+  const eval::StageTiming timing{ec.stage_timeout_steps(), ec.pause_steps(),
+                                 eval::chain_protocol_from_name(ec.chain_protocol())};
   if (timing.timeout_steps < 1 || timing.pause_steps < 0)
     throw FlagError("eval.stage_timeout_steps must be >= 1 and eval.pause_steps >= 0");
 
@@ -156,6 +185,7 @@ int cmd_eval(int argc, char** argv) {
     lo.evaluators = M;
     lo.id = static_cast<uint32_t>(f.i64("id"));
     lo.rounds = static_cast<int>(f.i64("rounds"));
+    lo.every_steps = f.i64("every-steps");
     lo.results = results;
     return eval::run_live(tm, method, work, timing, emb, lo);
   }
@@ -183,7 +213,8 @@ int cmd_eval(int argc, char** argv) {
     auto stages = std::make_shared<std::vector<eval::StageResult>>();
     return [&, env, agent, stages, e](int i) {
       eval::run_episode(*env, *agent, work[i], timing, *stages);
-      return eval::record_to_json(eval::make_record(work[i], *stages, method, tm.step, version, e));
+      return eval::record_to_json(
+          eval::make_record(work[i], *stages, method, tm.step, version, e, timing.chain_protocol));
     };
   };
   int done = 0;
@@ -196,14 +227,36 @@ int cmd_eval(int argc, char** argv) {
         if (++done % 20 == 0) MCIL_LOG(info) << done << "/" << work.size() << " episodes";
       });
   for (int i : rep.lost) {
-    eval::EpisodeRecord r = eval::make_record(work[i], {}, method, tm.step, version, -1);
+    eval::EpisodeRecord r = eval::make_record(work[i], {}, method, tm.step, version, -1, timing.chain_protocol);
     r.lost = true;
     std::fprintf(out, "%s\n", eval::record_to_json(r).c_str());
     recs.push_back(std::move(r));
   }
   std::fclose(out);
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  for (const auto& s : eval::summarize(recs)) std::printf("%s", eval::format_table(s).c_str());
+  if (standard) {
+    // per task over the five seeds with the test instructions, then the standard table.
+    std::vector<eval::EpisodeRecord> test_rows;
+    for (const auto& r : recs)
+      if (r.kind == eval::EpisodeKind::kMulti && r.instruction_set == "test") test_rows.push_back(r);
+    for (const auto& s : eval::summarize(test_rows)) std::printf("%s\n", eval::format_table(s).c_str());
+    const auto rows = eval::standard_rows(recs);
+    std::printf("standard benchmark: %s (step %lld), method %s\n%s", version.c_str(), static_cast<long long>(tm.step),
+                eval::method_name(method), eval::format_standard(rows).c_str());
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.1f", secs);
+    const std::string summary = results.substr(0, results.rfind(".jsonl")) + ".summary.json";
+    write_file_atomic(summary, eval::standard_json(rows, {{"benchmark", "standard"},
+                                                          {"checkpoint", version},
+                                                          {"step", std::to_string(tm.step)},
+                                                          {"method", eval::method_name(method)},
+                                                          {"results", results},
+                                                          {"seconds", buf},
+                                                          {"evaluators", std::to_string(M)}}));
+    std::printf("summary: %s\n", summary.c_str());
+  } else {
+    for (const auto& s : eval::summarize(recs)) std::printf("%s", eval::format_table(s).c_str());
+  }
   std::printf("%d episodes in %.1f s (%.2f episodes/s) over %d evaluators; %zu lost, %d evaluator deaths\n", rep.done,
               secs, rep.done / secs, M, rep.lost.size(), rep.deaths);
   return rep.lost.empty() ? 0 : 3;
@@ -213,8 +266,17 @@ int cmd_results(int argc, char** argv) {
   Flags f("results",
           "Print the paper-style table of a results file (mcil eval --results); optionally a PNG bar chart.");
   f.add("png", "", "write a bar chart (per-task success, then Chain-N) to this PNG");
+  f.add_bool("standard", "print the standard benchmark's table (per eval seed and pooled, Wilson intervals)");
   if (!f.parse(argc, argv)) return 0;
-  if (f.positional().size() != 1) throw FlagError("usage: mcil results FILE [--png out.png]");
+  if (f.positional().size() != 1) throw FlagError("usage: mcil results FILE [--png out.png] [--standard]");
+  if (f.on("standard")) {
+    int lost = 0;
+    const auto rows = eval::standard_rows(eval::read_results(f.positional()[0]), &lost);
+    if (rows.empty()) throw std::runtime_error(f.positional()[0] + ": no episodes");
+    std::printf("%s", eval::format_standard(rows).c_str());
+    if (lost) std::printf("lost episodes: %d\n", lost);
+    return 0;
+  }
   const auto summaries = eval::summarize(eval::read_results(f.positional()[0]));
   if (summaries.empty()) throw std::runtime_error(f.positional()[0] + ": no episodes");
   for (size_t i = 0; i < summaries.size(); ++i) {

@@ -103,6 +103,7 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
              const EmbeddingTable& emb, const LiveOptions& opt) {
   if (opt.evaluators < 1) throw std::invalid_argument("eval --live: --evaluators must be >= 1");
   if (opt.rounds < 0) throw std::invalid_argument("eval --live: --rounds must be >= 0");
+  if (opt.every_steps < 0) throw std::invalid_argument("eval --live: --every-steps must be >= 0");
   const proto::Config& cfg = tm.cfg;
   nn::Params& params = tm.model->params();
   const uint64_t layout = learner::param_layout_hash(params);
@@ -128,7 +129,7 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
   tel.set_status("waiting for parameters");
 
   int rounds = 0, lost_total = 0;
-  int64_t last_step = -1;
+  int64_t last_step = -1, last_evaluated = -1;
   while (!g_live_stop && (opt.rounds == 0 || rounds < opt.rounds)) {
     const net::ParamsView* v = nullptr;
     try {
@@ -142,6 +143,9 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
                      << params.size() << "; ignored";
       continue;
     }
+    // too soon after the last version evaluated here (an earlier step: the learner restarted)
+    if (last_evaluated >= 0 && v->step >= last_evaluated && v->step < last_evaluated + opt.every_steps) continue;
+    last_evaluated = v->step;
     std::copy(v->data.begin(), v->data.end(), params.value());
     tm.step = v->step;
     const std::string version = v->sender;
@@ -167,7 +171,8 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
       return [&, env, agent, stages, e](int i) -> std::string {
         if (!claim(claims + "/" + std::to_string(i))) return "";  // another evaluator has it
         run_episode(*env, *agent, work[i], timing, *stages);
-        return record_to_json(make_record(work[i], *stages, method, tm.step, version, int(opt.id) + e));
+        return record_to_json(
+            make_record(work[i], *stages, method, tm.step, version, int(opt.id) + e, timing.chain_protocol));
       };
     };
     std::vector<EpisodeRecord> recs;
@@ -186,7 +191,7 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
         },
         [] { return g_live_stop != 0; });
     for (int i : rep.lost) {
-      EpisodeRecord r = make_record(work[i], {}, method, tm.step, version, -1);
+      EpisodeRecord r = make_record(work[i], {}, method, tm.step, version, -1, timing.chain_protocol);
       r.lost = true;
       append_line(out, opt.results, record_to_json(r));
       recs.push_back(std::move(r));
@@ -202,6 +207,9 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
       for (const auto& [len, c] : s.chains)
         score += " chain" + std::to_string(len) + " " + std::to_string(c.stages_ok) + "/" + std::to_string(c.stages) +
                  " stages";
+      for (const auto& [len, c] : s.chains_continue)
+        score += " chain" + std::to_string(len) + "-continue " + std::to_string(c.stages_ok) + "/" +
+                 std::to_string(c.stages) + " stages";
     }
     std::printf("live evaluator %u: params step %lld: %zu episodes here in %.1f s (%d run by others, %zu lost%s)%s\n",
                 opt.id, static_cast<long long>(v->step), recs.size() - rep.lost.size(), secs, skipped,

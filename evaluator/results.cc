@@ -27,6 +27,9 @@ std::string record_to_json(const EpisodeRecord& r) {
   j["tasks"] = r.tasks;
   j["instructions"] = r.instructions;
   j["seed"] = r.seed;
+  if (r.kind == EpisodeKind::kChain) j["chain_protocol"] = r.chain_protocol;
+  if (!r.instruction_set.empty()) j["instruction_set"] = r.instruction_set;
+  if (r.eval_seed) j["eval_seed"] = r.eval_seed;
   if (r.lost) {
     j["lost"] = true;
   } else {
@@ -62,6 +65,12 @@ EpisodeRecord record_from_json(const std::string& line, const std::string& origi
     r.instructions = j.value("instructions", std::vector<std::string>());
     r.seed = j.value("seed", uint64_t{0});
     r.lost = j.value("lost", false);
+    r.instruction_set = j.value("instruction_set", std::string());
+    r.eval_seed = j.value("eval_seed", uint64_t{0});
+    if (r.kind == EpisodeKind::kChain) {
+      r.chain_protocol = j.value("chain_protocol", std::string("continue"));  // older files: continue
+      chain_protocol_from_name(r.chain_protocol);                            // throws for another value
+    }
     if (!r.lost) {
       r.success = j.at("success").get<std::vector<bool>>();
       r.valid = j.value("valid", std::vector<bool>());
@@ -78,12 +87,14 @@ EpisodeRecord record_from_json(const std::string& line, const std::string& origi
     throw std::runtime_error(origin + ": bad or missing field: " + e.what());
   } catch (const std::runtime_error& e) {
     throw std::runtime_error(origin + ": " + e.what());
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(origin + ": " + e.what());
   }
   return r;
 }
 
 EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>& stages, Method m, int64_t param_step,
-                          const std::string& param_version, int evaluator) {
+                          const std::string& param_version, int evaluator, ChainProtocol protocol) {
   EpisodeRecord r;
   r.method = method_name(m);
   r.param_step = param_step;
@@ -99,6 +110,9 @@ EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>&
   r.seed = ep.seed;
   r.episode = ep.index;
   r.evaluator = evaluator;
+  if (ep.kind == EpisodeKind::kChain) r.chain_protocol = chain_protocol_name(protocol);
+  r.instruction_set = ep.instruction_set;
+  r.eval_seed = ep.eval_seed;
   return r;
 }
 
@@ -150,7 +164,7 @@ std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs) {
   auto find = [&](const EpisodeRecord& r) -> Summary& {
     for (auto& s : out)
       if (s.method == r.method && s.param_step == r.param_step && s.param_version == r.param_version) return s;
-    out.push_back({r.method, r.param_version, r.param_step, {}, {}, 0});
+    out.push_back({r.method, r.param_version, r.param_step, {}, {}, {}, 0});
     return out.back();
   };
   for (const auto& r : recs) {
@@ -164,7 +178,8 @@ std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs) {
       ++c.n;
       c.ok += r.success[0] ? 1 : 0;
     } else {
-      ChainCell& c = s.chains[static_cast<int>(r.tasks.size())];
+      auto& by_len = r.chain_protocol == "paper" ? s.chains : s.chains_continue;
+      ChainCell& c = by_len[static_cast<int>(r.tasks.size())];
       int ok = 0;
       for (bool b : r.success) ok += b ? 1 : 0;
       c.stages_ok += ok;
@@ -223,6 +238,13 @@ std::string format_table(const Summary& s) {
     const Interval ci = bootstrap95(c.scores);
     std::snprintf(buf, sizeof buf, "Chain-%-10d %7.1f%% %9zu [%5.1f, %5.1f] %d/%d\n", len, 100 * c.mean(),
                   c.scores.size(), 100 * ci.lo, 100 * ci.hi, c.stages_ok, c.stages);
+    o << buf;
+  }
+  if (!s.chains_continue.empty())
+    o << "chains by the continue protocol (stages after a timeout still attempted: NOT the paper's Chain-N):\n";
+  for (const auto& [len, c] : s.chains_continue) {
+    std::snprintf(buf, sizeof buf, "Chain-%d-continue %6.1f%% %9zu %17s %d/%d\n", len, 100 * c.mean(),
+                  c.scores.size(), "", c.stages_ok, c.stages);
     o << buf;
   }
   if (s.lost) o << "lost episodes: " << s.lost << " (evaluator died while running them)\n";

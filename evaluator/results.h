@@ -3,6 +3,10 @@
 // a line: {"format":1,"method":"lang","kind":"multi"|"chain","tasks":["open_drawer",...],
 //   "instructions":[...],"success":[true,...],"valid":[...],"steps":[...],"seed":N,
 //   "episode":i,"evaluator":e,"param_step":S,"param_version":"<checkpoint path or publisher id>"}
+// chain lines also carry "chain_protocol" ("paper" or "continue"; a line without it was made
+// before the field existed, by the continue protocol); under the paper's protocol the stages after
+// a timed-out one are not attempted: success and valid false, steps 0. optional fields:
+// "instruction_set" (test, people, ... or a file) and "eval_seed" (the benchmark seed).
 // lost episodes are written as {"format":1,"lost":true,"episode":i,...} and counted apart.
 #pragma once
 #include <cstdint>
@@ -26,13 +30,17 @@ struct EpisodeRecord {
   uint64_t seed = 0;
   int episode = 0, evaluator = 0;
   bool lost = false;
+  std::string chain_protocol = "paper";  // chains only: chain_protocol_name()
+  std::string instruction_set;  // EpisodeSpec::instruction_set ("" if not recorded)
+  uint64_t eval_seed = 0;
 };
 
 std::string record_to_json(const EpisodeRecord& r);
 // throws std::runtime_error naming `origin` (file:line) and the bad field.
 EpisodeRecord record_from_json(const std::string& line, const std::string& origin);
 EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>& stages, Method m, int64_t param_step,
-                          const std::string& param_version, int evaluator);
+                          const std::string& param_version, int evaluator,
+                          ChainProtocol protocol = ChainProtocol::kPaper);
 
 // reads every line of `path`; throws std::runtime_error naming the file and line.
 std::vector<EpisodeRecord> read_results(const std::string& path);
@@ -58,7 +66,8 @@ struct Summary {
   std::string method, param_version;
   int64_t param_step = 0;
   std::map<std::string, TaskCell> tasks;  // by task name
-  std::map<int, ChainCell> chains;        // by length
+  std::map<int, ChainCell> chains;        // by length, the paper's protocol
+  std::map<int, ChainCell> chains_continue;  // by length, the continue protocol (not the paper's)
   int lost = 0;
 };
 std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs);

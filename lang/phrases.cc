@@ -374,6 +374,8 @@ struct Phrasebook::Rules {
   std::map<std::string, int, std::less<>> label_rule;  // task names and non-task labels
   int prefix = -1, suffix = -1, joiner = -1;
   std::unordered_set<std::string> held_out;  // test-only phrasings of every task
+  std::unordered_set<std::string> clauses;   // every phrasing of every label
+  std::vector<std::string> prefixes, suffixes;
 };
 
 Phrasebook::Phrasebook() {
@@ -442,6 +444,13 @@ Phrasebook::Phrasebook() {
     for (auto& s : v) add_words(s);
   for (int id : {rules->prefix, rules->suffix, rules->joiner})
     for (auto& s : g.expand_all(id)) add_words(s);
+  for (int t = 0; t < sim::kNumTasks; ++t) {
+    rules->clauses.insert(train_[t].begin(), train_[t].end());
+    rules->clauses.insert(held_out_[t].begin(), held_out_[t].end());
+  }
+  for (auto& v : non_task_) rules->clauses.insert(v.begin(), v.end());
+  rules->prefixes = g.expand_all(rules->prefix);
+  rules->suffixes = g.expand_all(rules->suffix);
   // a synonym may keep words of its key ("open the" -> "unlatch the"); its other words are new.
   for (auto& [key, syns] : synonyms_) {
     const std::vector<std::string> kw = split_words(key);
@@ -501,6 +510,22 @@ std::string Phrasebook::sample_train(std::string_view label, std::mt19937_64& rn
 const std::string& Phrasebook::sample_test(Task t, std::mt19937_64& rng) const {
   const auto& v = test(t);
   return v[rng() % v.size()];
+}
+
+bool Phrasebook::grammar_makes(std::string_view text) const {
+  std::vector<std::string_view> heads = {text}, cores;
+  for (const auto& p : rules_->prefixes)
+    if (text.size() > p.size() + 1 && text.substr(0, p.size()) == p && text[p.size()] == ' ')
+      heads.push_back(text.substr(p.size() + 1));
+  for (std::string_view h : heads) {
+    cores.push_back(h);
+    for (const auto& s : rules_->suffixes)
+      if (h.size() > s.size() + 1 && h.substr(h.size() - s.size()) == s && h[h.size() - s.size() - 1] == ' ')
+        cores.push_back(h.substr(0, h.size() - s.size() - 1));
+  }
+  for (std::string_view c : cores)
+    if (rules_->clauses.count(std::string(c))) return true;
+  return false;
 }
 
 std::string Phrasebook::sample_prefix(std::mt19937_64& rng) const { return rules_->g.sample(rules_->prefix, rng); }

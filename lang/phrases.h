@@ -65,6 +65,11 @@ class Phrasebook {
   std::string sample_suffix(std::mt19937_64& rng) const;
   std::string sample_joiner(std::mt19937_64& rng) const;
 
+  // whether the grammar can make this canonical text as one clause: a phrasing of any task
+  // (training or held out) or non-task label, with or without one politeness prefix and one
+  // suffix as the annotator adds them. the "people" set (people.h) holds none of these.
+  bool grammar_makes(std::string_view canonical) const;
+
   // every word any training text can contain (task and non-task phrasings and decorations).
   const std::set<std::string>& train_words() const { return train_words_; }
   // the out-of-training synonym table: a key (1 or 2 words of test text) -> its synonyms.

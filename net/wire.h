@@ -21,7 +21,7 @@ static_assert(std::endian::native == std::endian::little, "bulk arrays are sent 
 
 // bumped whenever a message's meaning changes; receivers refuse other versions.
 inline constexpr uint32_t kWireVersion = 1;
-inline constexpr int kStateDim = 19;   // DESIGN.md §2 state vector
+inline constexpr int kStateDim = 19;   // docs/design.md §2 state vector
 inline constexpr int kProprioDim = 8;  // gripper position 3, euler 3, fingers 2
 inline constexpr int kActionDim = 8;
 inline constexpr int kTaskCount = 18;

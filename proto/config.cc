@@ -275,6 +275,8 @@ void validate_config(const proto::Config& c) {
   if (e.pause_steps() < 0) bad("eval.pause_steps", "must be >= 0");
   if (e.replan_every() <= 0) bad("eval.replan_every", "must be positive");
   if (!(e.plan_temperature() >= 0 && e.plan_temperature() <= 10)) bad("eval.plan_temperature", "must be in [0, 10]");
+  if (e.chain_protocol() != "paper" && e.chain_protocol() != "continue")
+    bad("eval.chain_protocol", "must be paper or continue, got '" + e.chain_protocol() + "'");
   for (int i = 0; i < e.chains_size(); ++i)
     if (e.chains(i) < 2 || e.chains(i) > 4) bad("eval.chains", "chain lengths must be 2, 3 or 4");
 }

@@ -1,4 +1,4 @@
-// the playroom MJCF (DESIGN.md §2), embedded so the library needs no files at run time.
+// the playroom MJCF (docs/design.md §2), embedded so the library needs no files at run time.
 // frame: x right, y away from the robot, z up; the desk top is z = 0. sizes in metres.
 // geometry is deliberately generous (wide handles, 10x5x5 cm block, open-top shelf) so that
 // scripted skills and learned policies succeed reliably.

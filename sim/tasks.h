@@ -35,7 +35,7 @@ enum class Task : int {
 };
 inline constexpr int kNumTasks = 18;
 
-std::string_view task_name(Task);  // "open_sliding", ... as in DESIGN.md §2
+std::string_view task_name(Task);  // "open_sliding", ... as in docs/design.md §2
 std::optional<Task> task_from_name(std::string_view);
 
 // can `task` be done from this state (the state at the start of the attempt)?

@@ -63,6 +63,17 @@ TEST(EvalCli, ScriptedTwoEvaluatorsWritesResultsAndTable) {
   ASSERT_EQ(t.rc, 0) << t.out;
   EXPECT_NE(t.out.find("open_drawer"), std::string::npos) << t.out;
   EXPECT_TRUE(std::filesystem::exists(png));
+  // the standard table of the same file: its rows, the eval seed's column, the chain protocol.
+  const CmdOut st = run("results " + res + " --standard");
+  ASSERT_EQ(st.rc, 0) << st.out;
+  EXPECT_NE(st.out.find("| row | seed 100 | all | 95% interval |"), std::string::npos) << st.out;
+  EXPECT_NE(st.out.find("| Multi-18 (test) |"), std::string::npos) << st.out;
+  EXPECT_NE(st.out.find("| Chain-2, 4 sequences |"), std::string::npos) << st.out;
+  for (const auto& e : recs) {
+    if (e.kind == mcil::eval::EpisodeKind::kChain) {
+      EXPECT_EQ(e.chain_protocol, "paper");
+    }
+  }
 }
 
 TEST(EvalCli, BadInputsGiveClearErrors) {
@@ -76,6 +87,15 @@ TEST(EvalCli, BadInputsGiveClearErrors) {
   EXPECT_NE(r.out.find("--chains"), std::string::npos) << r.out;
   r = run("eval --method flying --checkpoint " + bad);
   EXPECT_NE(r.rc, 0);
+  r = run("eval --method scripted --benchmark standard --chains 2 --results " + tmp("z.jsonl"));
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.out.find("drop --chains"), std::string::npos) << r.out;
+  r = run("eval --method scripted --benchmark fancy --results " + tmp("z.jsonl"));
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.out.find("'standard'"), std::string::npos) << r.out;
+  r = run("eval --method scripted --benchmark standard --set eval.chain_protocol=continue --results " + tmp("z.jsonl"));
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.out.find("paper's protocol"), std::string::npos) << r.out;
   const std::string junk = tmp("junk.jsonl");
   mcil::write_file_atomic(junk, "{\"format\":1}\n");
   r = run("results " + junk);

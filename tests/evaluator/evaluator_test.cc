@@ -4,6 +4,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -11,10 +12,12 @@
 #include <set>
 
 #include "common/atomic_file.h"
+#include "evaluator/benchmark.h"
 #include "evaluator/episode.h"
 #include "evaluator/parallel.h"
 #include "evaluator/results.h"
 #include "evaluator/trained_model.h"
+#include "lang/people.h"
 #include "nn/checkpoint.h"
 #include "proto/config.h"
 
@@ -141,6 +144,121 @@ TEST(WorkList, DeterministicAndChainsSampled) {
   EXPECT_EQ(a[45].tasks.size(), 3u);
 }
 
+TEST(WorkList, StratifiedChainSampleIsFixedAndCoversEveryFirstTask) {
+  // Chain-2 has fewer valid sequences than the benchmark asks for: every one of them.
+  EXPECT_EQ(stratified_chains(2, 300, 1), sim::enumerate_chains(2));
+  for (int n : {3, 4}) {
+    SCOPED_TRACE(n);
+    const auto all = sim::enumerate_chains(n);
+    const std::set<std::vector<Task>> valid(all.begin(), all.end());
+    const auto a = stratified_chains(n, 300, 2026), b = stratified_chains(n, 300, 2026);
+    EXPECT_EQ(a, b);
+    EXPECT_GE(a.size(), 300u);
+    EXPECT_LE(a.size(), 300u + sim::kNumTasks);
+    EXPECT_EQ(std::set<std::vector<Task>>(a.begin(), a.end()).size(), a.size()) << "a sequence twice";
+    std::map<Task, int> first, available;
+    for (const auto& c : a) {
+      EXPECT_TRUE(valid.count(c));
+      ++first[c[0]];
+    }
+    for (const auto& c : all) ++available[c[0]];
+    for (const auto& [t, k] : available) EXPECT_GE(first[t], std::min(k, 17)) << sim::task_name(t);
+    EXPECT_NE(stratified_chains(n, 300, 7), a);  // the seed picks the sample
+  }
+  EXPECT_THROW(stratified_chains(5, 300, 1), std::invalid_argument);
+}
+
+TEST(WorkList, StandardBenchmarkHasEveryRowForEverySeed) {
+  const auto work = standard_work_list(true);
+  const auto c2 = stratified_chains(2, 300, StandardBenchmark::kChainSampleSeed);
+  const auto c3 = stratified_chains(3, 300, StandardBenchmark::kChainSampleSeed);
+  const auto c4 = stratified_chains(4, 300, StandardBenchmark::kChainSampleSeed);
+  const size_t per_seed = 180 + 180 + c2.size() + c3.size() + c4.size();
+  ASSERT_EQ(work.size(), 5 * per_seed);
+  const Instructions test = load_instructions("test");
+  for (size_t k = 0; k < 5; ++k) {
+    const uint64_t seed = StandardBenchmark::kEvalSeeds[k];
+    const EpisodeSpec* w = &work[k * per_seed];
+    // the test row is exactly `mcil eval --episodes-per-task 10 --set eval.seed=S`
+    BenchmarkOptions bo;
+    bo.seed = seed;
+    const auto plain = make_work_list(bo, test);
+    ASSERT_EQ(plain.size(), 180u);
+    for (size_t i = 0; i < 180; ++i) {
+      EXPECT_EQ(w[i].seed, plain[i].seed);
+      EXPECT_EQ(w[i].instructions, plain[i].instructions);
+      EXPECT_EQ(w[i].instruction_set, "test");
+      EXPECT_EQ(w[i].eval_seed, seed);
+    }
+    for (size_t i = 180; i < 360; ++i) {
+      EXPECT_EQ(w[i].instruction_set, "people");
+      const auto& pv = lang::people_instructions(w[i].tasks[0]);
+      EXPECT_NE(std::find(pv.begin(), pv.end(), w[i].instructions[0]), pv.end());
+    }
+    for (size_t i = 0; i < c2.size(); ++i) EXPECT_EQ(w[360 + i].tasks, c2[i]);
+    for (size_t i = 0; i < c4.size(); ++i) EXPECT_EQ(w[360 + c2.size() + c3.size() + i].tasks, c4[i]);
+    EXPECT_EQ(w[per_seed - 1].kind, EpisodeKind::kChain);
+    EXPECT_EQ(w[per_seed - 1].eval_seed, seed);
+  }
+  for (size_t i = 0; i < work.size(); ++i) ASSERT_EQ(work[i].index, int(i));
+  // seeds give different starts; without people's instructions that row is gone.
+  EXPECT_NE(work[0].seed, work[per_seed].seed);
+  EXPECT_EQ(standard_work_list(false).size(), 5 * (per_seed - 180));
+}
+
+TEST(Results, StandardRowsPerSeedAndPooled) {
+  std::vector<EpisodeRecord> recs;
+  auto rec = [&](const char* set, std::vector<std::string> tasks, std::vector<bool> ok, uint64_t seed) {
+    EpisodeRecord r;
+    r.method = "lang";
+    r.kind = tasks.size() == 1 ? EpisodeKind::kMulti : EpisodeKind::kChain;
+    r.tasks = std::move(tasks);
+    r.success = std::move(ok);
+    r.instruction_set = set;
+    r.eval_seed = seed;
+    recs.push_back(r);
+  };
+  for (int i = 0; i < 4; ++i) rec("test", {"open_drawer"}, {i < 3}, 100);   // 3/4
+  for (int i = 0; i < 4; ++i) rec("test", {"push_red"}, {i < 1}, 303);      // 1/4
+  rec("people", {"push_red"}, {true}, 100);
+  rec("test", {"open_drawer", "push_red"}, {true, false}, 100);
+  rec("test", {"open_drawer", "push_red"}, {true, true}, 303);
+  rec("test", {"open_drawer", "push_red", "close_drawer"}, {false, false, false}, 100);
+  EpisodeRecord lost = recs.back();
+  lost.lost = true;
+  recs.push_back(lost);
+  int n_lost = 0;
+  const auto rows = standard_rows(recs, &n_lost);
+  EXPECT_EQ(n_lost, 1);
+  ASSERT_EQ(rows.size(), 4u);
+  EXPECT_EQ(rows[0].name, "Multi-18 (test)");
+  EXPECT_EQ(rows[0].ok, 4);
+  EXPECT_EQ(rows[0].n, 8);
+  EXPECT_EQ(rows[0].per_seed.at(100), std::make_pair(3, 4));
+  EXPECT_EQ(rows[0].per_seed.at(303), std::make_pair(1, 4));
+  EXPECT_EQ(rows[1].name, "Multi-18 (people)");
+  EXPECT_EQ(rows[2].name, "Chain-2");
+  EXPECT_EQ(rows[2].ok, 3);
+  EXPECT_EQ(rows[2].n, 4);
+  EXPECT_EQ(rows[2].sequences, 1);
+  EXPECT_EQ(rows[3].name, "Chain-3");
+  EXPECT_EQ(rows[3].ok, 0);
+  const std::string t = format_standard(rows);
+  EXPECT_NE(t.find("| Multi-18 (test) | 75.0% | 25.0% | **50.0%** (4/8) | [21.5, 78.5] |"), std::string::npos) << t;
+  EXPECT_NE(t.find("| Chain-2, 1 sequences | 50.0% | 100.0% | **75.0%** (3/4 stages) | [50.0, 100.0] |"),
+            std::string::npos)
+      << t;  // the interval is a bootstrap over the two sequences (scores 0.5 and 1)
+  EXPECT_NE(t.find("| Multi-18 (people) | 100.0% | - |"), std::string::npos) << t;
+  const std::string j = standard_json(rows, {{"checkpoint", "c.ckpt"}});
+  EXPECT_NE(j.find("\"checkpoint\": \"c.ckpt\""), std::string::npos) << j;
+  EXPECT_NE(j.find("\"Chain-3\""), std::string::npos) << j;
+  // one table is of one checkpoint
+  EpisodeRecord other = recs[0];
+  other.param_step = 9;
+  recs.push_back(other);
+  EXPECT_THROW(standard_rows(recs), std::runtime_error);
+}
+
 TEST(Runner, ScriptedOracleSucceedsOnMostOfMulti18) {
   auto scene = sim::Scene::load_default();
   proto::SimConfig sc;
@@ -176,9 +294,12 @@ class PartialAgent : public Agent {
     inner_->begin_stage(t, s, start);
   }
   void act(sim::Env& env, const float* s, float* a) override {
+    ++acts;
     if (solve_.count(stage_)) return inner_->act(env, s, a);
     std::copy(s, s + sim::kActionDim, a);
   }
+  int stages_begun() const { return stage_ + 1; }
+  int acts = 0;  // since construction
 
  private:
   std::set<int> solve_;
@@ -203,25 +324,50 @@ TEST(Runner, ChainStagesScoredAgainstTheirOwnStart) {
     EXPECT_TRUE(st[k].valid) << k;
     EXPECT_TRUE(st[k].success) << k;
   }
-  // doing nothing in stage 1 fails it; stage 2 (close the drawer opened in stage 0) still counts.
+  // doing nothing in stage 1 fails it. the paper's protocol (the default) ends the sequence
+  // there: stage 2 is never begun, and the agent acted for stage 0, one pause and stage 1 only.
   PartialAgent skip({0, 2});
   run_episode(env, skip, ep, {}, st);
+  ASSERT_EQ(st.size(), 3u);
+  EXPECT_TRUE(st[0].attempted && st[0].success);
+  EXPECT_TRUE(st[1].attempted);
+  EXPECT_FALSE(st[1].success);
+  EXPECT_EQ(st[1].steps, 240);
+  EXPECT_FALSE(st[2].attempted);
+  EXPECT_FALSE(st[2].success);
+  EXPECT_EQ(st[2].steps, 0);
+  EXPECT_EQ(skip.stages_begun(), 2);
+  EXPECT_EQ(skip.acts, st[0].steps + 15 + 240);
+  // the continue protocol attempts stage 2 (close the drawer opened in stage 0), and it counts.
+  PartialAgent skip_on({0, 2});
+  run_episode(env, skip_on, ep, {240, 15, ChainProtocol::kContinue}, st);
   EXPECT_TRUE(st[0].success);
   EXPECT_FALSE(st[1].success);
   EXPECT_EQ(st[1].steps, 240);
-  EXPECT_TRUE(st[2].success);
-  // with stage 0 skipped the drawer stays closed: close_drawer is then invalid and fails.
+  EXPECT_TRUE(st[2].attempted && st[2].success);
+  EXPECT_EQ(skip_on.stages_begun(), 3);
+  {
+    const auto paper = summarize({make_record(ep, {{true, true, true, 50}, {true, true, false, 240}, {}}, Method::kScripted,
+                                              0, "x", 0, ChainProtocol::kPaper)});
+    EXPECT_NEAR(paper[0].chains.at(3).mean(), 1.0 / 3.0, 1e-12);
+    const auto cont = summarize({make_record(ep, st, Method::kScripted, 0, "x", 0, ChainProtocol::kContinue)});
+    EXPECT_TRUE(cont[0].chains.empty());  // never mixed into the paper's Chain-N
+    EXPECT_NEAR(cont[0].chains_continue.at(3).mean(), 2.0 / 3.0, 1e-12);
+    EXPECT_NE(format_table(cont[0]).find("NOT the paper's"), std::string::npos);
+  }
+  // with stage 0 skipped the drawer stays closed; by the continue protocol close_drawer is then
+  // invalid at its start and fails.
   PartialAgent late({1, 2});
-  run_episode(env, late, ep, {}, st);
+  run_episode(env, late, ep, {240, 15, ChainProtocol::kContinue}, st);
   EXPECT_FALSE(st[0].success);
   EXPECT_TRUE(st[1].success);
   EXPECT_FALSE(st[2].valid);
   EXPECT_FALSE(st[2].success);
   // the record and summary: stage share per sequence.
-  std::vector<EpisodeRecord> recs = {make_record(ep, st, Method::kScripted, 0, "x", 0)};
+  std::vector<EpisodeRecord> recs = {make_record(ep, st, Method::kScripted, 0, "x", 0, ChainProtocol::kContinue)};
   const auto sum = summarize(recs);
   ASSERT_EQ(sum.size(), 1u);
-  EXPECT_NEAR(sum[0].chains.at(3).mean(), 1.0 / 3.0, 1e-12);
+  EXPECT_NEAR(sum[0].chains_continue.at(3).mean(), 1.0 / 3.0, 1e-12);
 }
 
 TEST(Runner, UntrainedPolicyRunsAndScoresLow) {
@@ -268,6 +414,23 @@ TEST(Results, JsonRoundTripAndBadLines) {
   EXPECT_EQ(q.steps, r.steps);
   EXPECT_EQ(q.seed, r.seed);
   EXPECT_EQ(q.kind, EpisodeKind::kChain);
+  EXPECT_EQ(q.chain_protocol, "paper");
+  r.chain_protocol = "continue";
+  r.instruction_set = "people";
+  r.eval_seed = 505;
+  const EpisodeRecord q2 = record_from_json(record_to_json(r), "t");
+  EXPECT_EQ(q2.chain_protocol, "continue");
+  EXPECT_EQ(q2.instruction_set, "people");
+  EXPECT_EQ(q2.eval_seed, 505u);
+  // a chain line from before the field was written by the continue protocol
+  const char* old_chain =
+      R"({"format":1,"episode":0,"method":"x","kind":"chain","tasks":["push_red","push_blue"],"success":[false,true]})";
+  EXPECT_EQ(record_from_json(old_chain, "f:0").chain_protocol, "continue");
+  EXPECT_THROW(record_from_json(
+                   R"({"format":1,"episode":0,"method":"x","kind":"chain","tasks":["push_red","push_blue"],)"
+                   R"("success":[false,true],"chain_protocol":"lenient"})",
+                   "f:5"),
+               std::runtime_error);
   EXPECT_THROW(record_from_json("{", "f:1"), std::runtime_error);
   EXPECT_THROW(record_from_json(
                    R"({"format":1,"episode":0,"method":"x","kind":"multi","tasks":["nope"],"success":[true]})", "f:2"),

@@ -1,5 +1,6 @@
 mcil_add_test(test_lang_grammar SOURCES grammar_test.cc LIBS mcil_lang)
 mcil_add_test(test_lang_phrases SOURCES phrases_test.cc LIBS mcil_lang)
+mcil_add_test(test_lang_people SOURCES people_test.cc LIBS mcil_lang)
 mcil_add_test(test_lang_tokenizer SOURCES tokenizer_test.cc LIBS mcil_lang)
 mcil_add_test(test_lang_annotator SOURCES annotator_test.cc LIBS mcil_lang)
 mcil_add_test(test_lang_cli SOURCES cli_test.cc LIBS mcil_lang)

@@ -53,6 +53,7 @@ TEST(Config, BadValuesAreNamed) {
   expect_error({"train.lr_decay_share=1.5"}, "train.lr_decay_share");
   expect_error({"train.lr_final=1.5"}, "train.lr_final");
   expect_error({"eval.plan_temperature=-0.5"}, "eval.plan_temperature");
+  expect_error({"eval.chain_protocol=lenient"}, "eval.chain_protocol");
   expect_error({"model.obs=lidar"}, "model.obs");
   expect_error({"net.batch_endpoint=localhost"}, "net.batch_endpoint");
   expect_error({"sim.pixels=maybe"}, "sim.pixels");

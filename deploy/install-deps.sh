@@ -13,7 +13,7 @@ PKGS=(
   nlohmann-json3-dev
   libpng-dev zlib1g-dev
   python3-torch libopenblas0-openmp
-  python3-yaml shellcheck
+  python3-yaml python3-matplotlib shellcheck
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -1,5 +1,6 @@
 // `mcil eval` (offline benchmarks from a checkpoint, or the scripted oracle) and `mcil results`
 // (the paper-style table and bar chart of a results file).
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -218,13 +219,14 @@ int cmd_eval(int argc, char** argv) {
     };
   };
   int done = 0;
+  const int progress_every = std::max(20, static_cast<int>(work.size()) / 20);  // ~20 progress lines
   const eval::ParallelReport rep =
       eval::run_parallel(static_cast<int>(work.size()), M, make, [&](int item, int e, const std::string& line) {
         eval::EpisodeRecord r = eval::record_from_json(line, "evaluator " + std::to_string(e));
         std::fprintf(out, "%s\n", line.c_str());
         std::fflush(out);
         recs.push_back(std::move(r));
-        if (++done % 20 == 0) MCIL_LOG(info) << done << "/" << work.size() << " episodes";
+        if (++done % progress_every == 0) MCIL_LOG(info) << done << "/" << work.size() << " episodes";
       });
   for (int i : rep.lost) {
     eval::EpisodeRecord r = eval::make_record(work[i], {}, method, tm.step, version, -1, timing.chain_protocol);

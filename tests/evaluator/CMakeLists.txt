@@ -10,3 +10,5 @@ add_dependencies(test_dashboard_cli mcil)
 # mcil interact: events, the line reader, a piped script on an untrained checkpoint.
 mcil_add_test(test_interact SOURCES interact_test.cc LIBS mcil_evaluator TIMEOUT 120)
 add_dependencies(test_interact mcil)
+# evaluator/plot_curve.py (matplotlib, Debian's python3-matplotlib for /usr/bin/python3).
+add_test(NAME evaluator_plot_curve COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/plot_curve_test.py)

@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <map>
 #include <set>
 #include <sstream>
@@ -255,6 +256,15 @@ TEST_F(Live, EvaluatorsFollowTheLearnerSurviveAKillAndALateJoinerTakesAShare) {
   EXPECT_EQ(wait_exit(c, 60), 0) << logs();
   EXPECT_FALSE(by(20).empty()) << logs();
   EXPECT_TRUE(alive(learner)) << logs();
+  // an evaluator that takes a version only every 200 steps (mcil run's --live-every-steps)
+  const pid_t d = start(live_eval(30, res, "--rounds 2 --every-steps 200"), path("eval-d.log"));
+  EXPECT_EQ(wait_exit(d, 90), 0) << logs() << "\nD:\n" << slurp(path("eval-d.log"));
+  std::set<int64_t> d_steps;
+  for (const auto& r : by(30)) d_steps.insert(r.param_step);
+  ASSERT_GE(d_steps.size(), 2u) << slurp(path("eval-d.log"));
+  for (auto it = std::next(d_steps.begin()); it != d_steps.end(); ++it)
+    EXPECT_GE(*it - *std::prev(it), 200) << "versions " << *std::prev(it) << " and " << *it;
+  EXPECT_TRUE(alive(learner)) << logs();
   // stop: SIGTERM ends the evaluator within a round and the learner with a final checkpoint
   ::kill(a, SIGTERM);
   EXPECT_EQ(wait_exit(a, 20), 0) << logs();
@@ -274,7 +284,7 @@ TEST_F(Live, EvaluatorsFollowTheLearnerSurviveAKillAndALateJoinerTakesAShare) {
                                                                << r.param_step << " ran twice";
     evaluators.insert(r.evaluator);
   }
-  EXPECT_EQ(evaluators, (std::set<int>{0, 10, 20}));
+  EXPECT_EQ(evaluators, (std::set<int>{0, 10, 20, 30}));
   drain();
   ASSERT_FALSE(seen.empty());
   for (const auto& e : seen) {
@@ -293,6 +303,8 @@ TEST_F(Live, BadLiveFlagsAreRefused) {
   EXPECT_NE(out.find("--method scripted"), std::string::npos) << out;
   EXPECT_NE(sh(kMcil + " eval --live --rounds -1", &out), 0);
   EXPECT_NE(out.find("--rounds"), std::string::npos) << out;
+  EXPECT_NE(sh(kMcil + " eval --live --every-steps -5", &out), 0);
+  EXPECT_NE(out.find("--every-steps"), std::string::npos) << out;
 }
 
 }  // namespace

@@ -26,6 +26,7 @@
 #include "common/flags.h"
 #include "common/log.h"
 #include "learner/checkpoints.h"
+#include "lang/annotator.h"
 #include "replay/annotations.h"
 #include "proto/config.h"
 
@@ -191,13 +192,22 @@ int cmd_run(int argc, char** argv) {
     const int stride = std::max(1, cfg.model().control_stride());
     const int want_min = cfg.train().window_min() * stride, want_max = cfg.train().window_max() * stride;
     int have_min = -1, have_max = -1;
+    std::string have_annotator;
     try {
       const proto::AnnotationSet a = replay::read_annotations(ann);
       have_min = a.window_min(), have_max = a.window_max();
+      have_annotator = a.annotator();
     } catch (const std::exception& e) {
       throw std::runtime_error("run: " + std::string(e.what()) + " (move it away to annotate the play anew)");
     }
-    if (have_min != want_min || have_max != want_max) {
+    // ... and one typed by another annotator version would train on other text than this one writes.
+    const std::string want_annotator = std::string(lang::annotator_version()) + " ";
+    if (have_annotator.compare(0, want_annotator.size(), want_annotator) != 0) {
+      const std::string aside = ann + ".old-annotator";
+      MCIL_LOG(warn) << "run: " << ann << " was written by '" << have_annotator << "', this build's annotator is "
+                     << lang::annotator_version() << "; moved it to " << aside << " and annotating anew";
+      fs::rename(ann, aside);
+    } else if (have_min != want_min || have_max != want_max) {
       const std::string aside = ann + ".frames" + std::to_string(have_min) + "-" + std::to_string(have_max);
       MCIL_LOG(warn) << "run: " << ann << " holds windows of " << have_min << ".." << have_max << " frames, this config needs "
                      << want_min << ".." << want_max << " (train.window_min/max x model.control_stride); moved it to "

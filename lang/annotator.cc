@@ -1,8 +1,17 @@
 #include "lang/annotator.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <random>
 #include <stdexcept>
+#include <string>
+#include <unordered_set>
+#include <utility>
+#include <vector>
+
+#include "lang/grammar.h"
+#include "lang/people.h"
 
 namespace mcil::lang {
 
@@ -75,7 +84,32 @@ std::string_view gripper_fact(const float* a, const float* b) {
   return "";
 }
 
-// one word with a letter dropped or two neighbours swapped, as fast typing does.
+// the keys next to each letter on a QWERTY keyboard (same row, and the rows above and below).
+std::string_view key_neighbours(char c) {
+  static constexpr std::string_view kNear[26] = {  // a .. z
+      "qwsz", "vngh", "xvdf", "sferxc", "wrsd", "dgrtcv", "fhtyvb", "gjyubn", "uojk", "hkuinm", "jliom", "kop", "njk",
+      "bmhj", "ipkl", "ol",   "wa",     "etdf", "adwezx", "ryfg",   "yihj",   "cbfg", "qeas",   "zcsd",  "tugh", "asx"};
+  return c >= 'a' && c <= 'z' ? kNear[c - 'a'] : std::string_view();
+}
+
+// words a typo must never make: training words (the typo would be another word, maybe of another
+// meaning: "closed" for "closer") and OOD-syn synonym words ("closet" for "closer": they must stay
+// unseen in training).
+bool typo_forbidden(const std::string& w) {
+  static const std::unordered_set<std::string> ood = [] {
+    const Phrasebook& book = Phrasebook::get();
+    std::unordered_set<std::string> out;
+    for (const auto& [key, syns] : book.synonyms())
+      for (const auto& syn : syns)
+        for (auto& x : split_words(syn))
+          if (!book.train_words().count(x)) out.insert(x);
+    return out;
+  }();
+  return Phrasebook::get().train_words().count(w) > 0 || ood.count(w) > 0;
+}
+
+// one misspelt word of 4+ letters (TypoKind drawn uniformly; another kind if that one has no
+// allowed result), as fast typing does. the text is lowercase here (casing comes later).
 void typo(std::string* text, std::mt19937_64& rng) {
   std::vector<std::pair<size_t, size_t>> words;  // (begin, length) of words of 4+ letters
   for (size_t i = 0; i < text->size();) {
@@ -85,20 +119,63 @@ void typo(std::string* text, std::mt19937_64& rng) {
     if (i - b >= 4) words.emplace_back(b, i - b);
   }
   if (words.empty()) return;
-  auto [b, n] = words[rng() % words.size()];
-  const size_t k = b + 1 + rng() % (n - 2);  // never the first letter, so the word stays recognizable
-  if (rng() & 1)
-    text->erase(k, 1);
-  else
-    std::swap((*text)[k], (*text)[k + 1]);
+  const auto [b, n] = words[rng() % words.size()];
+  const int first = static_cast<int>(rng() % kNumTypoKinds);
+  const std::string w = text->substr(b, n);
+  for (int i = 0; i < kNumTypoKinds; ++i) {
+    const std::vector<std::string> c = typo_candidates(w, static_cast<TypoKind>((first + i) % kNumTypoKinds));
+    if (c.empty()) continue;
+    text->replace(b, n, c[rng() % c.size()]);
+    return;
+  }
 }
 
-// canonical clauses -> typed text: joiner, politeness, casing, punctuation, rare typos.
-std::string decorate(const std::vector<std::string>& clauses, std::mt19937_64& rng, const AnnotatorOptions& opt) {
+// every "the" left out of a canonical clause ("open drawer"); a clause of nothing else stays.
+std::string drop_articles(const std::string& clause) {
+  std::string out;
+  for (const auto& w : split_words(clause)) {
+    if (w == "the") continue;
+    if (!out.empty()) out += ' ';
+    out += w;
+  }
+  return out.empty() ? clause : out;
+}
+
+// a doubled space, or the space after a comma or colon left out (", " -> ",").
+void spacing(std::string* s, std::mt19937_64& rng) {
+  std::vector<size_t> spaces, after_mark;
+  for (size_t i = 0; i < s->size(); ++i) {
+    if ((*s)[i] != ' ') continue;
+    spaces.push_back(i);
+    if (i > 0 && ((*s)[i - 1] == ',' || (*s)[i - 1] == ':')) after_mark.push_back(i);
+  }
+  if (spaces.empty()) return;
+  if (!after_mark.empty() && (rng() & 1)) {
+    s->erase(after_mark[rng() % after_mark.size()], 1);
+  } else {
+    s->insert(spaces[rng() % spaces.size()], 1, ' ');
+  }
+}
+
+// does a lead ("can you", "would you please") or closer ("will you", "ok") make it a question?
+bool asks(std::string_view lead) {
+  for (std::string_view q : {"can you", "could you", "would you", "will you"})
+    if (lead.substr(0, q.size()) == q) return true;
+  return false;
+}
+bool tag_question(std::string_view closer) {
+  return closer == "ok" || closer == "okay" || closer == "will you" || closer == "would you";
+}
+
+// canonical clauses -> typed text: each decoration of AnnotatorOptions drawn on its own, in this
+// order: articles; joiners; suffix; prefix or lead-in; closer; tag or opener; typo; spacing;
+// casing; final punctuation (a question mark when it is a question). every random draw is its
+// own statement, so the result does not depend on the order a compiler evaluates operands in.
+std::string decorate(std::vector<std::string> clauses, std::mt19937_64& rng, const AnnotatorOptions& opt) {
   const Phrasebook& book = Phrasebook::get();
-  std::string s;
-  if (uniform(rng) < opt.prefix_prob) s = book.sample_prefix(rng) + " ";
-  s += clauses[0];
+  if (uniform(rng) < opt.drop_article_prob)
+    for (auto& c : clauses) c = drop_articles(c);
+  std::string s = clauses[0];
   for (size_t i = 1; i < clauses.size(); ++i) {
     const std::string j = book.sample_joiner(rng);
     const double u = uniform(rng);
@@ -106,16 +183,64 @@ std::string decorate(const std::vector<std::string>& clauses, std::mt19937_64& r
     s += sep + j + " " + clauses[i];
   }
   if (uniform(rng) < opt.suffix_prob) s += " " + book.sample_suffix(rng);
+  bool question_words = false;
+  const double l = uniform(rng);
+  if (l < opt.prefix_prob + opt.lead_in_prob) {
+    const std::string lead = l < opt.prefix_prob ? book.sample_prefix(rng) : book.sample_filler(Filler::kLeadIn, rng);
+    question_words = asks(lead);
+    s = lead + " " + s;
+  }
+  if (uniform(rng) < opt.closer_prob) {
+    const std::string c = book.sample_filler(Filler::kCloser, rng);
+    const double u = uniform(rng);
+    s += (u < 0.5 ? " " : u < 0.85 ? ", " : " - ") + c;  // " - ": the request, then an afterthought
+    question_words = question_words || tag_question(c);
+  }
+  const double f = uniform(rng);
+  if (f < opt.tag_prob) {
+    const std::string tag = book.sample_filler(Filler::kTag, rng);
+    const double u = uniform(rng);
+    s = tag + (u < 0.6 ? ": " : u < 0.85 ? " - " : ", ") + s;
+  } else if (f < opt.tag_prob + opt.opener_prob) {
+    const std::string op = book.sample_filler(Filler::kOpener, rng);
+    const double u = uniform(rng);
+    s = op + (u < 0.45 ? ", " : u < 0.8 ? " " : u < 0.88 ? "! " : u < 0.95 ? "... " : " - ") + s;
+  }
   if (uniform(rng) < opt.typo_prob) typo(&s, rng);
+  if (uniform(rng) < opt.spacing_prob) spacing(&s, rng);
   const double c = uniform(rng);
   if (c < 0.27) {
     s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
   } else if (c < 0.30) {
     for (char& ch : s) ch = static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
   }
+  const bool question = uniform(rng) < (question_words ? opt.asked_question_prob : opt.question_prob);
   const double p = uniform(rng);
-  s += p < 0.5 ? "" : p < 0.83 ? "." : p < 0.88 ? "!" : p < 0.94 ? " ." : p < 0.97 ? ".." : ",";
+  if (question) {
+    s += p < 0.8 ? "?" : p < 0.9 ? "??" : p < 0.95 ? " ?" : "?!";
+  } else {
+    s += p < 0.45   ? ""
+         : p < 0.75 ? "."
+         : p < 0.8  ? "!"
+         : p < 0.85 ? " ."
+         : p < 0.88 ? ".."
+         : p < 0.92 ? "..."
+         : p < 0.95 ? "!!"
+         : p < 0.98 ? ","
+                    : "!!!";
+  }
   return s;
+}
+
+// is this typed text a line of the held-out people set (lang/people.h), compared canonically?
+bool is_people_line(const std::string& text) {
+  static const std::unordered_set<std::string> lines = [] {
+    std::unordered_set<std::string> out;
+    for (int t = 0; t < S::kNumTasks; ++t)
+      for (const auto& p : people_instructions(static_cast<Task>(t))) out.insert(canonicalize(p));
+    return out;
+  }();
+  return lines.count(canonicalize(text)) > 0;
 }
 
 // what may follow a task as "... then <motion>": moves of the hand and the fingers after the
@@ -127,7 +252,46 @@ bool follows_task(std::string_view m) {
 
 }  // namespace
 
-std::string_view annotator_version() { return "mcil-annotator/1"; }
+std::string_view annotator_version() { return "mcil-annotator/2"; }
+
+std::vector<std::string> typo_candidates(std::string_view w, TypoKind kind) {
+  std::vector<std::string> out;
+  const size_t n = w.size();
+  if (n < 4) return out;
+  const std::string s(w);
+  switch (kind) {
+    case TypoKind::kDrop:  // "drawer" -> "drwer"
+      for (size_t k = 1; k + 1 < n; ++k) out.push_back(s.substr(0, k) + s.substr(k + 1));
+      break;
+    case TypoKind::kSwap:  // "drawer" -> "darwer"
+      for (size_t k = 1; k + 1 < n; ++k) {
+        std::string t = s;
+        std::swap(t[k], t[k + 1]);
+        out.push_back(std::move(t));
+      }
+      break;
+    case TypoKind::kDouble:  // "drawer" -> "drawwer"
+      for (size_t k = 1; k < n; ++k) {
+        std::string t = s;
+        t.insert(k, 1, s[k]);
+        out.push_back(std::move(t));
+      }
+      break;
+    case TypoKind::kNeighbourKey:  // "drawer" -> "drawrr"
+      for (size_t k = 1; k < n; ++k)
+        for (char c : key_neighbours(s[k])) {
+          std::string t = s;
+          t[k] = c;
+          out.push_back(std::move(t));
+        }
+      break;
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  // a swap of two equal letters changes nothing; the rest must stay unknown words.
+  std::erase_if(out, [&](const std::string& t) { return t == s || typo_forbidden(t); });
+  return out;
+}
 
 std::vector<Event> find_events(const float* states, int T) {
   std::vector<Event> ev;
@@ -240,6 +404,11 @@ Annotation annotate(const float* states, int T, uint64_t seed, PhraseSet set, co
     std::vector<std::string> clauses;
     for (const auto& l : a.described) clauses.push_back(book.sample_train(l, rng));
     a.text = decorate(clauses, rng, opt);
+    // the people set measures what the annotator does not write: never one of its lines. a single
+    // undecorated clause is never one (people_test), so a fresh decoration practically always
+    // ends this; after 16 the text is kept rather than loop.
+    for (int tries = 0; opt.avoid_people_lines && tries < 16 && is_people_line(a.text); ++tries)
+      a.text = decorate(clauses, rng, opt);
   } else {
     auto task = S::task_from_name(a.label);
     if (!task) {

@@ -34,12 +34,48 @@ struct Annotation {
   std::vector<Event> events;           // every oracle event found in the window
 };
 
+// how training text (PhraseSet::kTrain) is typed. each decoration is drawn on its own, in a fixed
+// order (decorate() in annotator.cc). the test instructions are canonical, so most training text
+// stays close to them: with the defaults, the product of the word-changing kinds leaves ~56% of
+// single-clause annotations with canonical words only (canonicalize() gives a training phrasing;
+// casing, punctuation and spacing do not count; tests/lang/annotator_variety_test.cc checks the
+// range). kTest / kOodSyn annotations are never decorated.
 struct AnnotatorOptions {
-  double join_prob = 0.3;     // two clauses when the window shows two things
-  double prefix_prob = 0.12;  // "please", "now", "can you", ...
-  double suffix_prob = 0.06;  // "please", "now", "gently", ...
-  double typo_prob = 0.03;    // one letter dropped or two swapped in one word
+  double join_prob = 0.3;  // two clauses when the window shows two things
+  // words in front: the grammar's politeness prefix, or else a lead-in (exclusive).
+  double prefix_prob = 0.12;   // "please", "now", "can you", "i want you to", ... (Phrasebook prefixes)
+  double lead_in_prob = 0.05;  // "go ahead and", "i need you to", "let's", "would you", ... (Filler::kLeadIn)
+  // words in front of that: a framing tag, or else a filler opener (exclusive).
+  double tag_prob = 0.03;     // "task: ...", "your goal - ...", "this time, ..." (Filler::kTag)
+  double opener_prob = 0.08;  // "hey, ...", "alright ...", "robot! ...", "so... ..." (Filler::kOpener)
+  // words after the request: the grammar's suffix, then a closer after everything.
+  double suffix_prob = 0.06;  // "please", "now", "gently", ... (Phrasebook suffixes)
+  double closer_prob = 0.06;  // "... thanks", "..., if you can", "... - when you're ready" (Filler::kCloser)
+  // telegraphic style: every "the" left out ("open drawer", "put block in shelf").
+  double drop_article_prob = 0.05;
+  // one misspelt word of 4+ letters, never its first letter, one of TypoKind (uniform): a letter
+  // dropped, two neighbours swapped, a letter doubled, a neighbouring key hit instead.
+  double typo_prob = 0.09;
+  // a doubled space, or no space after a comma or colon (invisible to the tokenizer).
+  double spacing_prob = 0.04;
+  // "?" at the end: of a plain request ("open the drawer?"), and of one worded as a question
+  // ("can you ...", "would you ...", "..., will you", "..., ok").
+  double question_prob = 0.05;
+  double asked_question_prob = 0.6;
+  // the people set (lang/people.h) is held out: a typed text that is one of its lines (compared
+  // canonically) is decorated again, so training text never reproduces a people line.
+  bool avoid_people_lines = true;
 };
+
+// the kinds of typo the annotator makes.
+enum class TypoKind : int { kDrop, kSwap, kDouble, kNeighbourKey };
+inline constexpr int kNumTypoKinds = 4;
+
+// every misspelling of one kind the annotator may type for the lowercase ASCII word `w`: none
+// for words under 4 letters; never at the first letter (and a drop never at the last one);
+// never a word of training text or an OOD-syn synonym word, so a typo is always an
+// unknown word and OOD-syn words stay unseen in training. sorted, distinct.
+std::vector<std::string> typo_candidates(std::string_view w, TypoKind kind);
 
 // annotates a window (states: T x 19 floats, T >= 2). deterministic in (states, seed, set).
 // set kTrain: training phrasings, decorated like typed text, sometimes two clauses.
@@ -55,7 +91,8 @@ Annotation annotate(const float* states, int T, uint64_t seed, PhraseSet set = P
 // event they follow).
 bool label_agrees(const Annotation& a, const float* states, int T);
 
-// "mcil-annotator/<grammar version>": recorded in annotation files (proto/annotation.proto).
+// "mcil-annotator/<version>": recorded in annotation files (proto/annotation.proto); bumped when
+// the grammar or the decoration changes what is typed.
 std::string_view annotator_version();
 
 }  // namespace mcil::lang

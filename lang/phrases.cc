@@ -261,6 +261,27 @@ const char* kPrefix = "(please|now|ok|okay|go and|try to|can you|could you|i wan
 const char* kSuffix = "(please|now|for me|again|quickly|slowly|gently|carefully)";
 const char* kJoiner = "(then|and then|and|after that|and after that|next)";
 
+// the annotator's other filler (Filler, annotator.h), the kinds of thing people put around a
+// request. not part of grammar_makes(). their words become training words, so none may be an
+// OOD-syn synonym (checked below); they avoid words with a task meaning (directions, objects,
+// "wait", "stop", "next"; of the task verbs only "make sure to" and "go ahead").
+// indexed by Filler.
+const char* const kFillers[kNumFillers] = {
+    // kOpener: an interjection or an address in front, then ", ", " ", "! ", "... " or " - ".
+    "(hey|hey robot|hi|hi robot|hello|hello robot|robot|alright|alright robot|so|ok so|okay so|um|umm|hmm|well|oh|"
+    "yo|listen|excuse me)",
+    // kLeadIn: leads straight into the verb, instead of a politeness prefix.
+    "(go ahead and|i need you to|i'd like you to|would you|will you|let's|now let's|you can|you could|time to|"
+    "make sure to|remember to|be sure to|try and|help me|kindly|can you please|could you please|would you please|"
+    "please just)",
+    // kCloser: after everything, after " ", ", " or " - ".
+    "(thanks|thank you|thanks robot|thank you robot|thx|ty|cheers|if you can|if you could|when you can|"
+    "when you're ready|as soon as you can|for me thanks|ok|okay|will you|would you|robot|real quick|asap|no rush|"
+    "go ahead|please and thank you)",
+    // kTag: a framing label in front, then ": ", " - " or ", ".
+    "(task|new task|your task|goal|your goal|this time|instruction|command|job for you|here's one|request)",
+};
+
 // out-of-training synonyms for OOD-syn: keys are 1 or 2 words of test text. none of the
 // synonym words may occur in any training text (checked at build time and in tests).
 const std::vector<std::pair<std::string, std::vector<std::string>>> kSynonyms = {
@@ -373,6 +394,8 @@ struct Phrasebook::Rules {
   Grammar g;
   std::map<std::string, int, std::less<>> label_rule;  // task names and non-task labels
   int prefix = -1, suffix = -1, joiner = -1;
+  int filler[kNumFillers] = {-1, -1, -1, -1};
+  std::vector<std::string> filler_list[kNumFillers];  // every expansion of each, sorted
   std::unordered_set<std::string> held_out;  // test-only phrasings of every task
   std::unordered_set<std::string> clauses;   // every phrasing of every label
   std::vector<std::string> prefixes, suffixes;
@@ -397,6 +420,8 @@ Phrasebook::Phrasebook() {
   rules->prefix = g.add_rule(kPrefix);
   rules->suffix = g.add_rule(kSuffix);
   rules->joiner = g.add_rule(kJoiner);
+  // rules added after the task rules never change what those sample (each rule has its own tree).
+  for (int k = 0; k < kNumFillers; ++k) rules->filler[k] = g.add_rule(kFillers[k]);
   synonyms_ = kSynonyms;
 
   for (int t = 0; t < sim::kNumTasks; ++t) {
@@ -444,6 +469,10 @@ Phrasebook::Phrasebook() {
     for (auto& s : v) add_words(s);
   for (int id : {rules->prefix, rules->suffix, rules->joiner})
     for (auto& s : g.expand_all(id)) add_words(s);
+  for (int k = 0; k < kNumFillers; ++k) {
+    rules->filler_list[k] = g.expand_all(rules->filler[k]);
+    for (auto& s : rules->filler_list[k]) add_words(s);
+  }
   for (int t = 0; t < sim::kNumTasks; ++t) {
     rules->clauses.insert(train_[t].begin(), train_[t].end());
     rules->clauses.insert(held_out_[t].begin(), held_out_[t].end());
@@ -531,6 +560,18 @@ bool Phrasebook::grammar_makes(std::string_view text) const {
 std::string Phrasebook::sample_prefix(std::mt19937_64& rng) const { return rules_->g.sample(rules_->prefix, rng); }
 std::string Phrasebook::sample_suffix(std::mt19937_64& rng) const { return rules_->g.sample(rules_->suffix, rng); }
 std::string Phrasebook::sample_joiner(std::mt19937_64& rng) const { return rules_->g.sample(rules_->joiner, rng); }
+
+std::string Phrasebook::sample_filler(Filler kind, std::mt19937_64& rng) const {
+  const int k = static_cast<int>(kind);
+  if (k < 0 || k >= kNumFillers) throw std::invalid_argument("phrasebook: unknown filler kind");
+  return rules_->g.sample(rules_->filler[k], rng);
+}
+
+const std::vector<std::string>& Phrasebook::fillers(Filler kind) const {
+  const int k = static_cast<int>(kind);
+  if (k < 0 || k >= kNumFillers) throw std::invalid_argument("phrasebook: unknown filler kind");
+  return rules_->filler_list[k];
+}
 
 const std::vector<std::string>& train_instructions(Task t) { return Phrasebook::get().train(t); }
 const std::vector<std::string>& test_instructions(Task t) { return Phrasebook::get().test(t); }

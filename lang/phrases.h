@@ -5,8 +5,9 @@
 // never occur in any training text). see lang/README.md for the design and the counts.
 //
 // phrasings in the sets are canonical: lowercase ASCII words separated by single spaces, no
-// punctuation. the annotator (annotator.h) decorates them (politeness, casing, punctuation,
-// rare typos) the way people type; canonicalize() undoes the decoration apart from typos.
+// punctuation. the annotator (annotator.h) decorates them (politeness, fillers, casing,
+// punctuation, rare typos) the way people type; canonicalize() undoes casing, punctuation and
+// spacing only.
 #pragma once
 #include <cstdint>
 #include <memory>
@@ -33,6 +34,10 @@ std::optional<PhraseSet> phrase_set_from_name(std::string_view);
 inline constexpr int kNumNonTask = 23;
 extern const std::string_view kNonTaskLabels[kNumNonTask];
 bool is_non_task_label(std::string_view);
+
+// kinds of filler the annotator adds to training text besides the politeness prefix and suffix.
+enum class Filler : int { kOpener, kLeadIn, kCloser, kTag };
+inline constexpr int kNumFillers = 4;
 
 // lowercase ASCII, punctuation (.,!?;:") turned into spaces, runs of spaces collapsed, trimmed.
 std::string canonicalize(std::string_view text);
@@ -64,13 +69,22 @@ class Phrasebook {
   std::string sample_prefix(std::mt19937_64& rng) const;
   std::string sample_suffix(std::mt19937_64& rng) const;
   std::string sample_joiner(std::mt19937_64& rng) const;
+  // the annotator's other filler (annotator.h, AnnotatorOptions), kept apart from the politeness
+  // prefixes and suffixes so that grammar_makes() keeps its meaning: openers ("hey", "alright",
+  // "robot"), lead-ins ("go ahead and", "i need you to", "let's"), closers ("thanks", "if you
+  // can") and framing tags ("task", "your goal"). canonical words; their words are training words.
+  std::string sample_filler(Filler kind, std::mt19937_64& rng) const;
+  const std::vector<std::string>& fillers(Filler kind) const;  // every expansion, sorted
 
   // whether the grammar can make this canonical text as one clause: a phrasing of any task
   // (training or held out) or non-task label, with or without one politeness prefix and one
-  // suffix as the annotator adds them. the "people" set (people.h) holds none of these.
+  // suffix as the annotator adds them. the "people" set (people.h) holds none of these. the
+  // fillers (sample_filler) are deliberately not part of this: people_test's check is about the
+  // phrasing grammar, and the annotator keeps its typed text off the people lines itself
+  // (AnnotatorOptions::avoid_people_lines).
   bool grammar_makes(std::string_view canonical) const;
 
-  // every word any training text can contain (task and non-task phrasings and decorations).
+  // every word any training text can contain (task and non-task phrasings, decorations, fillers).
   const std::set<std::string>& train_words() const { return train_words_; }
   // the out-of-training synonym table: a key (1 or 2 words of test text) -> its synonyms.
   const std::vector<std::pair<std::string, std::vector<std::string>>>& synonyms() const { return synonyms_; }

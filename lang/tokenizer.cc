@@ -222,7 +222,7 @@ Tokenizer Tokenizer::from_phrasebook(int vocab_size, int max_tokens, int oov_buc
     for (auto& s : b.non_task(l)) corpus.push_back(s);
   // decorations: every word once is enough for them to be in the vocabulary.
   for (auto& w : b.train_words()) corpus.push_back(w);
-  corpus.push_back(". , ! ' ?");  // punctuation the annotator types
+  corpus.push_back(". , ! ' ? - :");  // punctuation the annotator types (annotator.cc, decorate)
   return train(corpus, vocab_size, max_tokens, oov_buckets);
 }
 

@@ -20,6 +20,7 @@
 #include "replay/loader.h"
 #include "learner/checkpoints.h"
 #include "learner/publish.h"
+#include "nn/flops.h"
 #include "proto/config.h"
 
 namespace mcil::learner {
@@ -287,6 +288,8 @@ int cmd_learn(int argc, char** argv) {
   std::string last_ckpt = list_checkpoints(dir).empty() ? "" : list_checkpoints(dir).front();
   int64_t last_written = step;
   const auto t_start = std::chrono::steady_clock::now();
+  const uint64_t flops0 = nn::gemm_flops();
+  const int64_t steps_before = step;
   auto t_log = t_start;
   int64_t frames_since_log = 0;
   double step_data_wait_s = 0, data_wait_since_log = 0;  // time getting the step's batches
@@ -427,7 +430,15 @@ int cmd_learn(int argc, char** argv) {
   if (last_written != step) save();
   if (pub) pub->after_step(step, m->params(), true);  // the final parameters, for live evaluators
   if (metrics) std::fclose(metrics);
-  if (rank == 0) std::printf("final checkpoint: %s (step %lld)\n", last_ckpt.c_str(), static_cast<long long>(step));
+  if (rank == 0) {
+    // this rank's GEMM work over its wall time (data waits, checkpoints and collectives included).
+    const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    const double gflop = 1e-9 * double(nn::gemm_flops() - flops0);
+    MCIL_LOG(info) << "rank 0: " << (step - steps_before) << " steps in " << sec / 60 << " min, GEMM "
+                   << gflop / std::max<int64_t>(1, step - steps_before) << " GFLOP/step, " << gflop / std::max(1e-9, sec)
+                   << " GFLOP/s";
+    std::printf("final checkpoint: %s (step %lld)\n", last_ckpt.c_str(), static_cast<long long>(step));
+  }
   dist.barrier();
   return 0;
 }

@@ -4,12 +4,14 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
 
+#include "nn/flops.h"
 #include "nn/parallel.h"
 
 namespace mcil::nn {
@@ -53,6 +55,7 @@ inline F softplus(F x) {
 // LIMIT in nn/CMakeLists.txt), so that a training step allocates nothing. Below kParGemm
 // multiply-adds one thread does it all (Eigen's own threshold is 2 x 50000).
 constexpr double kParGemm = 1e5;
+std::atomic<uint64_t> g_gemm_flops{0};
 template <bool Acc, class CM, class AM, class BM>
 void gemm(CM C, const AM& A, const BM& Bm) {
   auto part = [](auto&& c, const auto& a, const auto& b) {
@@ -63,6 +66,7 @@ void gemm(CM C, const AM& A, const BM& Bm) {
   };
   const Eigen::Index R = C.rows(), Cc = C.cols(), K = A.cols();
   if (R == 0 || Cc == 0) return;
+  g_gemm_flops.fetch_add(2 * uint64_t(R) * uint64_t(Cc) * uint64_t(K), std::memory_order_relaxed);
   if (!go_parallel(double(R) * double(Cc) * double(K) >= kParGemm)) {
     part(C, A, Bm);
     return;
@@ -80,6 +84,8 @@ void gemm(CM C, const AM& A, const BM& Bm) {
   }
 }
 }  // namespace
+
+uint64_t gemm_flops() { return g_gemm_flops.load(std::memory_order_relaxed); }
 
 // ============================================================================= linear
 template <class F>

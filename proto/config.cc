@@ -251,6 +251,7 @@ void validate_config(const proto::Config& c) {
     bool ok = false;
     for (auto g : goals) ok |= d.goal() == g;
     if (!ok) bad(f + ".goal", "must be one of state, image, lang_scratch, lang_pretrained, task_id");
+    if (!(d.label_balance() >= 0 && d.label_balance() <= 1)) bad(f + ".label_balance", "must be in [0, 1]");
   }
   const auto& r = c.replay();
   if (r.annotate_windows() < 0) bad("replay.annotate_windows", "must be >= 0");

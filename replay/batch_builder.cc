@@ -65,6 +65,9 @@ struct BatchBuilder::Dataset {
   std::vector<int32_t> seg_offset;
   int64_t frames = 0;                   // frames the windows are drawn from
   replay::Rng rng;                      // language: which annotation
+  // label_balance > 0: the annotations of each label, and the cumulative weight of the labels.
+  std::vector<std::vector<uint32_t>> by_label;
+  std::vector<double> label_cdf;
   std::vector<replay::Window> draw;     // [B] scratch
   std::vector<uint32_t> pick;           // [B] language: annotation index of each row
 };
@@ -168,6 +171,11 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
     if ((dc.max_frames() != 0 || dc.match_demo_frames()) && windows != "play")
       throw std::invalid_argument("dataset '" + dc.name() + "': max_frames / match_demo_frames restrict play windows only");
     if (dc.max_frames() < 0) throw std::invalid_argument("dataset '" + dc.name() + "': max_frames must be >= 0");
+    if (!(dc.label_balance() >= 0 && dc.label_balance() <= 1))
+      throw std::invalid_argument("dataset '" + dc.name() + "': label_balance must be in [0, 1], got " +
+                                  std::to_string(dc.label_balance()));
+    if (dc.label_balance() > 0 && windows != "annotations")
+      throw std::invalid_argument("dataset '" + dc.name() + "': label_balance applies to annotation windows only");
     if (lang_goal && windows == "play")
       throw std::invalid_argument("dataset '" + dc.name() + "': a language goal needs windows annotations or demos");
     if (dc.goal() == "task_id" && windows != "demos")
@@ -221,6 +229,19 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
         texts[i] = ann.annotations(i).instruction();
         if (texts[i].empty())
           throw std::invalid_argument("annotation " + std::to_string(i) + " of " + file + ": empty instruction");
+      }
+      if (dc.label_balance() > 0) {
+        // a label seen n times gets total weight n^(1 - balance), spread evenly over its n.
+        std::map<std::string, std::vector<uint32_t>> of_label;
+        for (int i = 0; i < n; ++i) of_label[ann.annotations(i).label()].push_back(uint32_t(i));
+        double total = 0;
+        for (auto& [label, items] : of_label) {
+          total += std::pow(double(items.size()), 1.0 - double(dc.label_balance()));
+          d->label_cdf.push_back(total);
+          d->by_label.push_back(std::move(items));
+        }
+        MCIL_LOG(info) << "dataset " << dc.name() << ": " << d->by_label.size() << " labels, drawn with label_balance "
+                       << dc.label_balance();
       }
       if (dc.goal() == "lang_scratch") {
         tokenize_rows(*tok, texts, false, "annotation", tok->max_tokens(), d->tokens, d->token_lengths, d->L);
@@ -390,7 +411,14 @@ void BatchBuilder::build(int k, int B, model::Batch& out) {
   } else {
     d.pick.resize(B);
     for (int b = 0; b < B; ++b) {
-      d.pick[b] = uint32_t(d.rng.below(d.windows.size()));
+      if (d.label_cdf.empty()) {
+        d.pick[b] = uint32_t(d.rng.below(d.windows.size()));
+      } else {  // a label by its weight, then one of its annotations
+        const double u = d.rng.uniform() * d.label_cdf.back();
+        const size_t l = std::min(size_t(std::upper_bound(d.label_cdf.begin(), d.label_cdf.end(), u) - d.label_cdf.begin()),
+                                  d.by_label.size() - 1);
+        d.pick[b] = d.by_label[l][d.rng.below(d.by_label[l].size())];
+      }
       d.draw[b] = d.windows[d.pick[b]];
     }
   }

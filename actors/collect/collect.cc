@@ -281,9 +281,11 @@ int run_actor(int actor, const std::vector<ShardJob>& jobs, const proto::Config&
     auto scene = sim::Scene::load(cfg.sim());
     sim::Env env(scene, cfg.sim());
     if (cfg.sim().pixels()) env.enable_pixels();
+    // events as the annotator can see them: done within the longest relabeled window.
+    const int event_lookback = cfg.train().window_max() * cfg.model().control_stride();
     for (const auto& j : jobs) {
       const auto t0 = std::chrono::steady_clock::now();
-      const int64_t n = collect::run_job(j, cfg.collect(), cfg.sim(), cfg.train().window_max(), env, out);
+      const int64_t n = collect::run_job(j, cfg.collect(), cfg.sim(), event_lookback, env, out);
       const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       MCIL_LOG(info) << "wrote " << j.name << ": " << n << " frames in " << dt << " s (" << (dt > 0 ? n / dt : 0)
                      << " frames/s)";

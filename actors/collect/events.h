@@ -7,7 +7,8 @@
 
 namespace mcil::collect {
 
-// the default lookback of oracle events: the longest relabeled window (train.window_max).
+// the default lookback of oracle events in recorded frames, for callers without a config. the
+// collector uses the longest relabeled window, train.window_max x model.control_stride frames.
 inline constexpr int kEventLookback = 32;
 
 // oracle events of a stream of T states (states: [T][19]). An event of task k at frame t means

@@ -73,7 +73,9 @@ bool inspect_one(const std::string& path, int lookback, bool verbose, bool check
   std::printf("  checksums: %s\n", sums.c_str());
   if (!ok) return false;
 
-  // oracle events, recomputed from the states (independent of what the collector stored).
+  // oracle events, recomputed from the states (independent of what the collector stored), within
+  // the collector's own lookback unless one was asked for (older shards stored none: 32 frames).
+  if (lookback <= 0) lookback = h.event_lookback() > 0 ? h.event_lookback() : collect::kEventLookback;
   std::map<std::string, int> counts;
   int64_t total = 0, stored = 0, agree = 0;
   for (int i = 0; i < s->num_episodes(); ++i) {
@@ -119,13 +121,14 @@ int cmd_inspect(int argc, char** argv) {
   Flags f("inspect",
           "Print what episode shards hold (frames, duration, mode, oracle task events, checksums). "
           "Arguments: shard files or directories of shards. Exit status 1 if any file is bad.");
-  f.add("lookback", std::to_string(collect::kEventLookback), "oracle events: a task done within this many frames");
+  f.add("lookback", "", "oracle events: a task done within this many frames (default: the lookback the collector stored)");
   f.add_bool("episodes", "list every episode and its events");
   f.add_bool("no-pixel-check", "skip the pixel checksum (it reads the whole file)");
   if (!f.parse(argc, argv)) return 0;
   if (f.positional().empty()) throw FlagError("inspect: give one or more shard files or directories");
-  const int64_t lookback = f.i64("lookback");
-  if (lookback < 1 || lookback > 100000) throw FlagError("inspect: --lookback must be in 1..100000");
+  const int64_t lookback = f.given("lookback") ? f.i64("lookback") : 0;  // 0: each shard's own
+  if (f.given("lookback") && (lookback < 1 || lookback > 100000))
+    throw FlagError("inspect: --lookback must be in 1..100000");
   std::vector<std::string> paths;
   namespace fs = std::filesystem;
   for (const auto& p : f.positional()) {

@@ -14,6 +14,7 @@
 #include "common/flags.h"
 #include "model/model.h"
 #include "model/trainer.h"
+#include "nn/flops.h"
 #include "proto/config.h"
 
 using namespace mcil;
@@ -80,12 +81,15 @@ int main(int argc, char** argv) {
     for (int i = 0; i < f.i64("warmup"); ++i) tr.step(bs, 2);
     const int iters = int(f.i64("iters"));
     const auto t0 = std::chrono::steady_clock::now();
+    const uint64_t flops0 = nn::gemm_flops();
     double loss = 0;
     for (int i = 0; i < iters; ++i) loss = tr.step(bs, 2).loss;
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / iters;
-    std::printf("ours size=%s obs=%s B=%d T=%d datasets=2 params=%zu step_s=%.4f frames_per_s=%.1f loss=%.3f\n",
+    const double gflop = 1e-9 * double(nn::gemm_flops() - flops0) / iters;  // GEMM work of one step
+    std::printf("ours size=%s obs=%s B=%d T=%d datasets=2 params=%zu step_s=%.4f frames_per_s=%.1f gemm_gflop_per_step=%.3f "
+                "gemm_gflop_per_s=%.1f loss=%.3f\n",
                 size.c_str(), obs.c_str(), B, T, m.params().num_elements() - 2 * size_t(d.norm_dim()), sec,
-                2.0 * B * T / sec, loss);
+                2.0 * B * T / sec, gflop, gflop / sec, loss);
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_model_train: error: %s\n", e.what());

@@ -34,9 +34,17 @@ bool mentions(const std::string& text, const std::string& label) {
   return false;
 }
 
+// decoration that keeps every word of the phrasing (mentions() looks for them): no typos, no
+// dropped articles. fillers, casing, punctuation and spacing stay.
+AnnotatorOptions words_kept() {
+  AnnotatorOptions o;
+  o.typo_prob = 0;
+  o.drop_article_prob = 0;
+  return o;
+}
+
 TEST(Annotator, EveryTaskWindowGetsItsTask) {
-  AnnotatorOptions no_typos;
-  no_typos.typo_prob = 0;
+  const AnnotatorOptions no_typos = words_kept();
   for (int t = 0; t < sim::kNumTasks; ++t) {
     const std::string name(sim::task_name(static_cast<Task>(t)));
     for (uint64_t seed = 0; seed < 30; ++seed) {
@@ -52,8 +60,7 @@ TEST(Annotator, EveryTaskWindowGetsItsTask) {
 }
 
 TEST(Annotator, NonTaskWindowsGetTheirMotion) {
-  AnnotatorOptions no_typos;
-  no_typos.typo_prob = 0;
+  const AnnotatorOptions no_typos = words_kept();
   for (auto l : kNonTaskLabels) {
     const std::string label(l);
     for (uint64_t seed = 0; seed < 30; ++seed) {

@@ -444,6 +444,48 @@ TEST(BatchBuilder, PixelObservationsComeFromTheShardsImages) {
   EXPECT_NE(message(image_goal_state_model).find("needs model.obs"), std::string::npos) << message(image_goal_state_model);
 }
 
+// label_balance: 27 annotations of one label, 3 of another. As annotated (0) the rare label is
+// a tenth of the draws; balanced over labels (1) it is half; the weights n^-balance between.
+TEST(BatchBuilder, LabelBalanceDrawsRareLabelsAsOftenAsAsked) {
+  Data data;
+  FakeEncoder enc;
+  proto::AnnotationSet ann = read_annotations(data.ann);
+  for (int i = 0; i < ann.annotations_size(); ++i) {
+    const bool rare = i % 10 == 0;
+    ann.mutable_annotations(i)->set_label(rare ? "grasp_lift" : "open_drawer");
+    ann.mutable_annotations(i)->set_instruction(rare ? "lift the block" : "open the drawer");
+  }
+  write_annotations(data.ann, ann);
+  const std::vector<float> rare_row = enc.of("lift the block");
+  auto rare_share = [&](float balance) {
+    proto::Config cfg = data.config({{"lang_pretrained", "annotations"}});
+    cfg.mutable_train()->mutable_datasets(0)->set_label_balance(balance);
+    BatchBuilder bb(cfg, nullptr, 7, 0, &enc);
+    const int B = 32, steps = 100;
+    int rare = 0;
+    model::Batch b;
+    for (int step = 0; step < steps; ++step) {
+      bb.set_step(step);
+      bb.build(0, B, b);
+      for (int r = 0; r < B; ++r) rare += std::equal(rare_row.begin(), rare_row.end(), b.lang_embed.begin() + size_t(r) * 512);
+    }
+    return double(rare) / (B * steps);
+  };
+  // 3,200 draws each: a binomial sd of at most 0.009.
+  EXPECT_NEAR(rare_share(0.0f), 0.1, 0.03);
+  EXPECT_NEAR(rare_share(1.0f), 0.5, 0.04);
+  // 0.5: weights 27^0.5 against 3^0.5, a rare share of 1/(1+3) = 0.25.
+  EXPECT_NEAR(rare_share(0.5f), 0.25, 0.04);
+  proto::Config bad = data.config({{"lang_pretrained", "annotations"}});
+  bad.mutable_train()->mutable_datasets(0)->set_label_balance(std::nanf(""));
+  EXPECT_THROW(BatchBuilder(bad, nullptr, 7, 0, &enc), std::invalid_argument);
+  bad.mutable_train()->mutable_datasets(0)->set_label_balance(1.5f);
+  EXPECT_THROW(BatchBuilder(bad, nullptr, 7, 0, &enc), std::invalid_argument);
+  bad = data.config({{"state", "play"}});
+  bad.mutable_train()->mutable_datasets(0)->set_label_balance(0.5f);
+  EXPECT_THROW(BatchBuilder(bad, nullptr, 7, 0, &enc), std::invalid_argument);
+}
+
 TEST(BatchBuilder, BadDatasetsAreRefusedWithAMessage) {
   Data data;
   FakeEncoder enc;

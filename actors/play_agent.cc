@@ -7,7 +7,7 @@ namespace mcil::actors {
 
 using namespace mcil::sim;
 
-PlayAgent::PlayAgent(uint64_t seed) : rng_(seed) {}
+PlayAgent::PlayAgent(uint64_t seed, float speed) : rng_(seed), speed_(speed) {}
 
 namespace {
 // how often each valid task is picked, relative to 1: the three buttons are always valid, so they
@@ -45,10 +45,10 @@ void PlayAgent::choose(const float* s) {
   // a held block (after a grasp) is put somewhere: into the shelf or back on the desk.
   if (place == BlockPlace::kHeld) {
     if (u(rng_) < 0.5f) {
-      skill_ = make_skill(Task::kPutInShelf, seed);
+      skill_ = make_skill(Task::kPutInShelf, seed, speed_);
       name_ = task_name(Task::kPutInShelf);
     } else {
-      skill_ = make_motion(6, seed, s);
+      skill_ = make_motion(6, seed, s, speed_);
       name_ = "motion:place";
     }
     return;
@@ -72,7 +72,7 @@ void PlayAgent::choose(const float* s) {
           break;
         }
       }
-      skill_ = make_skill(t, seed);
+      skill_ = make_skill(t, seed, speed_);
       name_ = task_name(t);
       return;
     }
@@ -85,7 +85,7 @@ void PlayAgent::choose(const float* s) {
     static const int kFree[] = {0, 1, 2, 3, 4, 5};
     kind = kFree[std::uniform_int_distribution<int>(0, 5)(rng_)];
   }
-  skill_ = make_motion(kind, seed, s);
+  skill_ = make_motion(kind, seed, s, speed_);
   name_ = std::string("motion:") + motion_name(kind);
 }
 
@@ -103,13 +103,13 @@ void PlayAgent::act(const float* s, float* a) {
 }
 
 bool run_demo(Env& env, Task task, uint64_t seed, std::vector<float>& states, std::vector<float>& actions,
-              int max_steps) {
+              float speed, int max_steps) {
   Rng rng(seed);
   float start[kStateDim], s[kStateDim], a[kActionDim];
   sample_valid_start(task, rng, start);
   env.reset_to(start);
   env.state(start);
-  auto skill = make_skill(task, rng());
+  auto skill = make_skill(task, rng(), speed);
   states.clear();
   actions.clear();
   bool success = false;

@@ -17,7 +17,8 @@ namespace mcil::actors {
 // (or an untargeted motion), runs it to its end, picks the next. no env access: it only acts.
 class PlayAgent {
  public:
-  explicit PlayAgent(uint64_t seed);
+  // speed: the skills' tempo (make_skill; collect.play_speed).
+  explicit PlayAgent(uint64_t seed, float speed = 1.0f);
   void act(const float* state19, float* action8);
   std::string_view current_behaviour() const { return name_; }  // task name or "motion:<kind>"
   int64_t behaviours_started() const { return started_; }
@@ -34,6 +35,7 @@ class PlayAgent {
  private:
   void choose(const float* state19);
   std::mt19937_64 rng_;
+  float speed_;
   std::unique_ptr<Skill> skill_;
   std::string name_ = "none";
   int64_t started_ = 0;
@@ -42,9 +44,9 @@ class PlayAgent {
 };
 
 // demonstrations: an isolated episode of `task` from a valid start (env reset inside, start drawn
-// from `seed`); runs the scripted skill until it finishes (at most max_steps control steps).
+// from `seed`); runs the scripted skill at `speed` until it finishes (at most max_steps control steps).
 // states: T*19 (the state before each action), actions: T*8. returns whether the oracle saw success.
 bool run_demo(sim::Env& env, sim::Task task, uint64_t seed, std::vector<float>& states, std::vector<float>& actions,
-              int max_steps = 300);
+              float speed = 1.0f, int max_steps = 300);
 
 }  // namespace mcil::actors

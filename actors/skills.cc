@@ -66,6 +66,7 @@ struct Waypoint {
 class Scripted : public Skill {
  public:
   explicit Scripted(uint64_t seed) : rng_(seed) { q_.reserve(16); }
+  void set_speed(float speed) { speed_scale_ = speed; }
 
   bool act(const float* s, float* a) final {
     if (!started_) {
@@ -162,9 +163,9 @@ class Scripted : public Skill {
     float f = n > w.speed ? w.speed / n : 1.0f;
     for (int i = 0; i < 3; ++i) cmd_[i] += d[i] * f;
     bool there = n <= w.speed;
-    // angles at up to 0.09 rad per step, fingers at up to 0.005 m per step.
+    // angles at up to 0.09 rad per step, fingers at up to 0.005 m per step (times the speed).
     for (int i = 3; i < kActionDim; ++i) {
-      float lim = i < kFingers ? 0.09f : 0.005f;
+      float lim = (i < kFingers ? 0.09f : 0.005f) * speed_scale_;
       float e = w.pose[i] - cmd_[i];
       if (std::abs(e) > lim) {
         cmd_[i] += e > 0 ? lim : -lim;
@@ -512,9 +513,7 @@ class Motion : public Scripted {
   int kind_;
 };
 
-}  // namespace
-
-std::unique_ptr<Skill> make_skill(Task t, uint64_t seed) {
+std::unique_ptr<Scripted> scripted_skill(Task t, uint64_t seed) {
   switch (t) {
     case Task::kOpenSliding:
       return std::make_unique<SlideDoor>(seed, 0.2f);
@@ -554,13 +553,7 @@ std::unique_ptr<Skill> make_skill(Task t, uint64_t seed) {
   throw std::invalid_argument("actors: no skill for task id " + std::to_string(static_cast<int>(t)));
 }
 
-const char* motion_name(int kind) {
-  static const char* const names[kNumMotions] = {"reach",  "hover", "door_partial", "drawer_partial",
-                                                 "fiddle", "pause", "place",        "stand_up"};
-  return kind >= 0 && kind < kNumMotions ? names[kind] : "unknown";
-}
-
-std::unique_ptr<Skill> make_motion(int kind, uint64_t seed, const float* s) {
+std::unique_ptr<Scripted> scripted_motion(int kind, uint64_t seed, const float* s) {
   std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ull);
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
   switch (kind) {
@@ -579,6 +572,32 @@ std::unique_ptr<Skill> make_motion(int kind, uint64_t seed, const float* s) {
       return std::make_unique<Motion>(seed, kind);
   }
   throw std::invalid_argument("actors: no motion kind " + std::to_string(kind));
+}
+
+void check_speed(float speed) {
+  if (!(speed >= 0.25f && speed <= 4.0f))
+    throw std::invalid_argument("actors: skill speed must be in [0.25, 4], got " + std::to_string(speed));
+}
+}  // namespace
+
+std::unique_ptr<Skill> make_skill(Task t, uint64_t seed, float speed) {
+  check_speed(speed);
+  auto skill = scripted_skill(t, seed);
+  skill->set_speed(speed);
+  return skill;
+}
+
+const char* motion_name(int kind) {
+  static const char* const names[kNumMotions] = {"reach",  "hover", "door_partial", "drawer_partial",
+                                                 "fiddle", "pause", "place",        "stand_up"};
+  return kind >= 0 && kind < kNumMotions ? names[kind] : "unknown";
+}
+
+std::unique_ptr<Skill> make_motion(int kind, uint64_t seed, const float* s, float speed) {
+  check_speed(speed);
+  auto motion = scripted_motion(kind, seed, s);
+  motion->set_speed(speed);
+  return motion;
 }
 
 }  // namespace mcil::actors

@@ -16,13 +16,15 @@ class Skill {
   virtual bool act(const float* state19, float* action8) = 0;
 };
 
-std::unique_ptr<Skill> make_skill(sim::Task, uint64_t seed);
+// speed multiplies every rate of the motion (position, angles, fingers; not the holds):
+// collect.play_speed, 1 = the tempo the skills were written at.
+std::unique_ptr<Skill> make_skill(sim::Task, uint64_t seed, float speed = 1.0f);
 
 // untargeted motions for play (reach somewhere, hover, partial door/drawer moves, gripper
 // fiddling, pause, and two block helpers: place a held block, stand a flat block upright);
 // `kind` in [0, kNumMotions), see motion_name().
 inline constexpr int kNumMotions = 8;
-std::unique_ptr<Skill> make_motion(int kind, uint64_t seed, const float* state19);
+std::unique_ptr<Skill> make_motion(int kind, uint64_t seed, const float* state19, float speed = 1.0f);
 const char* motion_name(int kind);
 
 }  // namespace mcil::actors

@@ -41,7 +41,8 @@ int cmd_skills(int argc, char** argv) {
     int ok = 0;
     double steps = 0;
     for (int64_t i = 0; i < starts; ++i) {
-      ok += actors::run_demo(env, t, base + static_cast<uint64_t>(t) * 10007ull + i, states, actions);
+      ok += actors::run_demo(env, t, base + static_cast<uint64_t>(t) * 10007ull + i, states, actions,
+                            cfg.collect().play_speed());
       steps += static_cast<double>(actions.size() / sim::kActionDim);
     }
     total_ok += ok;

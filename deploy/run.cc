@@ -179,12 +179,13 @@ int cmd_run(int argc, char** argv) {
   ::sigaction(SIGINT, &sa, nullptr);   // the children handle Ctrl-C; we carry on to the next stage
   ::sigaction(SIGTERM, &sa, nullptr);  // passed on to the stage; then everything stops
 
-  if (!has_shards(play)) {
-    const int rc = run_child(with_common({exe, "collect", "--out", play}));
-    if (rc != 0) throw std::runtime_error("collect failed (exit " + std::to_string(rc) + "); shards so far are kept in " + play);
-  } else {
-    MCIL_LOG(info) << "run: using the play shards in " << play;
-  }
+  // collect always runs: it finishes an interrupted collection, collects damaged shards again,
+  // skips whole ones, and refuses shards collected with other settings (collect.*, sim.*).
+  if (has_shards(play)) MCIL_LOG(info) << "run: using the play shards in " << play << " (collect checks them)";
+  const int rc = run_child(with_common({exe, "collect", "--out", play}));
+  if (rc != 0)
+    throw std::runtime_error("collect failed (exit " + std::to_string(rc) + "); shards so far are kept in " + play +
+                             " (another collect.* or sim.* than theirs: set replay.play_dir to another directory)");
   if (g_interrupted) return g_terminated ? 143 : 130;
   if (fs::exists(ann)) {
     // an annotation file written for another window range (train.window_min/max or

@@ -168,7 +168,7 @@ int64_t run_job(const ShardJob& job, const proto::CollectConfig& c, const proto:
       const uint64_t agent_seed =
           replay::derive_seed({c.seed(), kPlayTag, uint64_t(job.actor), uint64_t(job.index), uint64_t(episode), 1});
       env.reset(env_seed);
-      actors::PlayAgent agent(agent_seed);
+      actors::PlayAgent agent(agent_seed, c.play_speed());
       CommandNoise noise(c, replay::derive_seed({c.seed(), kPlayTag, uint64_t(job.actor), uint64_t(job.index),
                                                  uint64_t(episode), 2}));
       proto::Episode meta;
@@ -213,7 +213,7 @@ int64_t run_job(const ShardJob& job, const proto::CollectConfig& c, const proto:
         seed = replay::derive_seed({c.seed(), kDemoTag, uint64_t(job.task), uint64_t(d), uint64_t(attempt)});
         states.clear();
         actions.clear();
-        ok = actors::run_demo(env, task, seed, states, actions);
+        ok = actors::run_demo(env, task, seed, states, actions, c.play_speed());
       }
       const int64_t T = int64_t(actions.size() / sim::kActionDim);
       if (!ok || T == 0) {

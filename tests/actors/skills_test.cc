@@ -2,6 +2,7 @@
 // (the 50-start table is `mcil skills --starts 50`, see sim/README.md.)
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 
 #include "actors/play_agent.h"
@@ -70,6 +71,28 @@ TEST(Skills, ActionsStayInsideTheBoundsAndMoveSmoothly) {
       for (int d = 0; d < 3; ++d) EXPECT_LE(std::abs(a[d] - p[d]), 0.02f) << sim::task_name(static_cast<sim::Task>(i));
     }
   }
+}
+
+// collect.play_speed: a faster tempo shortens the long block tasks and still solves them.
+TEST(Skills, FasterTempoShortensTheLongTasksAndStillSolvesThem) {
+  proto::SimConfig cfg;
+  sim::Env env(sim::Scene::load(cfg), cfg);
+  std::vector<float> states, actions;
+  for (sim::Task task : {sim::Task::kGraspLift, sim::Task::kPutInShelf, sim::Task::kSweep, sim::Task::kPullOutShelf}) {
+    size_t steps_1 = 0, steps_fast = 0;
+    int ok_fast = 0;
+    for (int k = 0; k < 4; ++k) {
+      run_demo(env, task, 7000 + 13 * k, states, actions, 1.0f);
+      steps_1 += actions.size() / sim::kActionDim;
+      ok_fast += run_demo(env, task, 7000 + 13 * k, states, actions, 1.5f);
+      steps_fast += actions.size() / sim::kActionDim;
+    }
+    EXPECT_GE(ok_fast, 3) << sim::task_name(task);
+    EXPECT_LT(steps_fast, 0.85 * steps_1) << sim::task_name(task);
+  }
+  float s[sim::kStateDim] = {};
+  EXPECT_THROW(make_skill(sim::Task::kKnock, 1, 0.0f), std::invalid_argument);
+  EXPECT_THROW(make_motion(0, 1, s, std::nanf("")), std::invalid_argument);
 }
 
 TEST(Skills, MotionsRunAndFinish) {

@@ -52,7 +52,38 @@ TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
   std::ifstream log(d + "/log.txt");
   std::string text((std::istreambuf_iterator<char>(log)), {});
   EXPECT_NE(text.find("using the play shards"), std::string::npos);
+  EXPECT_NE(text.find("0 to collect"), std::string::npos) << "collect checks the shards and has nothing to do";
   EXPECT_NE(text.find("--resume"), std::string::npos);
+  fs::remove_all(dir);
+}
+
+// play collected with other settings is refused with the reason, not trained on; the shards stay.
+TEST(Run, RefusesPlayCollectedWithOtherSettings) {
+  const fs::path dir = fs::temp_directory_path() / ("mcil_run_mismatch_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string d = dir.string();
+  const std::string collect = std::string(MCIL_BINARY_DIR "/mcil collect --out ") + d + "/play --set collect.hours=0.01 > " +
+                              d + "/collect.txt 2>&1";
+  ASSERT_EQ(std::system(collect.c_str()), 0) << "see " << d << "/collect.txt";
+  auto shards = [&] {
+    int n = 0;
+    for (const auto& e : fs::directory_iterator(d + "/play")) n += e.path().extension() == ".shard";
+    return n;
+  };
+  const int before = shards();
+  ASSERT_GT(before, 0);
+  const std::string cmd = std::string(MCIL_BINARY_DIR "/mcil run --minutes 0.1 --episodes-per-task 1") +
+                          " --set collect.hours=0.01 --set collect.play_speed=1.5 --set replay.play_dir=" + d +
+                          "/play --set replay.annotations=" + d + "/ann.bin --dir " + d + "/run" + joined(endpoint_sets(d)) +
+                          " > " + d + "/log.txt 2>&1";
+  EXPECT_NE(std::system(cmd.c_str()), 0);
+  std::ifstream log(d + "/log.txt");
+  std::string text((std::istreambuf_iterator<char>(log)), {});
+  EXPECT_NE(text.find("collected with other settings"), std::string::npos) << text;
+  EXPECT_NE(text.find("play_speed"), std::string::npos) << text;
+  EXPECT_FALSE(fs::exists(d + "/ann.bin")) << "nothing after collect should have run";
+  EXPECT_EQ(shards(), before);
   fs::remove_all(dir);
 }
 

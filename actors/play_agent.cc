@@ -103,7 +103,8 @@ void PlayAgent::act(const float* s, float* a) {
 }
 
 bool run_demo(Env& env, Task task, uint64_t seed, std::vector<float>& states, std::vector<float>& actions,
-              float speed, int max_steps) {
+              float speed) {
+  constexpr int max_steps = 300;
   Rng rng(seed);
   float start[kStateDim], s[kStateDim], a[kActionDim];
   sample_valid_start(task, rng, start);

@@ -44,9 +44,10 @@ class PlayAgent {
 };
 
 // demonstrations: an isolated episode of `task` from a valid start (env reset inside, start drawn
-// from `seed`); runs the scripted skill at `speed` until it finishes (at most max_steps control steps).
+// from `seed`); runs the scripted skill at `speed` (make_skill) until it finishes, at most 300
+// control steps (the slowest skill at the lowest speed takes about 250).
 // states: T*19 (the state before each action), actions: T*8. returns whether the oracle saw success.
 bool run_demo(sim::Env& env, sim::Task task, uint64_t seed, std::vector<float>& states, std::vector<float>& actions,
-              float speed = 1.0f, int max_steps = 300);
+              float speed = 1.0f);
 
 }  // namespace mcil::actors

@@ -575,8 +575,11 @@ std::unique_ptr<Scripted> scripted_motion(int kind, uint64_t seed, const float* 
 }
 
 void check_speed(float speed) {
-  if (!(speed >= 0.25f && speed <= 4.0f))
-    throw std::invalid_argument("actors: skill speed must be in [0.25, 4], got " + std::to_string(speed));
+  // measured range (`mcil skills --set collect.play_speed=S`): every skill ends well inside
+  // run_demo's and the play agent's step caps, and all 18 succeed.
+  if (!(speed >= kMinSpeed && speed <= kMaxSpeed))
+    throw std::invalid_argument("actors: skill speed must be in [" + std::to_string(kMinSpeed) + ", " +
+                                std::to_string(kMaxSpeed) + "], got " + std::to_string(speed));
 }
 }  // namespace
 

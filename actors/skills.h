@@ -17,7 +17,9 @@ class Skill {
 };
 
 // speed multiplies every rate of the motion (position, angles, fingers; not the holds):
-// collect.play_speed, 1 = the tempo the skills were written at.
+// collect.play_speed, 1 = the tempo the skills were written at; in [kMinSpeed, kMaxSpeed], else
+// std::invalid_argument.
+inline constexpr float kMinSpeed = 0.75f, kMaxSpeed = 2.0f;
 std::unique_ptr<Skill> make_skill(sim::Task, uint64_t seed, float speed = 1.0f);
 
 // untargeted motions for play (reach somewhere, hover, partial door/drawer moves, gripper

@@ -1,4 +1,5 @@
-// `mcil run`: the main job on one machine. collects play if none exists, annotates it, trains
+// `mcil run`: the main job on one machine. collects play (or finishes and checks the play that
+// replay.play_dir holds), annotates it, trains
 // (`mcil learn`, MPI ranks when --ranks > 1), then evaluates the final checkpoint on the standard
 // benchmark (evaluator/benchmark.h; Multi-18 alone with --episodes-per-task) and prints its table.
 // Each stage is a child `mcil` process, so a stage's failure is
@@ -135,8 +136,9 @@ bool has_shards(const std::string& dir) {
 
 int cmd_run(int argc, char** argv) {
   Flags f("run",
-          "The main job on one machine: collect play if none exists, annotate it, train a LangLfP policy,\n"
-          "evaluate it on the standard benchmark and print its table. Reruns reuse data and resume training.\n"
+          "The main job on one machine: collect play (or finish and check the play already there), annotate it,\n"
+          "train a LangLfP policy, evaluate it on the standard benchmark and print its table. Reruns reuse data\n"
+          "of the same collect/sim settings (other settings are refused) and resume training.\n"
           "Ctrl-C (or SIGINT to this process) ends training with a final checkpoint, then evaluates it;\n"
           "SIGTERM ends training with a final checkpoint and stops everything without evaluating (exit 143).");
   f.add_config_flags();
@@ -182,11 +184,14 @@ int cmd_run(int argc, char** argv) {
   // collect always runs: it finishes an interrupted collection, collects damaged shards again,
   // skips whole ones, and refuses shards collected with other settings (collect.*, sim.*).
   if (has_shards(play)) MCIL_LOG(info) << "run: using the play shards in " << play << " (collect checks them)";
+  if (cfg.collect().mode() != "play")
+    throw ConfigError("run: trains from play (collect.mode \"play\"), this config collects \"" + cfg.collect().mode() +
+                    "\"; collect demonstrations with `mcil collect --mode demos --out <replay.demo_dir>`");
   const int rc = run_child(with_common({exe, "collect", "--out", play}));
-  if (rc != 0)
-    throw std::runtime_error("collect failed (exit " + std::to_string(rc) + "); shards so far are kept in " + play +
-                             " (another collect.* or sim.* than theirs: set replay.play_dir to another directory)");
   if (g_interrupted) return g_terminated ? 143 : 130;
+  if (rc != 0)
+    throw std::runtime_error("collect failed (exit " + std::to_string(rc) + ", its reason above); shards so far are kept in " +
+                             play);
   if (fs::exists(ann)) {
     // an annotation file written for another window range (train.window_min/max or
     // model.control_stride changed) would be refused by the learner: set it aside, write anew.

@@ -177,8 +177,11 @@ namespace {
 
 class ScriptedAgent : public Agent {
  public:
+  explicit ScriptedAgent(float speed) : speed_(speed) {}
   void begin_episode(uint64_t seed) override { rng_.seed(seed); }
-  void begin_stage(Task task, const std::string&, const float*) override { skill_ = actors::make_skill(task, rng_()); }
+  void begin_stage(Task task, const std::string&, const float*) override {
+    skill_ = actors::make_skill(task, rng_(), speed_);
+  }
   void act(sim::Env&, const float* s, float* a) override {
     if (skill_ && skill_->act(s, a)) return;
     skill_.reset();  // finished: hold the gripper where it is, fingers as they are
@@ -186,6 +189,7 @@ class ScriptedAgent : public Agent {
   }
 
  private:
+  float speed_;
   sim::Rng rng_;
   std::unique_ptr<actors::Skill> skill_;
 };
@@ -255,9 +259,10 @@ class PolicyAgent : public Agent {
         policy_.set_goal_task(static_cast<int>(task));
         break;
       case Method::kGoalState: {
-        // the goal a test demonstration would show: the scripted skill's end state from here.
+        // the goal a test demonstration would show: the scripted skill's end state from here, at
+        // the tempo of the play the model learned from.
         demo_env_->pose(start);
-        auto skill = actors::make_skill(task, rng_());
+        auto skill = actors::make_skill(task, rng_(), tm_.cfg.collect().play_speed());
         float s[sim::kStateDim], a[sim::kActionDim];
         for (int t = 0; t < 300; ++t) {
           demo_env_->state(s);
@@ -297,7 +302,7 @@ class PolicyAgent : public Agent {
 
 }  // namespace
 
-std::unique_ptr<Agent> make_scripted_agent() { return std::make_unique<ScriptedAgent>(); }
+std::unique_ptr<Agent> make_scripted_agent(float speed) { return std::make_unique<ScriptedAgent>(speed); }
 
 std::unique_ptr<Agent> make_policy_agent(const TrainedModel& tm, Method method, std::shared_ptr<const sim::Scene> scene,
                                          const EmbeddingTable* embeddings) {

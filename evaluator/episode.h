@@ -89,8 +89,8 @@ class Agent {
   virtual void act(sim::Env& env, const float* state19, float* action8) = 0;
 };
 
-// the scripted skill of each stage's task (a finished skill holds still).
-std::unique_ptr<Agent> make_scripted_agent();
+// the scripted skill of each stage's task at `speed` (collect.play_speed; a finished skill holds still).
+std::unique_ptr<Agent> make_scripted_agent(float speed);
 
 // sentence embeddings of every instruction, computed once before the evaluators fork.
 using EmbeddingTable = std::unordered_map<std::string, std::vector<float>>;

@@ -209,7 +209,7 @@ int cmd_eval(int argc, char** argv) {
     auto env = std::make_shared<sim::Env>(scene, sc);
     std::shared_ptr<eval::Agent> agent =
         method == eval::Method::kScripted
-            ? std::shared_ptr<eval::Agent>(eval::make_scripted_agent())
+            ? std::shared_ptr<eval::Agent>(eval::make_scripted_agent(tm.cfg.collect().play_speed()))
             : std::shared_ptr<eval::Agent>(eval::make_policy_agent(tm, method, scene, &emb));
     auto stages = std::make_shared<std::vector<eval::StageResult>>();
     return [&, env, agent, stages, e](int i) {

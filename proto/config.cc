@@ -198,7 +198,7 @@ void validate_config(const proto::Config& c) {
   if (co.demos_per_task() <= 0) bad("collect.demos_per_task", "must be positive");
   if (!(co.noise_pos() >= 0 && co.noise_pos() <= 0.1)) bad("collect.noise_pos", "must be in [0, 0.1] m");
   if (!(co.noise_rot() >= 0 && co.noise_rot() <= 1)) bad("collect.noise_rot", "must be in [0, 1] rad");
-  if (!(co.play_speed() >= 0.25 && co.play_speed() <= 4)) bad("collect.play_speed", "must be in [0.25, 4]");
+  if (!(co.play_speed() >= 0.75 && co.play_speed() <= 2)) bad("collect.play_speed", "must be in [0.75, 2] (actors/skills.h)");
   if (!(co.noise_corr() >= 0 && co.noise_corr() < 1)) bad("collect.noise_corr", "must be in [0, 1)");
   const auto& l = c.lang();
   if (l.encoder() != "scratch" && l.encoder() != "pretrained") bad("lang.encoder", "must be \"scratch\" or \"pretrained\"");

@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <map>
 #include <random>
+#include <set>
 
 #include "actors/collect/events.h"
 #include "actors/play_agent.h"
@@ -40,6 +41,9 @@ std::string pad(int64_t v, int width) {
 
 // seed stream tags, so play and demo seeds never coincide.
 constexpr uint64_t kPlayTag = 0x706c6179, kDemoTag = 0x64656d6f;
+// how to go on when the directory holds another collection's shards.
+constexpr const char* kOtherOut =
+    "use another --out (mcil run: replay.play_dir, with replay.annotations beside it) or the same settings";
 
 }  // namespace
 
@@ -350,6 +354,16 @@ int cmd_collect(int argc, char** argv) {
   }
 
   const auto plan = collect::plan_collection(cfg.collect(), cfg.sim());
+  // a shard this plan would not write is another collection's (other hours, mode, actors):
+  // mixing the two would train on data nobody asked for.
+  std::set<std::string> planned;
+  for (const auto& j : plan) planned.insert(j.name);
+  for (const auto& ent : fs::directory_iterator(out)) {
+    const std::string name = ent.path().filename().string();
+    if (ent.path().extension() == replay::kShardSuffix && !planned.count(name))
+      throw ConfigError(out + "/" + name + " is not part of this collection (" + cfg.collect().mode() + ", " +
+                        std::to_string(plan.size()) + " shards): it was collected with other settings; " + collect::kOtherOut);
+  }
   std::map<int, std::vector<ShardJob>> jobs_by_actor;
   int64_t done = 0, done_frames = 0;
   for (const auto& j : plan) {
@@ -359,8 +373,7 @@ int cmd_collect(int argc, char** argv) {
         auto s = replay::Shard::open(path, replay::Verify::kStateAction);
         const std::string why = collect::plan_mismatch(s->header(), cfg.collect(), cfg.sim());
         if (!why.empty())
-          throw ConfigError(path + " was collected with other settings (" + why +
-                            "); use another --out or the same settings");
+          throw ConfigError(path + " was collected with other settings (" + why + "); " + collect::kOtherOut);
         ++done;
         done_frames += s->frames();
         continue;

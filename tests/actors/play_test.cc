@@ -1,6 +1,7 @@
 // the play agent: one long stream in which every task family appears, succeeding, many times.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
 #include <string>
 
@@ -53,6 +54,40 @@ TEST(PlayAgent, LongStreamCoversEveryTask) {
   EXPECT_GE(motions, 20);
   EXPECT_LE(resets, 10);
   EXPECT_GE(agent.behaviours_started(), 200);
+}
+
+// collect.play_speed reaches every behaviour the agent starts: at speed 2 the same number of
+// frames holds many more behaviours, and no single one runs longer than at speed 1.
+TEST(PlayAgent, FasterTempoFitsMoreBehavioursInTheSameFrames) {
+  proto::SimConfig cfg;
+  auto scene = sim::Scene::load(cfg);
+  auto run = [&](float speed, int* longest) {
+    sim::Env env(scene, cfg);
+    env.reset(7);
+    PlayAgent agent(11, speed);
+    float s[sim::kStateDim], a[sim::kActionDim];
+    std::string cur;
+    int len = 0;
+    *longest = 0;
+    for (int t = 0; t < 6000; ++t) {
+      env.state(s);
+      if (sim::scene_lost(s) || agent.wants_reset()) {
+        env.reset(1000 + t);
+        agent.reset();
+        env.state(s);
+      }
+      agent.act(s, a);
+      len = agent.current_behaviour() == cur ? len + 1 : 1;
+      cur = agent.current_behaviour();
+      *longest = std::max(*longest, len);
+      env.step(a);
+    }
+    return agent.behaviours_started();
+  };
+  int longest_1 = 0, longest_2 = 0;
+  const int64_t at_1 = run(1.0f, &longest_1), at_2 = run(2.0f, &longest_2);
+  EXPECT_GT(at_2, at_1 * 13 / 10) << "speed 1: " << at_1 << " behaviours, speed 2: " << at_2;
+  EXPECT_LT(longest_2, longest_1) << "the longest behaviour at speed 2 should be shorter";
 }
 
 TEST(PlayAgent, SameSeedSameStream) {

@@ -90,8 +90,24 @@ TEST(Skills, FasterTempoShortensTheLongTasksAndStillSolvesThem) {
     EXPECT_GE(ok_fast, 3) << sim::task_name(task);
     EXPECT_LT(steps_fast, 0.85 * steps_1) << sim::task_name(task);
   }
+  // the gripper fiddle (kind 4) moves only fingers and yaw: their rates scale too.
+  auto fiddle_steps = [&](float speed) {
+    env.reset(3);
+    float st[sim::kStateDim], a[sim::kActionDim];
+    env.state(st);
+    auto m = make_motion(4, 5, st, speed);
+    int t = 0;
+    for (; t < 400; ++t) {
+      env.state(st);
+      if (!m->act(st, a)) break;
+      env.step(a);
+    }
+    return t;
+  };
+  EXPECT_LT(fiddle_steps(2.0f), 0.8 * fiddle_steps(1.0f));
   float s[sim::kStateDim] = {};
   EXPECT_THROW(make_skill(sim::Task::kKnock, 1, 0.0f), std::invalid_argument);
+  EXPECT_THROW(make_skill(sim::Task::kKnock, 1, kMaxSpeed * 1.01f), std::invalid_argument);
   EXPECT_THROW(make_motion(0, 1, s, std::nanf("")), std::invalid_argument);
 }
 

@@ -272,6 +272,10 @@ TEST(CollectCli, DemosOfEveryTask) {
   EXPECT_EQ(tasks.size(), 18u);
   ASSERT_EQ(run(kMcil + " inspect --episodes " + d / "demos", &out), 0) << out;
   EXPECT_NE(out.find("demonstrated tasks: open_drawer"), std::string::npos) << out;
+  // play into the demonstrations' directory: their shards are not part of that plan, refused.
+  EXPECT_NE(run(kMcil + " collect --hours 0.002 --actors 1 --out " + d / "demos", &out), 0);
+  EXPECT_NE(out.find("not part of this collection"), std::string::npos) << out;
+  EXPECT_EQ(replay::ShardSet::open_dir(d / "demos").num_shards(), 18u) << "nothing written, nothing removed";
 }
 
 TEST(CollectCli, BadFlagsAreNamed) {

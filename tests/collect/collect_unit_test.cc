@@ -68,6 +68,20 @@ TEST(Plan, MismatchNamesTheField) {
   EXPECT_NE(plan_mismatch(h, d.collect(), d.sim()).find("pixels"), std::string::npos);
 }
 
+// collect.play_speed joined the plan later: a shard written before (no such field) is play at
+// speed 1, and play at another speed is not.
+TEST(Plan, ShardsWithoutPlaySpeedArePlayAtSpeedOne) {
+  proto::Config old_cfg = load_config("cpu", {"collect.seed=3"});
+  old_cfg.mutable_collect()->clear_play_speed();
+  proto::ShardHeader h;
+  *h.mutable_collect() = plan_identity(old_cfg.collect());
+  *h.mutable_sim() = old_cfg.sim();
+  ASSERT_FALSE(h.collect().has_play_speed());
+  EXPECT_EQ(plan_mismatch(h, load_config("cpu", {"collect.seed=3", "collect.play_speed=1"}).collect(), old_cfg.sim()), "");
+  const proto::Config fast = load_config("cpu", {"collect.seed=3", "collect.play_speed=1.5"});
+  EXPECT_NE(plan_mismatch(h, fast.collect(), fast.sim()).find("play_speed"), std::string::npos);
+}
+
 // a scene at rest: the first states the env gives after a reset.
 std::vector<float> rest_state() {
   auto scene = sim::Scene::load_default();

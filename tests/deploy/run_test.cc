@@ -52,7 +52,7 @@ TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
   std::ifstream log(d + "/log.txt");
   std::string text((std::istreambuf_iterator<char>(log)), {});
   EXPECT_NE(text.find("using the play shards"), std::string::npos);
-  EXPECT_NE(text.find("0 to collect"), std::string::npos) << "collect checks the shards and has nothing to do";
+  EXPECT_NE(text.find(", 0 to collect"), std::string::npos) << "collect checks the shards and has nothing to do";
   EXPECT_NE(text.find("--resume"), std::string::npos);
   fs::remove_all(dir);
 }
@@ -81,7 +81,7 @@ TEST(Run, RefusesPlayCollectedWithOtherSettings) {
   std::ifstream log(d + "/log.txt");
   std::string text((std::istreambuf_iterator<char>(log)), {});
   EXPECT_NE(text.find("collected with other settings"), std::string::npos) << text;
-  EXPECT_NE(text.find("play_speed"), std::string::npos) << text;
+  EXPECT_NE(text.find("modified: play_speed"), std::string::npos) << "the differing field, not only the command line: " << text;
   EXPECT_FALSE(fs::exists(d + "/ann.bin")) << "nothing after collect should have run";
   EXPECT_EQ(shards(), before);
   fs::remove_all(dir);

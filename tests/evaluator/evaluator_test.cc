@@ -266,7 +266,7 @@ TEST(Runner, ScriptedOracleSucceedsOnMostOfMulti18) {
   BenchmarkOptions bo;
   bo.episodes_per_task = 2;
   const auto work = make_work_list(bo, load_instructions("test"));
-  auto agent = make_scripted_agent();
+  auto agent = make_scripted_agent(1.0f);
   std::vector<StageResult> st;
   int ok = 0;
   for (const auto& e : work) {
@@ -284,7 +284,7 @@ TEST(Runner, ScriptedOracleSucceedsOnMostOfMulti18) {
 // scripted for the stages in `solve`, holding still in the others.
 class PartialAgent : public Agent {
  public:
-  explicit PartialAgent(std::set<int> solve) : solve_(std::move(solve)), inner_(make_scripted_agent()) {}
+  explicit PartialAgent(std::set<int> solve) : solve_(std::move(solve)), inner_(make_scripted_agent(1.0f)) {}
   void begin_episode(uint64_t seed) override {
     stage_ = -1;
     inner_->begin_episode(seed);

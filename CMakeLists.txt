@@ -57,6 +57,26 @@ foreach(part common proto net sim nn model lang actors replay learner evaluator 
   endif()
 endforeach()
 add_subdirectory(tests)
+
+# the `import mcil` Python module (python/), for Debian's /usr/bin/python3 (not a python3 earlier on
+# PATH): built when pybind11 (pybind11-dev) and that Python's headers (python3-dev) are found, never
+# in ASan builds (a plain interpreter cannot load a sanitized module).
+set(MCIL_PYTHON /usr/bin/python3 CACHE FILEPATH "the Python the mcil module is built for and tested with")
+if(NOT CMAKE_BUILD_TYPE STREQUAL "ASan" AND EXISTS ${CMAKE_SOURCE_DIR}/python/CMakeLists.txt)
+  set(Python3_EXECUTABLE ${MCIL_PYTHON})
+  set(PYTHON_EXECUTABLE ${MCIL_PYTHON})  # pybind11's older (FindPythonLibsNew) mode
+  find_package(Python3 COMPONENTS Interpreter Development.Module QUIET)
+  if(Python3_FOUND)
+    find_package(pybind11 CONFIG QUIET)
+  endif()
+endif()
+if(pybind11_FOUND)
+  add_subdirectory(python)
+else()
+  message(STATUS "python: pybind11-dev or the headers of ${MCIL_PYTHON} not found (or an ASan build); "
+                 "the mcil Python module is not built")
+endif()
+
 if(benchmark_FOUND AND EXISTS ${CMAKE_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)
 endif()

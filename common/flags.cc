@@ -1,5 +1,6 @@
 #include "common/flags.h"
 
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 
@@ -93,10 +94,11 @@ double Flags::f64(const std::string& name) const {
   try {
     size_t used = 0;
     double x = std::stod(v, &used);
-    if (used != v.size()) throw std::invalid_argument(v);
+    // stod reads "nan" and "inf" too, which no flag means
+    if (used != v.size() || !std::isfinite(x)) throw std::invalid_argument(v);
     return x;
   } catch (const std::exception&) {
-    throw FlagError(command_ + ": --" + name + " wants a number, got '" + v + "'");
+    throw FlagError(command_ + ": --" + name + " wants a finite number, got '" + v + "'");
   }
 }
 

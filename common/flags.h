@@ -28,7 +28,7 @@ class Flags {
 
   std::string str(const std::string& name) const;
   int64_t i64(const std::string& name) const;
-  double f64(const std::string& name) const;
+  double f64(const std::string& name) const;  // a finite number: "nan" and "inf" throw FlagError
   bool on(const std::string& name) const;
   bool given(const std::string& name) const;  // set on the command line (not just defaulted)
   const std::vector<std::string>& overrides() const { return sets_; }

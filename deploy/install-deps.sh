@@ -14,6 +14,7 @@ PKGS=(
   libpng-dev zlib1g-dev
   python3-torch libopenblas0-openmp
   python3-yaml python3-matplotlib shellcheck
+  pybind11-dev python3-dev python3-numpy python3-pytest
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -328,11 +328,19 @@ void run_episode(sim::Env& env, Agent& agent, const EpisodeSpec& ep, const Stage
     r.valid = sim::task_valid(task, start);
     r.steps = timing.timeout_steps;
     agent.begin_stage(task, ep.instructions[k], start);
+    bool other_valid[sim::kNumTasks], other_seen[sim::kNumTasks] = {};
+    for (int o = 0; o < sim::kNumTasks; ++o)
+      other_valid[o] = static_cast<Task>(o) != task && sim::task_valid(static_cast<Task>(o), start);
     for (int t = 0; t < timing.timeout_steps; ++t) {
       env.state(s);
       agent.act(env, s, a);
       env.step(a);
       env.state(s);
+      for (int o = 0; o < sim::kNumTasks; ++o)
+        if (other_valid[o] && !other_seen[o] && sim::task_success(static_cast<Task>(o), start, s)) {
+          other_seen[o] = true;
+          r.other_done.push_back(static_cast<Task>(o));
+        }
       // a stage that was impossible at its start (e.g. after a failed stage) never counts,
       // even if the oracle's end condition already holds (close_drawer on a closed drawer).
       if (r.valid && sim::task_success(task, start, s)) {

@@ -107,6 +107,9 @@ struct StageResult {
   bool valid = false;      // task_valid at the stage start (later chain stages may not be after a failure)
   bool success = false;    // valid and task_success within the timeout
   int steps = 0;           // steps until success (timeout_steps if none; 0 if not attempted)
+  // the other tasks valid at the stage start whose end condition held at some step of the stage,
+  // in the order first seen: what the policy did instead of (or on the way to) the task.
+  std::vector<sim::Task> other_done;
 };
 
 // what a Chain-N sequence does after a stage that was not done within the timeout.

@@ -36,6 +36,8 @@ std::string record_to_json(const EpisodeRecord& r) {
     j["success"] = r.success;
     j["valid"] = r.valid;
     j["steps"] = r.steps;
+    const bool any_other = std::any_of(r.other_done.begin(), r.other_done.end(), [](const auto& v) { return !v.empty(); });
+    if (any_other) j["other_done"] = r.other_done;
   }
   return j.dump();
 }
@@ -75,6 +77,13 @@ EpisodeRecord record_from_json(const std::string& line, const std::string& origi
       r.success = j.at("success").get<std::vector<bool>>();
       r.valid = j.value("valid", std::vector<bool>());
       r.steps = j.value("steps", std::vector<int>());
+      r.other_done = j.value("other_done", std::vector<std::vector<std::string>>());
+      if (!r.other_done.empty() && r.other_done.size() != r.tasks.size())
+        throw std::runtime_error("other_done has " + std::to_string(r.other_done.size()) + " stages, tasks " +
+                                 std::to_string(r.tasks.size()));
+      for (const auto& stage : r.other_done)
+        for (const auto& t : stage)
+          if (!sim::task_from_name(t)) throw std::runtime_error("other_done: unknown task '" + t + "'");
       if (r.success.size() != r.tasks.size())
         throw std::runtime_error("success has " + std::to_string(r.success.size()) + " stages, tasks " +
                                  std::to_string(r.tasks.size()));
@@ -106,6 +115,8 @@ EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>&
     r.success.push_back(s.success);
     r.valid.push_back(s.valid);
     r.steps.push_back(s.steps);
+    auto& other = r.other_done.emplace_back();
+    for (auto t : s.other_done) other.emplace_back(sim::task_name(t));
   }
   r.seed = ep.seed;
   r.episode = ep.index;
@@ -177,6 +188,8 @@ std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs) {
       TaskCell& c = s.tasks[r.tasks[0]];
       ++c.n;
       c.ok += r.success[0] ? 1 : 0;
+      if (!r.success[0] && !r.other_done.empty())
+        for (const auto& t : r.other_done[0]) ++c.failed_did[t];
     } else {
       auto& by_len = r.chain_protocol == "paper" ? s.chains : s.chains_continue;
       ChainCell& c = by_len[static_cast<int>(r.tasks.size())];
@@ -200,6 +213,16 @@ std::vector<std::pair<std::string, TaskCell>> ordered_tasks(const Summary& s) {
   }
   return v;
 }
+
+// "  failed: grasp_lift 12, push_red 3": the three other tasks most often done in failed episodes.
+std::string failed_did_note(const TaskCell& c) {
+  std::vector<std::pair<std::string, int>> v(c.failed_did.begin(), c.failed_did.end());
+  std::stable_sort(v.begin(), v.end(), [](const auto& a, const auto& b) { return a.second > b.second; });
+  std::string note;
+  for (size_t i = 0; i < v.size() && i < 3; ++i)
+    note += (i ? ", " : "  failed: ") + v[i].first + " " + std::to_string(v[i].second);
+  return note;
+}
 }  // namespace
 
 std::string format_table(const Summary& s) {
@@ -215,9 +238,9 @@ std::string format_table(const Summary& s) {
   const auto tasks = ordered_tasks(s);
   for (const auto& [name, c] : tasks) {
     const Interval ci = wilson95(c.ok, c.n);
-    std::snprintf(buf, sizeof buf, "%-16s %7.1f%% %4d/%-4d [%5.1f, %5.1f]\n", name.c_str(), 100.0 * c.ok / c.n, c.ok,
+    std::snprintf(buf, sizeof buf, "%-16s %7.1f%% %4d/%-4d [%5.1f, %5.1f]", name.c_str(), 100.0 * c.ok / c.n, c.ok,
                   c.n, 100 * ci.lo, 100 * ci.hi);
-    o << buf;
+    o << buf << failed_did_note(c) << "\n";
     ok += c.ok;
     n += c.n;
     mean += static_cast<double>(c.ok) / c.n;

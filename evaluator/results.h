@@ -6,7 +6,8 @@
 // chain lines also carry "chain_protocol" ("paper" or "continue"; a line without it was made
 // before the field existed, by the continue protocol); under the paper's protocol the stages after
 // a timed-out one are not attempted: success and valid false, steps 0. optional fields:
-// "instruction_set" (test, people, ... or a file) and "eval_seed" (the benchmark seed).
+// "instruction_set" (test, people, ... or a file), "eval_seed" (the benchmark seed) and
+// "other_done" (per stage, the other tasks done during it: StageResult::other_done).
 // lost episodes are written as {"format":1,"lost":true,"episode":i,...} and counted apart.
 #pragma once
 #include <cstdint>
@@ -27,6 +28,7 @@ struct EpisodeRecord {
   std::vector<std::string> tasks, instructions;
   std::vector<bool> success, valid;
   std::vector<int> steps;
+  std::vector<std::vector<std::string>> other_done;  // per stage (empty: not recorded)
   uint64_t seed = 0;
   int episode = 0, evaluator = 0;
   bool lost = false;
@@ -55,6 +57,8 @@ Interval bootstrap95(const std::vector<double>& x, int resamples = 2000, uint64_
 
 struct TaskCell {
   int ok = 0, n = 0;
+  // over the failed episodes: how many did each other task instead (StageResult::other_done)
+  std::map<std::string, int> failed_did;
 };
 struct ChainCell {
   std::vector<double> scores;  // share of stages completed, per sequence
@@ -72,7 +76,8 @@ struct Summary {
 };
 std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs);
 
-// the paper-style table: per-task success % (k/n) [95% CI], Multi-18 average, Chain-N scores.
+// the paper-style table: per-task success % (k/n) [95% CI], Multi-18 average, Chain-N scores;
+// beside each task, the other tasks its failed episodes did most often ("failed: grasp_lift 12").
 std::string format_table(const Summary& s);
 // a bar chart of per-task success (and Chain-N) with CI whiskers; throws IoError naming the path.
 void write_bar_chart(const std::string& path, const Summary& s);

@@ -4,6 +4,7 @@
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
+#include "learner/checkpoints.h"
 #include "proto/checkpoint.pb.h"
 #include "proto/config.h"
 
@@ -14,6 +15,7 @@ void save_trained_model(const std::string& path, const model::Model& m, const pr
   state.extra[kModelFormatKey] = kModelFormat;
   state.extra[kConfigKey] = config_to_text(cfg);
   if (tok) state.extra[kTokenizerKey] = tok->serialize();
+  learner::check_finite(path, m.params(), adam);
   nn::save_checkpoint(path, m.params(), adam, state);
 }
 
@@ -75,6 +77,7 @@ TrainedModel load_trained_model(const std::string& path) {
   }
   try {
     tm.step = nn::load_checkpoint(path, tm.model->params(), nullptr).step;
+    learner::check_finite(path, tm.model->params());
   } catch (const std::exception& e) {
     throw ModelFileError(std::string("model checkpoint: ") + e.what());
   }

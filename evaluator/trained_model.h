@@ -38,14 +38,15 @@ struct TrainedModel {
 };
 
 // writes params (and adam, may be null) plus the config and tokenizer (may be null) to `path`
-// atomically. `state.extra` may hold more keys (the mcil.* keys are overwritten).
+// atomically. `state.extra` may hold more keys (the mcil.* keys are overwritten). throws
+// nn::CheckpointError naming the tensor, writing nothing, if a value is NaN or infinite.
 void save_trained_model(const std::string& path, const model::Model& m, const proto::Config& cfg,
                         const lang::Tokenizer* tok, const nn::Adam* adam = nullptr, nn::CheckpointState state = {});
 
 // reads the header's extra state, rebuilds the Model from the stored config and loads the
 // parameters (names and shapes checked by nn::load_checkpoint). throws ModelFileError naming
 // the path: missing file, bad magic, truncated/damaged header, no stored config, a config that
-// does not parse or validate, or any checkpoint error.
+// does not parse or validate, any checkpoint error, or a NaN/infinite parameter (named).
 TrainedModel load_trained_model(const std::string& path);
 
 }  // namespace mcil::eval

@@ -153,7 +153,8 @@ Tokenizer Tokenizer::train(const std::vector<std::string>& corpus, int vocab_siz
     throw TokenizerError("tokenizer: vocab_size " + std::to_string(vocab_size) + " is below " +
                          std::to_string(kMinVocab + oov_buckets) + " (padding + 256 bytes + " +
                          std::to_string(oov_buckets) + " oov buckets)");
-  if (max_tokens < 1) throw TokenizerError("tokenizer: max_tokens must be at least 1");
+  if (max_tokens < 1 || max_tokens > kMaxTokensLimit)
+    throw TokenizerError("tokenizer: max_tokens must be in 1.." + std::to_string(kMaxTokensLimit));
   Tokenizer tok;
   tok.max_tokens_ = max_tokens;
   tok.oov_buckets_ = oov_buckets;
@@ -297,18 +298,28 @@ Tokenizer Tokenizer::parse(std::string_view text, std::string_view origin) {
   const int64_t max_tokens = field(2, "max_tokens");
   const int64_t k_oov = field(3, "oov_buckets");
   const int64_t m = field(4, "merges");
-  if (max_tokens < 1) throw fail(3, "max_tokens must be at least 1");
+  if (max_tokens < 1 || max_tokens > kMaxTokensLimit)
+    throw fail(3, "max_tokens must be in 1.." + std::to_string(kMaxTokensLimit));
+  // counts are bounded by the file before a sum or an allocation uses them: 'seen' has one
+  // character per id, and each merge and word a line.
+  const int64_t n_lines = static_cast<int64_t>(lines.size());
+  if (vocab > static_cast<int64_t>(text.size()) || k_oov > vocab || m > n_lines)
+    throw fail(0, "counts larger than the file itself (damaged)");
   if (vocab != kFirstMergeId + m + k_oov) throw fail(2, "vocab_size disagrees with the merges and oov buckets");
   if (lines.size() < static_cast<size_t>(5 + m + 3))
     throw fail(0, "too few lines for " + std::to_string(m) + " merges");
   const int64_t n_words = field(static_cast<size_t>(5 + m), "words");
-  if (lines.size() != static_cast<size_t>(5 + m + 1 + n_words + 2))
+  if (n_words > n_lines || lines.size() != static_cast<size_t>(5 + m + 1 + n_words + 2))
     throw fail(0,
                "wrong number of lines for " + std::to_string(m) + " merges and " + std::to_string(n_words) + " words");
   Tokenizer tok;
   tok.max_tokens_ = static_cast<int>(max_tokens);
   tok.oov_buckets_ = static_cast<int>(k_oov);
   std::map<std::pair<int32_t, int32_t>, int> dup;
+  // bytes per id: a merge never makes a token longer than a word and its marker (each doubling
+  // merge of a crafted file would double the memory otherwise).
+  std::vector<size_t> length(kFirstMergeId, 1);
+  length[kPadId] = 0;
   for (int64_t k = 0; k < m; ++k) {
     const int line = static_cast<int>(6 + k);
     long long a = -1, b = -1;
@@ -319,6 +330,10 @@ Tokenizer Tokenizer::parse(std::string_view text, std::string_view origin) {
     if (a < kFirstByteId || b < kFirstByteId || a >= limit || b >= limit)
       throw fail(line, "merge uses an id outside [1, " + std::to_string(limit) + ")");
     if (dup[{static_cast<int32_t>(a), static_cast<int32_t>(b)}]++) throw fail(line, "duplicate merge");
+    const size_t n = length[static_cast<size_t>(a)] + length[static_cast<size_t>(b)];
+    if (n > static_cast<size_t>(kMaxPieceBytes) + 1)
+      throw fail(line, "merge makes a token of " + std::to_string(n) + " bytes, longer than any word");
+    length.push_back(n);
     tok.merges_.emplace_back(static_cast<int32_t>(a), static_cast<int32_t>(b));
   }
   for (int64_t i = 0; i < n_words; ++i) {

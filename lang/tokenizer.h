@@ -37,6 +37,7 @@ class Tokenizer {
   static constexpr int kMinVocab = kFirstMergeId;
   static constexpr int kMaxPieceBytes = 32;
   static constexpr int kDefaultMaxTokens = 64;
+  static constexpr int kMaxTokensLimit = 4096;  // max_tokens() is at most this: instructions are short
   static constexpr int kDefaultOovBuckets = 32;
   static constexpr uint32_t kFormatVersion = 1;
 
@@ -46,7 +47,7 @@ class Tokenizer {
   // merges + oov_buckets) or no pair occurs twice; deterministic (ties go to the smallest id
   // pair). the corpus's words (up to kMaxPieceBytes long) are the known words. seen_in_training()
   // marks the ids the corpus uses. throws TokenizerError if vocab_size < 257 + oov_buckets,
-  // max_tokens < 1 or oov_buckets < 0.
+  // max_tokens is not in 1..kMaxTokensLimit or oov_buckets < 0.
   static Tokenizer train(const std::vector<std::string>& corpus, int vocab_size, int max_tokens = kDefaultMaxTokens,
                          int oov_buckets = kDefaultOovBuckets);
   // trained on every training text of the phrasebook (task and non-task phrasings, decorations).

@@ -28,9 +28,14 @@ std::string checkpoint_path(const std::string& dir, int64_t step);
 std::vector<std::string> list_checkpoints(const std::string& dir);
 
 // writes dir/ckpt-<step>.ckpt atomically (write_file_atomic through nn::save_checkpoint), then
-// deletes all but the newest `keep` checkpoints. returns the path.
+// deletes all but the newest `keep` checkpoints. returns the path. non-finite parameters or
+// moments throw (check_finite) before anything is written or deleted.
 std::string write_checkpoint(const std::string& dir, int64_t step, const model::Model& m, const nn::Adam& adam,
                              const proto::Config& cfg, const lang::Tokenizer* tok, int ranks, int keep);
+
+// throws nn::CheckpointError naming `path` and the tensor of the first NaN or infinity in the
+// parameters (or, with `adam`, in its moments): such a model is never written nor loaded.
+void check_finite(const std::string& path, const nn::Params& params, const nn::Adam* adam = nullptr);
 
 struct Resumed {
   std::string path;
@@ -38,8 +43,8 @@ struct Resumed {
   std::vector<std::string> skipped;  // "path: why" for each damaged newer checkpoint
 };
 // loads the newest checkpoint of `dir` that checks out into m and adam, skipping (and
-// reporting in `skipped`, and in the log) the damaged ones. nullopt when there is none at all
-// or none is good (then m and adam are untouched).
+// reporting in `skipped`, and in the log) the damaged ones and those holding non-finite values.
+// nullopt when there is none at all or none is good (then m and adam are untouched).
 std::optional<Resumed> load_latest_checkpoint(const std::string& dir, model::Model& m, nn::Adam& adam);
 
 }  // namespace mcil::learner

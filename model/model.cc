@@ -51,6 +51,7 @@ ModelDims dims_from_config(const proto::Config& cfg) {
   d.image_size = cfg.sim().image_size();
   d.Hm = m.mlp_hidden();
   d.Hr = m.rnn_hidden();
+  d.Hq = m.posterior_hidden();
   d.P = m.plan_dim();
   d.G = m.goal_dim();
   d.E = m.token_embed_dim();
@@ -100,7 +101,7 @@ void Workspace<F>::reserve(int B, int T, int L) {
   capL = std::max(L, capL);
   B = capB, T = capT;
   const size_t N = size_t(B) * T, NF = N + B, S = d.S();
-  const size_t Hr = d.Hr, P = d.P, G = d.G;
+  const size_t Hr = d.Hr, Hq = d.post_H(), P = d.P, G = d.G;
   if (d.pixels) {
     const int Sz = d.image_size;
     int h = Sz, c = 3;
@@ -141,16 +142,16 @@ void Workspace<F>::reserve(int B, int T, int L) {
   pf.resize(Lq), pb.resize(Lq), pof.resize(Lq), pob.resize(Lq), dpof.resize(Lq), dpob.resize(Lq);
   pcat.resize(Lq), dpcat.resize(Lq);
   for (int l = 0; l < Lq; ++l) {
-    const int C = l == 0 ? int(S) + kActionDim : 2 * d.Hr;
-    pf[l].resize({B, T, C, d.Hr, false});
-    pb[l].resize({B, T, C, d.Hr, true});
-    for (auto* v : {&pof[l], &pob[l], &dpof[l], &dpob[l]}) grow(*v, N * Hr);
-    grow(pcat[l], N * 2 * Hr);
-    grow(dpcat[l], N * 2 * Hr);
+    const int C = l == 0 ? int(S) + kActionDim : 2 * d.post_H();
+    pf[l].resize({B, T, C, d.post_H(), false});
+    pb[l].resize({B, T, C, d.post_H(), true});
+    for (auto* v : {&pof[l], &pob[l], &dpof[l], &dpob[l]}) grow(*v, N * Hq);
+    grow(pcat[l], N * 2 * Hq);
+    grow(dpcat[l], N * 2 * Hq);
   }
-  for (auto* v : {&hnf, &hnb, &cnf, &cnb}) grow(*v, size_t(B) * Hr);
-  grow(hq, size_t(B) * 2 * Hr);
-  grow(dhq, size_t(B) * 2 * Hr);
+  for (auto* v : {&hnf, &hnb, &cnf, &cnb}) grow(*v, size_t(B) * Hq);
+  grow(hq, size_t(B) * 2 * Hq);
+  grow(dhq, size_t(B) * 2 * Hq);
   for (auto* v : {&rawq, &drawq, &rawp, &drawp}) grow(*v, size_t(B) * 2 * P);
   for (auto* v : {&muq, &sdq, &dmuq, &dsdq, &mup, &sdp, &dmup, &dsdp, &eps, &zp, &dzp}) grow(*v, size_t(B) * P);
   grow(s0, size_t(B) * S);
@@ -252,11 +253,11 @@ ModelT<F>::ModelT(const ModelDims& d, uint64_t seed) : d_(d) {
   if (d.has_goal[int(GoalKind::kLangPretrained)]) goal_pre_ = add_mlp("goal_pre", d.Dpre, d.Hm, d.goal_layers, d.G);
   if (d.has_goal[int(GoalKind::kTaskId)]) task_embed_ = p_.add("goal_task.embed", {d.num_tasks, d.G}, nn::Init::normal(1.0));
   for (int l = 0; l < d.post_layers; ++l) {
-    const int C = l == 0 ? S + kActionDim : 2 * d.Hr;
-    post_f_.push_back(add_lstm("posterior.l" + std::to_string(l) + ".fwd", C, d.Hr));
-    post_b_.push_back(add_lstm("posterior.l" + std::to_string(l) + ".bwd", C, d.Hr));
+    const int C = l == 0 ? S + kActionDim : 2 * d.post_H();
+    post_f_.push_back(add_lstm("posterior.l" + std::to_string(l) + ".fwd", C, d.post_H()));
+    post_b_.push_back(add_lstm("posterior.l" + std::to_string(l) + ".bwd", C, d.post_H()));
   }
-  post_out_ = add_linear("posterior.out", 2 * d.Hr, 2 * d.P);
+  post_out_ = add_linear("posterior.out", 2 * d.post_H(), 2 * d.P);
   prior_ = add_mlp("prior", S + d.G, d.Hm, d.prior_layers, 2 * d.P);
   if (d.policy_mlp) {
     policy_mlp_ = add_mlp("policy", S + d.G + d.P, d.Hm, d.policy_layers, kActionDim * 3 * d.M);
@@ -530,7 +531,7 @@ void ModelT<F>::set_velocity(F* s_row, const float* pose, const float* prev_pose
 template <class F>
 double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, const F* eps, double scale, bool grad,
                                            LossTerms* terms) {
-  const int B = b.B, T = b.T, S = d_.S(), G = d_.G, P = d_.P, Hr = d_.Hr, A = kActionDim, M = d_.M, NB = d_.NB;
+  const int B = b.B, T = b.T, S = d_.S(), G = d_.G, P = d_.P, Hr = d_.Hr, Hq = d_.post_H(), A = kActionDim, M = d_.M, NB = d_.NB;
   const int N = B * T;
   const bool obs_goal = b.goal == GoalKind::kObs;
   const int NF = N + (obs_goal ? B : 0);
@@ -594,18 +595,18 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
     const bool last = l == Lq - 1;
     const F* in = l == 0 ? w.xpost.data() : w.pcat[l - 1].data();
     const Lstm &Lf = post_f_[l], &Lb = post_b_[l];
-    const nn::LstmDims df{B, T, Lf.C, Hr, false}, db{B, T, Lb.C, Hr, true};
+    const nn::LstmDims df{B, T, Lf.C, Hq, false}, db{B, T, Lb.C, Hq, true};
     w.pf[l].resize(df);
     w.pb[l].resize(db);
     nn::lstm_forward<F>(w.pof[l].data(), last ? w.hnf.data() : nullptr, nullptr, w.pf[l], in, lens, (const F*)nullptr,
                      (const F*)nullptr, p_.value(Lf.w_ih), p_.value(Lf.w_hh), p_.value(Lf.b), df);
     nn::lstm_forward<F>(w.pob[l].data(), last ? w.hnb.data() : nullptr, nullptr, w.pb[l], in, lens, (const F*)nullptr,
                      (const F*)nullptr, p_.value(Lb.w_ih), p_.value(Lb.w_hh), p_.value(Lb.b), db);
-    if (!last) nn::concat_forward<F>(w.pcat[l].data(), {{w.pof[l].data(), Hr}, {w.pob[l].data(), Hr}}, N);
+    if (!last) nn::concat_forward<F>(w.pcat[l].data(), {{w.pof[l].data(), Hq}, {w.pob[l].data(), Hq}}, N);
   }
   // forward state after the last valid step, backward state after step 0
-  nn::concat_forward<F>(w.hq.data(), {{w.hnf.data(), Hr}, {w.hnb.data(), Hr}}, B);
-  nn::linear_forward(w.rawq.data(), w.hq.data(), p_.value(post_out_.w), p_.value(post_out_.b), B, 2 * Hr, 2 * P);
+  nn::concat_forward<F>(w.hq.data(), {{w.hnf.data(), Hq}, {w.hnb.data(), Hq}}, B);
+  nn::linear_forward(w.rawq.data(), w.hq.data(), p_.value(post_out_.w), p_.value(post_out_.b), B, 2 * Hq, 2 * P);
   nn::gaussian_params_forward(w.muq.data(), w.sdq.data(), w.rawq.data(), B, P);
 
   // prior p(z_p | s_0, z)
@@ -709,23 +710,23 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
   // posterior
   zero(w.drawq, size_t(B) * 2 * P);
   nn::gaussian_params_backward(w.drawq.data(), w.dmuq.data(), w.dsdq.data(), w.rawq.data(), B, P);
-  zero(w.dhq, size_t(B) * 2 * Hr);
+  zero(w.dhq, size_t(B) * 2 * Hq);
   nn::linear_backward<F>(w.dhq.data(), p_.grad(post_out_.w), p_.grad(post_out_.b), w.drawq.data(), w.hq.data(),
-                      p_.value(post_out_.w), B, 2 * Hr, 2 * P);
+                      p_.value(post_out_.w), B, 2 * Hq, 2 * P);
   F* dhnf = w.hnf.data();  // the forward values are no longer needed: reuse as gradients
   F* dhnb = w.hnb.data();
-  zero(w.hnf, size_t(B) * Hr);
-  zero(w.hnb, size_t(B) * Hr);
-  nn::concat_backward<F>({{dhnf, Hr}, {dhnb, Hr}}, w.dhq.data(), B);
+  zero(w.hnf, size_t(B) * Hq);
+  zero(w.hnb, size_t(B) * Hq);
+  nn::concat_backward<F>({{dhnf, Hq}, {dhnb, Hq}}, w.dhq.data(), B);
   for (int l = Lq - 1; l >= 0; --l) {
     const bool last = l == Lq - 1;
     const Lstm &Lf = post_f_[l], &Lb = post_b_[l];
-    const nn::LstmDims df{B, T, Lf.C, Hr, false}, db{B, T, Lb.C, Hr, true};
+    const nn::LstmDims df{B, T, Lf.C, Hq, false}, db{B, T, Lb.C, Hq, true};
     const F* in = l == 0 ? w.xpost.data() : w.pcat[l - 1].data();
     F* dx = nullptr;
     if (l > 0) {
       dx = w.dpcat[l - 1].data();
-      std::fill_n(dx, size_t(N) * 2 * Hr, F(0));
+      std::fill_n(dx, size_t(N) * 2 * Hq, F(0));
     } else if (d_.pixels) {
       dx = w.dxpost.data();
       std::fill_n(dx, size_t(N) * (S + A), F(0));
@@ -737,9 +738,9 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
                       last ? (const F*)nullptr : w.dpob[l].data(), last ? dhnb : (const F*)nullptr, (const F*)nullptr,
                       in, lens, p_.value(Lb.w_ih), p_.value(Lb.w_hh), db);
     if (l > 0) {
-      zero(w.dpof[l - 1], size_t(N) * Hr);
-      zero(w.dpob[l - 1], size_t(N) * Hr);
-      nn::concat_backward<F>({{w.dpof[l - 1].data(), Hr}, {w.dpob[l - 1].data(), Hr}}, w.dpcat[l - 1].data(), N);
+      zero(w.dpof[l - 1], size_t(N) * Hq);
+      zero(w.dpob[l - 1], size_t(N) * Hq);
+      nn::concat_backward<F>({{w.dpof[l - 1].data(), Hq}, {w.dpob[l - 1].data(), Hq}}, w.dpcat[l - 1].data(), N);
     }
   }
   if (d_.pixels) nn::concat_backward<F>({{ds, S}, {(F*)nullptr, A}}, w.dxpost.data(), N);

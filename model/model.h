@@ -26,7 +26,7 @@ namespace mcil::model {
 struct ModelDims {
   bool pixels = false;       // obs "pixels" (else "state")
   int image_size = 64;       // S x S RGB frames when pixels
-  int Hm = 256, Hr = 256, P = 32, G = 32, E = 8, Dpre = 512, M = 10, NB = 256;
+  int Hm = 256, Hr = 256, Hq = 0, P = 32, G = 32, E = 8, Dpre = 512, M = 10, NB = 256;
   float beta = 0.01f;
   double ls_min = -7.0;  // model.log_scale_min: the mixture components' log-scale floor
   int post_layers = 1, prior_layers = 2, policy_layers = 1, goal_layers = 2;
@@ -40,6 +40,7 @@ struct ModelDims {
   bool policy_mlp = false;  // model.policy "mlp": a memoryless MLP policy (else the LSTM)
   bool velocity = false;  // model.velocity_input: 8 pose-velocity floats after the perception
   int S_base() const { return pixels ? 64 + kProprioDim : kStateDim; }
+  int post_H() const { return Hq > 0 ? Hq : Hr; }  // posterior LSTM width per direction (Hq; 0: Hr)
   int S() const { return S_base() + (velocity ? kProprioDim : 0); }  // perception width
   int norm_dim() const { return pixels ? kProprioDim : kStateDim; }
 };

@@ -6,6 +6,7 @@
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <google/protobuf/text_format.h>
 
+#include <cmath>
 #include <fstream>
 #include <sstream>
 #include <utility>
@@ -100,6 +101,38 @@ void set_scalar(pb::Message* m, const pb::FieldDescriptor* f, std::string_view p
   throw ConfigError("config field '" + field + "': " + why);
 }
 
+// value k of a repeated float/double field, or (k < 0) the singular field's value.
+double number_at(const pb::Message& m, const pb::FieldDescriptor* f, int k) {
+  const pb::Reflection* r = m.GetReflection();
+  if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_FLOAT)
+    return k < 0 ? r->GetFloat(m, f) : r->GetRepeatedFloat(m, f, k);
+  return k < 0 ? r->GetDouble(m, f) : r->GetRepeatedDouble(m, f, k);
+}
+
+// every float and double field of `m`, nested and repeated ones too, holds a finite number: text
+// format reads "nan" and "inf", and no field of the config means either.
+void check_finite_fields(const pb::Message& m, const std::string& prefix) {
+  const pb::Descriptor* d = m.GetDescriptor();
+  const pb::Reflection* r = m.GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const pb::FieldDescriptor* f = d->field(i);
+    const bool message = f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE;
+    if (!message && f->cpp_type() != pb::FieldDescriptor::CPPTYPE_FLOAT &&
+        f->cpp_type() != pb::FieldDescriptor::CPPTYPE_DOUBLE)
+      continue;
+    const int n = f->is_repeated() ? r->FieldSize(m, f) : 1;
+    for (int k = 0; k < n; ++k) {
+      const int at = f->is_repeated() ? k : -1;
+      const std::string name = prefix + std::string(f->name()) + (at < 0 ? "" : "[" + std::to_string(k) + "]");
+      if (message) {
+        check_finite_fields(at < 0 ? r->GetMessage(m, f) : r->GetRepeatedMessage(m, f, k), name + ".");
+      } else if (const double v = number_at(m, f, at); !std::isfinite(v)) {
+        bad(name, "must be a finite number, got " + std::to_string(v));
+      }
+    }
+  }
+}
+
 }  // namespace
 
 std::vector<std::string> embedded_config_names() {
@@ -186,6 +219,7 @@ void apply_override(proto::Config& cfg, std::string_view assignment) {
 }
 
 void validate_config(const proto::Config& c) {
+  check_finite_fields(c, "");
   const auto& s = c.sim();
   if (s.control_hz() <= 0 || s.control_hz() > 1000) bad("sim.control_hz", "must be in 1..1000");
   if (s.substeps() <= 0 || s.substeps() > 1000) bad("sim.substeps", "must be in 1..1000");
@@ -213,6 +247,8 @@ void validate_config(const proto::Config& c) {
                          {"model.mixtures", m.mixtures()}}) {
     if (v <= 0 || v > 16384) bad(name, "must be in 1..16384");
   }
+  if (m.posterior_hidden() < 0 || m.posterior_hidden() > 16384)
+    bad("model.posterior_hidden", "must be in 0..16384 (0: model.rnn_hidden)");
   if (m.action_bins() < 2 || m.action_bins() > 65536) bad("model.action_bins", "must be in 2..65536");
   if (m.action_coding() != "relative" && m.action_coding() != "absolute")
     bad("model.action_coding", "must be relative or absolute");
@@ -253,6 +289,7 @@ void validate_config(const proto::Config& c) {
     for (auto g : goals) ok |= d.goal() == g;
     if (!ok) bad(f + ".goal", "must be one of state, image, lang_scratch, lang_pretrained, task_id");
     if (!(d.label_balance() >= 0 && d.label_balance() <= 1)) bad(f + ".label_balance", "must be in [0, 1]");
+    if (d.max_frames() < 0) bad(f + ".max_frames", "must be >= 0 (0: every frame)");
   }
   const auto& r = c.replay();
   if (r.annotate_windows() < 0) bad("replay.annotate_windows", "must be >= 0");

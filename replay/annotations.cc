@@ -1,6 +1,7 @@
 #include "replay/annotations.h"
 
 #include <cstring>
+#include <limits>
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
@@ -49,6 +50,7 @@ proto::AnnotationSet read_annotations(const std::string& path) {
   if (size != bytes.size() - kPreamble)
     fail(path, "payload is " + std::to_string(bytes.size() - kPreamble) + " bytes, the preamble says " +
                    std::to_string(size) + ": truncated or damaged");
+  if (size > uint64_t(std::numeric_limits<int>::max())) fail(path, "payload over 2 GiB: not an annotation file");
   if (crc32(bytes.data() + kPreamble, size) != crc) fail(path, "checksum mismatch: the file is damaged");
   proto::AnnotationSet set;
   if (!set.ParseFromArray(bytes.data() + kPreamble, static_cast<int>(size)))

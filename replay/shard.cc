@@ -7,8 +7,10 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
@@ -41,6 +43,23 @@ T get(const uint8_t* p) {
 }
 
 [[noreturn]] void fail(const std::string& path, const std::string& why) { throw ShardError(path + ": " + why); }
+
+// bytes of `frames` frames of `per_frame` bytes each, refused before the product can wrap: it
+// must fit in `room`, the data area of the file.
+uint64_t frames_bytes(const std::string& path, uint64_t frames, uint64_t per_frame, uint64_t room, const char* what) {
+  if (frames > room / per_frame)
+    fail(path, std::to_string(frames) + " frames of " + what + " do not fit in the file: damaged header");
+  return frames * per_frame;
+}
+
+// the first NaN or infinity of a [frames][dim] array, named by frame and dimension.
+void check_finite(const std::string& path, const char* what, const float* v, int64_t frames, int dim) {
+  for (int64_t i = 0; i < frames * dim; ++i)
+    if (!std::isfinite(v[i]))
+      fail(path, std::string("non-finite ") + what + " value " + std::to_string(v[i]) + " at frame " +
+                     std::to_string(i / dim) + ", dimension " + std::to_string(i % dim) +
+                     ": the recording is unusable; re-collect it");
+}
 
 }  // namespace
 
@@ -220,7 +239,9 @@ std::unique_ptr<Shard> Shard::open(const std::string& path, Verify verify) {
   const uint32_t hsize = get<uint32_t>(foot + 8);
   const uint32_t hcrc = get<uint32_t>(foot + 12);
   if (get<uint32_t>(foot + 16) != kShardVersion) fail(path, "footer version differs from preamble version: damaged");
-  if (hoff < kPreamble || hoff + hsize != size - kFooter)
+  // no sum that a crafted offset could wrap: the header must end exactly where the footer starts.
+  if (hoff < kPreamble || hoff > size - kFooter || hsize != size - kFooter - hoff ||
+      hsize > uint32_t(std::numeric_limits<int>::max()))
     fail(path, "damaged footer (header offset/size out of the file)");
   if (crc32(b + hoff, hsize) != hcrc) fail(path, "header checksum mismatch: the file is damaged");
   proto::ShardHeader& h = s->header_;
@@ -241,13 +262,14 @@ std::unique_ptr<Shard> Shard::open(const std::string& path, Verify verify) {
       fail(path, std::string(what) + " array lies outside the data area: damaged");
   };
   const uint64_t T = static_cast<uint64_t>(h.frames());
-  check_array(h.states(), T * kShardStateDim * sizeof(float), "states");
-  check_array(h.actions(), T * kShardActionDim * sizeof(float), "actions");
+  const uint64_t room = hoff - kPreamble;
+  check_array(h.states(), frames_bytes(path, T, kShardStateDim * sizeof(float), room, "states"), "states");
+  check_array(h.actions(), frames_bytes(path, T, kShardActionDim * sizeof(float), room, "actions"), "actions");
   s->states_ = reinterpret_cast<const float*>(b + h.states().offset());
   s->actions_ = reinterpret_cast<const float*>(b + h.actions().offset());
   if (h.image_size() > 0) {
     s->pixel_bytes_per_frame_ = int64_t(h.image_size()) * h.image_size() * 3;
-    check_array(h.pixels(), T * s->pixel_bytes_per_frame_, "pixels");
+    check_array(h.pixels(), frames_bytes(path, T, s->pixel_bytes_per_frame_, room, "pixels"), "pixels");
     s->pixels_ = b + h.pixels().offset();
     // windows are read here and there: do not read ahead whole files of pixels.
     ::madvise(const_cast<uint8_t*>(b), size, MADV_RANDOM);
@@ -275,6 +297,9 @@ void Shard::verify_state_action() const {
     fail(path_, "states checksum mismatch: the file is damaged");
   if (crc32(map_ + h.actions().offset(), h.actions().bytes()) != h.actions().crc32())
     fail(path_, "actions checksum mismatch: the file is damaged");
+  // NaN in a recording would reach the normalization and the loss far from here: name it now.
+  check_finite(path_, "state", states_, frames(), kShardStateDim);
+  check_finite(path_, "action", actions_, frames(), kShardActionDim);
 }
 
 void Shard::verify_pixels() const {

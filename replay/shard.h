@@ -67,7 +67,7 @@ class ShardWriter {
 // how much of a shard open() checks.
 enum class Verify {
   kHeader,       // structure and header checksum only (fast, no bulk read)
-  kStateAction,  // + states and actions checksums (default: small next to pixels)
+  kStateAction,  // + states and actions checksums, all values finite (default: small next to pixels)
   kFull,         // + pixels checksum (reads the whole file)
 };
 
@@ -96,7 +96,8 @@ class Shard {
   }
   // checks the pixels checksum (reads every pixel page); throws ShardError on mismatch.
   void verify_pixels() const;
-  // checks the states+actions checksums; throws ShardError on mismatch.
+  // checks the states+actions checksums and that every value is finite; throws ShardError
+  // naming the file (and the frame of a NaN or infinity).
   void verify_state_action() const;
 
  private:

@@ -20,6 +20,19 @@ std::string shape_str(const std::vector<int64_t>& s) {
   throw std::runtime_error("sentence-encoder model file " + file + ": " + msg);
 }
 
+// the element count of `shape`, or -1 if more than `max` elements: a crafted shape neither
+// overflows the product nor allocates beyond the bytes there are.
+int64_t elements_up_to(const std::vector<int64_t>& shape, uint64_t max) {
+  for (int64_t d : shape)
+    if (d == 0) return 0;
+  uint64_t n = 1;
+  for (int64_t d : shape) {
+    if (uint64_t(d) > max / n) return -1;
+    n *= uint64_t(d);
+  }
+  return int64_t(n);
+}
+
 std::string read_or_fail(const std::string& path) {
   try {
     return read_file(path);
@@ -61,7 +74,8 @@ TfjsWeights read_tfjs_weights(const std::string& dir) {
     fail(w.model_json, "has no weightsManifest array (not a TensorFlow.js model)");
 
   for (const auto& group : j["weightsManifest"]) {
-    if (!group.is_object() || !group.contains("paths") || !group.contains("weights"))
+    if (!group.is_object() || !group.contains("paths") || !group.contains("weights") || !group["paths"].is_array() ||
+        !group["weights"].is_array())
       fail(w.model_json, "a weightsManifest group lacks paths or weights");
     // the group's shards are one byte stream cut into files.
     std::string bytes;
@@ -85,6 +99,8 @@ TfjsWeights read_tfjs_weights(const std::string& dir) {
     for (const auto& spec : group["weights"]) {
       if (!spec.is_object() || !spec.contains("name") || !spec.contains("shape") || !spec.contains("dtype"))
         fail(w.model_json, "a weight spec lacks name, shape or dtype");
+      if (!spec["name"].is_string() || !spec["dtype"].is_string() || !spec["shape"].is_array())
+        fail(w.model_json, "a weight spec's name, dtype or shape has the wrong JSON type");
       if (spec.contains("quantization")) fail(w.model_json, "quantized weights are not supported");
       TfjsTensor t;
       const std::string name = spec["name"].get<std::string>();
@@ -95,17 +111,19 @@ TfjsWeights read_tfjs_weights(const std::string& dir) {
       }
       if (t.dtype != "float32" && t.dtype != "int32")
         fail(w.model_json, "weight '" + name + "' has unsupported dtype " + t.dtype);
-      const size_t nbytes = size_t(t.size()) * 4;
-      if (off + nbytes > bytes.size())
+      const int64_t count = elements_up_to(t.shape, (bytes.size() - off) / 4);
+      if (count < 0)
         fail(shard_at(bytes.size() ? bytes.size() - 1 : 0),
-             "too short: weight '" + name + "' needs bytes up to " + std::to_string(off + nbytes) +
-                 " of the shard group, which has " + std::to_string(bytes.size()) + " (truncated download?)");
+             "too short: weight '" + name + "' of shape " + shape_str(t.shape) + " needs more than the " +
+                 std::to_string(bytes.size() - off) + " bytes left of the shard group, which has " +
+                 std::to_string(bytes.size()) + " (truncated download?)");
+      const size_t nbytes = size_t(count) * 4;
       // shards are little-endian, as is every machine mcil runs on.
       if (t.dtype == "float32") {
-        t.f32.resize(size_t(t.size()));
+        t.f32.resize(size_t(count));
         std::memcpy(t.f32.data(), bytes.data() + off, nbytes);
       } else {
-        t.i32.resize(size_t(t.size()));
+        t.i32.resize(size_t(count));
         std::memcpy(t.i32.data(), bytes.data() + off, nbytes);
       }
       off += nbytes;

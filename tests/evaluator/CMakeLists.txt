@@ -1,5 +1,7 @@
 mcil_add_test(test_evaluator SOURCES evaluator_test.cc LIBS mcil_evaluator)
 mcil_add_test(test_evaluator_cli SOURCES cli_test.cc LIBS mcil_evaluator)
+# trained-model files: non-finite parameters refused on save and load; fuzzed files.
+mcil_add_test(test_evaluator_model_file SOURCES model_file_test.cc LIBS mcil_evaluator)
 # live evaluation through the binary: mcil learn publishing + mcil eval --live (kill -9, late joiner).
 mcil_add_test(test_evaluator_live SOURCES live_test.cc LIBS mcil_evaluator TIMEOUT 300)
 add_dependencies(test_evaluator_live mcil)

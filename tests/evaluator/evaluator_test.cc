@@ -370,6 +370,50 @@ TEST(Runner, ChainStagesScoredAgainstTheirOwnStart) {
   EXPECT_NEAR(sum[0].chains_continue.at(3).mean(), 1.0 / 3.0, 1e-12);
 }
 
+// runs the scripted skill of `instead`, whatever the stage asks for.
+class WrongTaskAgent : public Agent {
+ public:
+  explicit WrongTaskAgent(Task instead) : instead_(instead), inner_(make_scripted_agent(1.0f)) {}
+  void begin_episode(uint64_t seed) override { inner_->begin_episode(seed); }
+  void begin_stage(Task, const std::string& s, const float* start) override { inner_->begin_stage(instead_, s, start); }
+  void act(sim::Env& env, const float* s, float* a) override { inner_->act(env, s, a); }
+
+ private:
+  Task instead_;
+  std::unique_ptr<Agent> inner_;
+};
+
+TEST(Runner, FailedStageRecordsWhatWasDoneInstead) {
+  auto scene = sim::Scene::load_default();
+  proto::SimConfig sc;
+  sim::Env env(scene, sc);
+  EpisodeSpec ep;
+  ep.tasks = {Task::kOpenDrawer};
+  ep.instructions = {"open the drawer"};
+  std::vector<StageResult> st;
+  std::vector<EpisodeRecord> recs;
+  for (uint64_t seed = 1; seed <= 3; ++seed) {
+    ep.seed = seed;
+    WrongTaskAgent pusher(Task::kPushRed);
+    run_episode(env, pusher, ep, {}, st);
+    ASSERT_EQ(st.size(), 1u);
+    EXPECT_FALSE(st[0].success);
+    EXPECT_EQ(st[0].other_done, std::vector<Task>{Task::kPushRed}) << "seed " << seed;
+    recs.push_back(record_from_json(record_to_json(make_record(ep, st, Method::kScripted, 0, "x", 0)), "t"));
+    EXPECT_EQ(recs.back().other_done, std::vector<std::vector<std::string>>{{"push_red"}});
+  }
+  // the task itself is never among the others, also when it succeeds
+  PartialAgent opener({0});
+  run_episode(env, opener, ep, {}, st);
+  EXPECT_TRUE(st[0].success);
+  EXPECT_EQ(std::count(st[0].other_done.begin(), st[0].other_done.end(), Task::kOpenDrawer), 0);
+  recs.push_back(make_record(ep, st, Method::kScripted, 0, "x", 0));
+  const auto sum = summarize(recs);
+  EXPECT_EQ(sum[0].tasks.at("open_drawer").failed_did.at("push_red"), 3);
+  const std::string t = format_table(sum[0]);
+  EXPECT_NE(t.find("1/4    [  4.6,  69.9]  failed: push_red 3"), std::string::npos) << t;
+}
+
 TEST(Runner, UntrainedPolicyRunsAndScoresLow) {
   const TrainedModel tm = load_trained_model(write_untrained("untrained.ckpt"));
   auto scene = sim::Scene::load(tm.cfg.sim());

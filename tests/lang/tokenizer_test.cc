@@ -256,5 +256,111 @@ TEST(Tokenizer, DamagedFilesAreRefusedWithAReason) {
   expect_refused(reseal(word), "bad word");
 }
 
+// `good` with the number of its "<key> N" line replaced by `value`, resealed.
+std::string with_count(const std::string& good, const std::string& key, const std::string& value) {
+  std::string t = good;
+  const size_t at = t.find("\n" + key + " ") + key.size() + 2;
+  t.replace(at, t.find('\n', at) - at, value);
+  return reseal(t);
+}
+
+int64_t count_of(const std::string& text, const std::string& key) {
+  const size_t at = text.find("\n" + key + " ") + key.size() + 2;
+  return std::stoll(text.substr(at, text.find('\n', at) - at));
+}
+
+// a vocabulary of `n` merges, each of the previous one with itself: token k has 2^(k+1) bytes.
+std::string doubling_merges(int n) {
+  std::string t = "mcil-tokenizer 1 byte-bpe\nvocab_size " + std::to_string(257 + n) +
+                  "\nmax_tokens 64\noov_buckets 0\nmerges " + std::to_string(n) + "\n";
+  for (int k = 0; k < n; ++k) t += k == 0 ? "98 98\n" : std::to_string(256 + k) + " " + std::to_string(256 + k) + "\n";
+  t += "words 0\nseen " + std::string(257 + n, '0') + "\n";
+  return reseal(t + "crc32 00000000\n");
+}
+
+// a crafted file's merges would build tokens of 2^26 bytes: refused at the first that is longer
+// than a word (and its start marker) can be.
+TEST(Tokenizer, MergesLongerThanAWordAreRefused) {
+  EXPECT_NO_THROW(Tokenizer::parse(doubling_merges(5), "test.vocab"));  // 32 bytes: a word
+  expect_refused(doubling_merges(26), "longer than any word");
+}
+
+// counts the file cannot hold are refused before anything is sized by them.
+TEST(Tokenizer, CountsBeyondTheFileAreRefused) {
+  const std::string good = tok().serialize();
+  const int64_t merges = count_of(good, "merges");
+  const std::string two31 = std::to_string(int64_t(1) << 31);
+  expect_refused(with_count(with_count(good, "oov_buckets", two31), "vocab_size",
+                            std::to_string(Tokenizer::kFirstMergeId + merges + (int64_t(1) << 31))),
+                 "larger than the file");
+  expect_refused(with_count(good, "max_tokens", two31), "max_tokens");
+  expect_refused(with_count(good, "words", std::to_string(INT64_MAX)), "wrong number of lines");
+  expect_refused(with_count(good, "merges", std::to_string(INT64_MAX - 3)), "larger than the file");
+}
+
+// what a vocabulary that parsed allows whatever was done to its file: tokens no longer than a
+// word, and encodings inside the vocabulary.
+void expect_usable(const Tokenizer& t) {
+  for (int32_t id = 0; id < t.vocab_size(); ++id)
+    ASSERT_LE(t.token_bytes(id).size(), size_t(Tokenizer::kMaxPieceBytes) + 1) << id;
+  const std::string long_word(40, 'z');
+  for (const std::string s : {"open the drawer", "Push the RED block, then grab it!", "\xff\xfe \u2713"})
+    expect_valid(t.encode(s + " " + long_word), t);
+}
+
+// parses `text`: true if it parsed (and is usable), false if refused with a TokenizerError
+// naming the file. Anything else fails the test.
+bool parses(const std::string& text) {
+  try {
+    expect_usable(Tokenizer::parse(text, "fuzz.vocab"));
+    return true;
+  } catch (const TokenizerError& e) {
+    EXPECT_NE(std::string(e.what()).find("fuzz.vocab"), std::string::npos) << e.what();
+    return false;
+  }
+}
+
+TEST(Tokenizer, FuzzedFilesAreRefusedOrUsable) {
+  const std::string good = tok().serialize();
+  ASSERT_TRUE(parses(good));
+  const int64_t merges = count_of(good, "merges"), oov = count_of(good, "oov_buckets");
+  int parsed = 0, cases = 0;
+  auto check = [&](const std::string& text) {
+    parsed += parses(text);
+    ++cases;
+  };
+  // each count set to crafted values, resealed; oov_buckets and merges also with a vocab_size
+  // that agrees. (Counts in 2^24..2^31-1 are left out: a reader without the bounds would build
+  // that many strings before failing; 2^31 and up make the point without gigabytes.)
+  std::vector<uint64_t> values = {0, 1, 2, 31, 32, 33, 64, 255, 256, 257, 4096, 4097, 1u << 24, 1u << 31};
+  for (int bits : {32, 62, 63})
+    for (uint64_t x : {(uint64_t(1) << bits) - 1, uint64_t(1) << bits, (uint64_t(1) << bits) + 1}) values.push_back(x);
+  values.push_back(UINT64_MAX);
+  for (uint64_t v : values) {
+    const std::string n = std::to_string(v);
+    for (const char* key : {"vocab_size", "max_tokens", "oov_buckets", "merges", "words"})
+      check(with_count(good, key, n));
+    check(with_count(with_count(good, "oov_buckets", n), "vocab_size",
+                     std::to_string(uint64_t(Tokenizer::kFirstMergeId + merges) + v)));
+    check(with_count(with_count(good, "merges", n), "vocab_size",
+                     std::to_string(uint64_t(Tokenizer::kFirstMergeId + oov) + v)));
+  }
+  // random truncations and bit flips, as they come and resealed (so the checks behind the
+  // checksum see them)
+  std::mt19937_64 rng(17);
+  for (int k = 0; k < 3000; ++k) {
+    std::string t = good;
+    if (rng() % 3 == 0) {
+      t.resize(rng() % good.size());
+    } else {
+      for (int f = 1 + int(rng() % 4); f > 0; --f) t[rng() % t.size()] ^= char(1 << (rng() % 8));
+    }
+    check(t);
+    if (t.rfind("crc32 ") != std::string::npos) check(reseal(t));
+  }
+  EXPECT_GT(parsed, 1);
+  EXPECT_LT(parsed, cases);
+}
+
 }  // namespace
 }  // namespace mcil::lang

@@ -10,3 +10,5 @@ target_compile_definitions(step_main PRIVATE MCIL_SOURCE_DIR="${CMAKE_SOURCE_DIR
 mcil_add_test(test_learner SOURCES learner_test.cc LIBS mcil_learner TIMEOUT 600)
 add_dependencies(test_learner step_main mcil)
 mcil_add_test(test_lr_schedule SOURCES schedule_test.cc LIBS mcil_learner)
+# checkpoint files without the binary: non-finite values refused on save and resume, fuzzed files.
+mcil_add_test(test_learner_checkpoints SOURCES checkpoints_test.cc LIBS mcil_learner)

@@ -14,7 +14,7 @@ inline ModelDims tiny_dims(bool pixels) {
   ModelDims d;
   d.pixels = pixels;
   d.image_size = 44;  // smallest side that leaves a 2x2 map for the spatial softmax
-  d.Hm = 6, d.Hr = 5, d.P = 3, d.G = 4, d.E = 3, d.Dpre = 7, d.M = 2, d.NB = 256;
+  d.Hm = 6, d.Hr = 5, d.Hq = 4, d.P = 3, d.G = 4, d.E = 3, d.Dpre = 7, d.M = 2, d.NB = 256;
   d.beta = 0.5f;  // large, so that the KL path weighs in the check
   d.post_layers = 2, d.prior_layers = 2, d.policy_layers = 2, d.goal_layers = 2;
   d.num_tasks = 5, d.vocab = 11;

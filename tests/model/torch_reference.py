@@ -129,8 +129,9 @@ class MCIL(tnn.Module):
             self.goal_pre = mlp([c["pretrained_dim"]] + [Hm] * gl + [G])
         if "task_id" in enc:
             self.task_embed = tnn.Embedding(c["num_tasks"], G)
-        self.post = tnn.LSTM(S + ACTION_DIM, Hr, c["posterior_layers"], batch_first=True, bidirectional=True)
-        self.post_out = tnn.Linear(2 * Hr, 2 * P)
+        Hq = c.get("posterior_hidden") or Hr
+        self.post = tnn.LSTM(S + ACTION_DIM, Hq, c["posterior_layers"], batch_first=True, bidirectional=True)
+        self.post_out = tnn.Linear(2 * Hq, 2 * P)
         self.prior = mlp([S + G] + [Hm] * c["prior_layers"] + [2 * P])
         self.policy = tnn.LSTM(S + G + P, Hr, c["policy_layers"], batch_first=True)
         self.policy_out = tnn.Linear(Hr, ACTION_DIM * 3 * c["mixtures"])

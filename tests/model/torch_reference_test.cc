@@ -149,6 +149,7 @@ void compare_with_torch(const ModelDims& d, const std::vector<GoalKind>& kinds, 
                  {"image_size", d.image_size},
                  {"mlp_hidden", d.Hm},
                  {"rnn_hidden", d.Hr},
+                 {"posterior_hidden", d.post_H()},
                  {"plan_dim", d.P},
                  {"goal_dim", d.G},
                  {"token_embed_dim", d.E},
@@ -208,7 +209,7 @@ TEST(TorchReference, StateAllEncodersDouble) {
 TEST(TorchReference, StateFloatCpuLike) {
   // wider than the gradient check, float as in training
   ModelDims d = testing::tiny_dims(false);
-  d.Hm = 48, d.Hr = 40, d.P = 8, d.G = 8, d.M = 4;
+  d.Hm = 48, d.Hr = 40, d.Hq = 24, d.P = 8, d.G = 8, d.M = 4;
   d.beta = 0.01f;
   d.post_layers = 1, d.policy_layers = 1;
   d.has_goal[int(GoalKind::kLangPretrained)] = false;

@@ -440,6 +440,15 @@ TEST(ModelConfig, DimsFromConfigs) {
   EXPECT_TRUE(c.has_goal[int(GoalKind::kObs)]);
   EXPECT_TRUE(c.has_goal[int(GoalKind::kLangScratch)]);
   EXPECT_FALSE(c.has_goal[int(GoalKind::kTaskId)]);
+  // the posterior's width follows model.posterior_hidden, 0 meaning rnn_hidden, and shapes its weights
+  EXPECT_EQ(dims_from_config(load_config("cpu", {"model.posterior_hidden=0"})).post_H(), 256);
+  const ModelDims narrow = dims_from_config(load_config("cpu", {"model.posterior_hidden=96"}));
+  EXPECT_EQ(narrow.post_H(), 96);
+  EXPECT_EQ(narrow.Hr, 256);
+  Model narrow_model(narrow, 0);
+  const auto& p_hh = narrow_model.params();
+  EXPECT_EQ(p_hh.info(p_hh.id("posterior.l0.fwd.w_hh")).shape, (std::vector<int64_t>{4 * 96, 96}));
+  EXPECT_THROW(load_config("cpu", {"model.posterior_hidden=-1"}), std::exception);
   const proto::Config paper = load_config("paper");
   const ModelDims p = dims_from_config(paper);
   EXPECT_TRUE(p.pixels);

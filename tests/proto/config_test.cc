@@ -1,4 +1,8 @@
 #include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
 
 #include "proto/config.h"
 
@@ -71,6 +75,65 @@ TEST(Config, TextErrorsNameLineAndField) {
     EXPECT_NE(w.find("bogus"), std::string::npos) << w;
   }
   EXPECT_THROW(load_config("/nonexistent/file.pbtxt"), ConfigError);
+}
+
+// text format reads "nan", "inf" and "-inf" into float fields: validation refuses them in every
+// float field, nested and repeated ones too, naming the field, whether they come from a config's
+// text, a config file or an override.
+TEST(Config, NonFiniteNumbersAreRefusedWithTheField) {
+  auto refused = [](const std::string& text, const std::string& field) {
+    try {
+      validate_config(parse_config_text(text, "t.pbtxt"));
+      ADD_FAILURE() << "accepted " << text;
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+  };
+  EXPECT_NO_THROW(validate_config(parse_config_text("collect { hours: 2 } train { lr: 0.001 }", "t.pbtxt")));
+  refused("collect { hours: nan }", "collect.hours");
+  refused("collect { hours: inf }", "collect.hours");
+  refused("train { lr: inf }", "train.lr");
+  refused("train { minutes: nan }", "train.minutes");
+  refused("train { grad_clip: inf }", "train.grad_clip");
+  refused("model { beta: inf }", "model.beta");
+  refused("model { log_scale_min: -inf }", "model.log_scale_min");
+  refused("collect { play_speed: nan }", "collect.play_speed");
+  refused("model { relative_range: [1, 1, 1, 1, 1, 1, 1, inf] }", "model.relative_range[7]");
+  refused("train { datasets { name: \"a\" goal: \"state\" label_balance: inf } }",
+          "train.datasets[0].label_balance");
+
+  const std::string path =
+      (std::filesystem::temp_directory_path() / ("mcil_config_nan_" + std::to_string(::getpid()) + ".pbtxt")).string();
+  {
+    std::ofstream f(path);
+    f << "collect { hours: nan }\n";
+  }
+  try {
+    load_config(path);
+    ADD_FAILURE() << "a config file with hours: nan loaded";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("collect.hours"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(path);
+
+  for (const std::string o : {"train.lr=nan", "train.lr=inf", "collect.hours=1e999", "train.minutes=-inf"}) {
+    try {
+      load_config("cpu", {o});
+      ADD_FAILURE() << "--set " << o << " accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(o.substr(0, o.find('='))), std::string::npos) << e.what();
+    }
+  }
+}
+
+// counts with an obvious range are refused outside it.
+TEST(Config, NegativeCountsAreRefused) {
+  try {
+    validate_config(parse_config_text("train { datasets { name: \"a\" goal: \"state\" max_frames: -1 } }", "t"));
+    ADD_FAILURE() << "max_frames -1 accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("train.datasets[0].max_frames"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

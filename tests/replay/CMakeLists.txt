@@ -1,6 +1,8 @@
 mcil_add_test(test_replay_shard SOURCES shard_test.cc LIBS mcil_replay)
 mcil_add_test(test_replay_windows SOURCES windows_test.cc LIBS mcil_replay)
 mcil_add_test(test_replay_annotations SOURCES annotations_test.cc LIBS mcil_replay)
+# shard and annotation readers on crafted, truncated and bit-flipped files (thousands of cases).
+mcil_add_test(test_replay_fuzz SOURCES fuzz_test.cc LIBS mcil_replay)
 if(TARGET mcil_lang AND TARGET mcil_collect)
   mcil_add_test(test_replay_annotate_cli SOURCES annotate_cli_test.cc LIBS mcil_replay mcil_lang TIMEOUT 600)
   add_dependencies(test_replay_annotate_cli mcil)

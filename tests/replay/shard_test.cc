@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "common/atomic_file.h"
 #include "tests/common/temp_dir.h"
@@ -194,6 +195,45 @@ TEST(Shard, ForeignAndWrongVersionFilesAreRejected) {
 
   EXPECT_NE(error_of(d / "missing.shard").find("cannot open"), std::string::npos);
   EXPECT_NE(error_of(d.p.string()).find("not a regular file"), std::string::npos);
+}
+
+// a state-only shard of 10 zero frames but for `value` at frame 7, dimension `dim` of the
+// states (or the actions).
+void write_with_value(const std::string& path, bool in_states, int dim, float value) {
+  ShardWriter w(path, 0);
+  for (int f = 0; f < 10; ++f) {
+    float s[kShardStateDim] = {}, a[kShardActionDim] = {};
+    if (f == 7 && in_states) s[dim] = value;
+    if (f == 7 && !in_states) a[dim] = value;
+    w.add_frame(s, a, nullptr);
+  }
+  w.end_episode({});
+  w.finish({});
+}
+
+// NaN or infinity in a recording is found when the shard is opened with the default check,
+// named with the file, the array and the frame, and not first by the normalization.
+TEST(Shard, NonFiniteValuesAreFoundWhenOpened) {
+  TempDir d;
+  const std::string nan = d / "nan.shard", inf = d / "inf.shard";
+  write_with_value(nan, true, 3, std::numeric_limits<float>::quiet_NaN());
+  write_with_value(inf, false, 5, -std::numeric_limits<float>::infinity());
+  std::string e = error_of(nan);
+  EXPECT_NE(e.find(nan), std::string::npos) << e;
+  EXPECT_NE(e.find("non-finite state"), std::string::npos) << e;
+  EXPECT_NE(e.find("frame 7, dimension 3"), std::string::npos) << e;
+  e = error_of(inf);
+  EXPECT_NE(e.find(inf), std::string::npos) << e;
+  EXPECT_NE(e.find("non-finite action"), std::string::npos) << e;
+  EXPECT_NE(e.find("frame 7, dimension 5"), std::string::npos) << e;
+  EXPECT_EQ(error_of(nan, Verify::kHeader), "");  // the structural check reads no values
+  write_shard(d / "a.shard", {20}, 0);
+  try {
+    ShardSet::open_dir(d.p.string());
+    FAIL() << "a set with a non-finite shard opened";
+  } catch (const ShardError& x) {
+    EXPECT_NE(std::string(x.what()).find("inf.shard"), std::string::npos) << x.what();
+  }
 }
 
 TEST(ShardSet, OpensDirectoryInNameOrderAndSkipsTemporaries) {

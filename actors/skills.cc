@@ -9,21 +9,16 @@
 #include <stdexcept>
 #include <vector>
 
+#include "sim/geometry.h"
+#include "sim/scene_facts.h"
+
 namespace mcil::actors {
 
 using namespace mcil::sim;
 
 namespace {
 
-constexpr float kPi = 3.14159265f;
 constexpr float kOpen = 0.045f;  // finger opening for grasps (block short side 0.05 -> 2 cm margin)
-constexpr float kBlockHalf[3] = {0.05f, 0.025f, 0.025f};
-
-float wrap_half(float a) {  // mod pi into [-pi/2, pi/2)
-  a = std::fmod(a + kPi / 2, kPi);
-  if (a < 0) a += kPi;
-  return a - kPi / 2;
-}
 
 // R = Rz(yaw) Ry(pitch) Rx(roll), row-major.
 void euler_mat(const float* e, float* r) {
@@ -190,10 +185,11 @@ class SlideDoor : public Scripted {
   SlideDoor(uint64_t seed, float target) : Scripted(seed), target_(target) {}
   bool plan(const float* s, int phase) override {
     if (phase > 0) return false;
-    const float hx = -0.385f + s[kDoor];             // handle x (playroom_xml.cc)
-    const float th = -0.385f + target_;              // handle x wanted
-    const float side = th > hx ? -1.0f : 1.0f;       // start on the side away from the motion
-    const float contact = 0.008f + 0.016f + 0.002f;  // handle half width + closed fingers half width
+    const float hx = kDoorHandleX0 + s[kDoor];  // handle x
+    const float th = kDoorHandleX0 + target_;   // handle x wanted
+    const float side = th > hx ? -1.0f : 1.0f;  // start on the side away from the motion
+    // handle half width + closed fingers half width + 2 mm
+    const float contact = kDoorHandleHalfX + kFingersClosedHalfX + 0.002f;
     float y = uni(0.124f, 0.134f), z = uni(0.065f, 0.09f), hover = uni(0.19f, 0.24f);
     float x0 = hx + side * uni(0.045f, 0.06f);
     go(last()[0], last()[1], std::max(last()[2], hover), fast()).pose[kGripperEuler + 2] = 0.0f;
@@ -222,22 +218,22 @@ class SlideDrawer : public Scripted {
   bool plan(const float* s, int phase) override {
     if (phase > 0) return false;
     const float r = s[kDrawer];
-    const float x = 0.25f + uni(-0.025f, 0.025f), z = uni(-0.075f, -0.065f), hover = uni(0.05f, 0.09f);
+    const float x = kDrawerHandleX + uni(-0.025f, 0.025f), z = uni(-0.075f, -0.065f), hover = uni(0.05f, 0.09f);
     Waypoint& w0 = go(last()[0], last()[1], std::max(last()[2], 0.1f), fast());
     w0.pose[kGripperEuler + 2] = 0.0f;
     w0.pose[kFingers] = w0.pose[kFingers + 1] = 0.0f;
-    if (target_ < r) {  // close: push the bar (outer face at y = -0.306 - r) from the front
-      float y0 = -0.306f - r - 0.012f - uni(0.015f, 0.03f);
-      float y1 = -0.318f - target_ + 0.008f;
+    if (target_ < r) {  // close: push the bar's front face from the front
+      float y0 = kDrawerBarFrontY0 - r - kFingerHalfDepth - uni(0.015f, 0.03f);
+      float y1 = kDrawerPushY0 - target_ + 0.008f;
       transit(x, y0, hover, fast());
       pause(hold());
       go(x, y0, z, slow());
       go(x, y1, z, slow(), hold());
       go(x, y1 - 0.03f, z, slow());
       go(x, y1 - 0.03f, hover, fast(), hold());
-    } else {  // open: fingers between the bar (inner face -0.294 - r) and the drawer front (-0.25 - r)
-      float y0 = -0.272f - r;
-      float y1 = -0.282f - target_;
+    } else {  // open: fingers down between the bar and the drawer front, then pull the bar's back face
+      float y0 = kDrawerHookEntryY0 - r;
+      float y1 = kDrawerHookY0 - target_;
       transit(x, y0, hover, fast());
       pause(hold());
       go(x, y0, z, slow() * 0.8f);
@@ -258,13 +254,14 @@ class PushButton : public Scripted {
   PushButton(uint64_t seed, float bx) : Scripted(seed), bx_(bx) {}
   bool plan(const float* s, int phase) override {
     if (phase > 0) return false;
-    float x = bx_ + uni(-0.01f, 0.01f), y = 0.26f + uni(-0.01f, 0.01f), hover = uni(0.09f, 0.14f);
+    float x = bx_ + uni(-0.01f, 0.01f), y = kButtonY + uni(-0.01f, 0.01f), hover = uni(0.09f, 0.14f);
     Waypoint& w0 = go(last()[0], last()[1], std::max(last()[2], hover), fast());
     w0.pose[kGripperEuler + 2] = uni(-0.3f, 0.3f);
     w0.pose[kFingers] = w0.pose[kFingers + 1] = 0.0f;
     transit(x, y, hover, fast());
     pause(hold());
-    go(x, y, uni(0.03f, 0.036f), slow(), 2 + hold());
+    // the grasp point down to the button's top: the fingertips, 2.5 cm below it, press it in.
+    go(x, y, uni(kButtonTopZ, 0.036f), slow(), 2 + hold());
     go(x, y, hover, fast(), hold());
     return true;
   }
@@ -294,12 +291,12 @@ class BlockSkill : public Scripted {
         go(last()[0] + uni(-0.02f, 0.02f), last()[1] + uni(-0.02f, 0.02f), bz + lift, slow(), 4 + hold());
         break;
       }
-      case kCarryToShelf: {  // over the cabinet top (z 0.16), set down, let go
+      case kCarryToShelf: {  // over the cabinet top (the shelf), set down, let go
         float tx = uni(-0.37f, -0.19f), ty = uni(0.245f, 0.265f), travel = uni(0.26f, 0.30f);
         go(last()[0], last()[1], std::max(travel, last()[2]), fast());
         transit(tx, ty, travel, fast());
         pause(hold());
-        go(tx, ty, 0.16f + 0.025f + uni(0.004f, 0.01f) + grip_dz_, slow(), 1);
+        go(tx, ty, kShelfTopZ + kBlockHalfShort + uni(0.004f, 0.01f) + grip_dz_, slow(), 1);
         release(0.28f);
         break;
       }
@@ -310,7 +307,7 @@ class BlockSkill : public Scripted {
         go(last()[0], last()[1], std::max(travel, last()[2]), fast());
         transit(tx, ty, travel, fast());
         go(tx, ty, 0.08f, fast(), hold());
-        go(tx, ty, 0.025f + uni(0.004f, 0.01f) + grip_dz_, slow(), 1);
+        go(tx, ty, kBlockHalfShort + uni(0.004f, 0.01f) + grip_dz_, slow(), 1);
         release(0.12f);
         break;
       }
@@ -396,7 +393,8 @@ class Push : public Scripted {
       swept_ = true;
       float ey = extent(s, 1), ex = extent(s, 0);
       float open = std::clamp(ex - 0.02f, 0.0f, 0.035f);
-      float x = bx + uni(-0.008f, 0.008f), y0 = by + ey + 0.012f + uni(0.025f, 0.04f), z = uni(0.028f, 0.034f);
+      float x = bx + uni(-0.008f, 0.008f), y0 = by + ey + kFingerHalfDepth + uni(0.025f, 0.04f),
+            z = uni(0.028f, 0.034f);
       approach(x, y0, z, 0.0f, open);
       // past the desk edge (y -0.25) far enough that the block drops well out from under the desk.
       go(x, -0.35f + ey + uni(0.0f, 0.015f), z, slow() * 1.2f, hold());
@@ -408,9 +406,9 @@ class Push : public Scripted {
       x0_ = bx;
       float d = uni(0.13f, 0.18f);
       if (dir_ == 0)
-        d = -std::min(d, bx - (-0.53f + extent(s, 0)));
+        d = -std::min(d, bx - (-kDeskUsableX + extent(s, 0)));
       else
-        d = std::min(d, 0.53f - extent(s, 0) - bx);
+        d = std::min(d, kDeskUsableX - extent(s, 0) - bx);
       goal_ = bx + d;
       push_x(s, d);
       return true;
@@ -427,9 +425,9 @@ class Push : public Scripted {
     float side = dx < 0 ? 1.0f : -1.0f;  // start on the far side from the motion
     float open = std::clamp(ey - 0.02f, 0.0f, 0.035f);
     float y = by + uni(-0.008f, 0.008f), z = uni(0.028f, 0.034f);
-    float x0 = bx + side * (ex + 0.012f + uni(0.025f, 0.04f));
+    float x0 = bx + side * (ex + kFingerHalfDepth + uni(0.025f, 0.04f));
     approach(x0, y, z, kPi / 2, open);
-    go(bx + dx + side * (ex + 0.012f), y, z, slow() * 1.2f, hold());
+    go(bx + dx + side * (ex + kFingerHalfDepth), y, z, slow() * 1.2f, hold());
     go(last()[0] + side * 0.02f, y, z, slow());
     go(last()[0], last()[1], 0.10f, fast());
   }
@@ -516,7 +514,7 @@ class Motion : public Scripted {
 std::unique_ptr<Scripted> scripted_skill(Task t, uint64_t seed) {
   switch (t) {
     case Task::kOpenSliding:
-      return std::make_unique<SlideDoor>(seed, 0.2f);
+      return std::make_unique<SlideDoor>(seed, kDoorTravel);
     case Task::kCloseSliding:
       return std::make_unique<SlideDoor>(seed, 0.0f);
     case Task::kOpenDrawer:
@@ -534,11 +532,11 @@ std::unique_ptr<Scripted> scripted_skill(Task t, uint64_t seed) {
     case Task::kKnock:
       return std::make_unique<Knock>(seed);
     case Task::kPushRed:
-      return std::make_unique<PushButton>(seed, 0.12f);
+      return std::make_unique<PushButton>(seed, kButtonX[0]);
     case Task::kPushGreen:
-      return std::make_unique<PushButton>(seed, 0.24f);
+      return std::make_unique<PushButton>(seed, kButtonX[1]);
     case Task::kPushBlue:
-      return std::make_unique<PushButton>(seed, 0.36f);
+      return std::make_unique<PushButton>(seed, kButtonX[2]);
     case Task::kRotateLeft:
       return std::make_unique<BlockSkill>(seed, BlockSkill::kRotate, 1.0f);
     case Task::kRotateRight:

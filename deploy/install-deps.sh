@@ -15,6 +15,7 @@ PKGS=(
   python3-torch libopenblas0-openmp
   python3-yaml python3-matplotlib shellcheck
   pybind11-dev python3-dev python3-numpy python3-pytest
+  ca-certificates openssl  # deploy/fetch-encoder.sh: npm over https, the integrity check
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -173,6 +173,24 @@ std::vector<EpisodeSpec> make_chain_work(const std::vector<std::vector<Task>>& s
   return out;
 }
 
+model::PolicyOptions policy_options(const proto::Config& cfg, uint64_t seed) {
+  const proto::EvalConfig& e = cfg.eval();
+  return {.replan_every = std::max(1, e.replan_every()),
+          .sample_plan = e.sample_plan(),
+          .plan_temperature = e.plan_temperature(),
+          .sample_action = e.sample_actions(),
+          .reset_on_replan = e.reset_on_replan(),
+          .control_stride = std::max(1, cfg.model().control_stride()),
+          .seed = seed};
+}
+
+void instruction_tokens(const lang::Tokenizer& tok, int vocab, const std::string& text, std::vector<int32_t>* ids) {
+  tok.encode_into(text, ids);
+  for (auto& id : *ids)
+    if (id >= vocab) id = id % vocab;
+  if (ids->empty()) ids->push_back(lang::Tokenizer::kFirstByteId + ' ');
+}
+
 namespace {
 
 class ScriptedAgent : public Agent {
@@ -202,12 +220,7 @@ class PolicyAgent : public Agent {
         emb_(emb),
         policy_(*tm.model,
                 model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
-                model::PolicyOptions{.replan_every = std::max(1, tm.cfg.eval().replan_every()),
-                                     .sample_plan = tm.cfg.eval().sample_plan(),
-                                     .plan_temperature = tm.cfg.eval().plan_temperature(),
-                                     .sample_action = tm.cfg.eval().sample_actions(),
-                                     .reset_on_replan = tm.cfg.eval().reset_on_replan(),
-                                     .control_stride = std::max(1, tm.cfg.model().control_stride())}) {
+                policy_options(tm.cfg)) {
     const auto& d = tm.model->dims();
     auto need = [&](model::GoalKind k, const char* what) {
       if (!d.has_goal[static_cast<int>(k)])
@@ -241,11 +254,7 @@ class PolicyAgent : public Agent {
   void begin_stage(Task task, const std::string& text, const float* start) override {
     switch (method_) {
       case Method::kLang: {
-        tm_.tokenizer->encode_into(text, &tokens_);
-        const int V = tm_.model->dims().vocab;
-        for (auto& id : tokens_)
-          if (id >= V) id = id % V;  // a vocab larger than the table (should not happen with a matching file)
-        if (tokens_.empty()) tokens_.push_back(lang::Tokenizer::kFirstByteId + ' ');
+        instruction_tokens(*tm_.tokenizer, tm_.model->dims().vocab, text, &tokens_);
         policy_.set_goal_tokens(tokens_.data(), static_cast<int>(tokens_.size()));
         break;
       }

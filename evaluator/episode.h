@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "evaluator/trained_model.h"
+#include "model/policy.h"
 #include "sim/env.h"
 #include "sim/tasks.h"
 
@@ -94,6 +95,14 @@ std::unique_ptr<Agent> make_scripted_agent(float speed);
 
 // sentence embeddings of every instruction, computed once before the evaluators fork.
 using EmbeddingTable = std::unordered_map<std::string, std::vector<float>>;
+
+// how a trained model acts: cfg.eval()'s replan period, plan and action sampling and LSTM reset,
+// and the model's control stride; the one place the evaluator and the Python module read them.
+model::PolicyOptions policy_options(const proto::Config& cfg, uint64_t seed = 1);
+// an instruction's subword ids for a scratch-language model whose table has `vocab` rows: ids
+// beyond the table wrap (a tokenizer larger than the table should not happen), and an
+// instruction with no tokens becomes one space.
+void instruction_tokens(const lang::Tokenizer& tok, int vocab, const std::string& text, std::vector<int32_t>* ids);
 
 // a model::Policy over tm.model (which must outlive the agent) for `method`. kGoalState runs
 // the scripted skill in a private Env (from `scene`) from the stage start and uses its final

@@ -4,7 +4,6 @@
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
-#include "learner/checkpoints.h"
 #include "proto/checkpoint.pb.h"
 #include "proto/config.h"
 
@@ -15,7 +14,7 @@ void save_trained_model(const std::string& path, const model::Model& m, const pr
   state.extra[kModelFormatKey] = kModelFormat;
   state.extra[kConfigKey] = config_to_text(cfg);
   if (tok) state.extra[kTokenizerKey] = tok->serialize();
-  learner::check_finite(path, m.params(), adam);
+  nn::check_finite(path, m.params(), adam);
   nn::save_checkpoint(path, m.params(), adam, state);
 }
 
@@ -76,8 +75,7 @@ TrainedModel load_trained_model(const std::string& path) {
     throw ModelFileError("model checkpoint " + path + ": cannot build the model from its config: " + e.what());
   }
   try {
-    tm.step = nn::load_checkpoint(path, tm.model->params(), nullptr).step;
-    learner::check_finite(path, tm.model->params());
+    tm.step = nn::load_checkpoint(path, tm.model->params(), nullptr).step;  // refuses non-finite values
   } catch (const std::exception& e) {
     throw ModelFileError(std::string("model checkpoint: ") + e.what());
   }

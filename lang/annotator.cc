@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <optional>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -12,6 +13,8 @@
 
 #include "lang/grammar.h"
 #include "lang/people.h"
+#include "sim/geometry.h"
+#include "sim/scene_facts.h"
 
 namespace mcil::lang {
 
@@ -35,34 +38,21 @@ constexpr float kSlideMove = 0.03f;
 // a reach ends within 6 cm of its target and came at least 4 cm closer.
 constexpr float kReachNear = 0.06f, kReachGain = 0.04f;
 
-// targets the hand can reach for, from sim/playroom_xml.cc (world frame, m).
-void door_handle(const float* s, float* p) {  // cabinet (-0.28, 0.26) + door body (-0.105, -0.1) + handle
-  p[0] = -0.385f + s[S::kDoor];
-  p[1] = 0.135f;
-  p[2] = 0.08f;
+// targets the hand can reach for (sim/scene_facts.h; world frame, m).
+void door_handle(const float* s, float* p) {
+  p[0] = S::kDoorHandleX0 + s[S::kDoor];
+  p[1] = S::kDoorHandleY;
+  p[2] = S::kDoorHandleZ;
 }
-void drawer_handle(const float* s, float* p) {  // drawer body (0.25, -0.10, -0.085) + bar (0, -0.20, 0.015)
-  p[0] = 0.25f;
-  p[1] = -0.30f - s[S::kDrawer];
-  p[2] = -0.07f;
+void drawer_handle(const float* s, float* p) {
+  p[0] = S::kDrawerHandleX;
+  p[1] = S::kDrawerHandleY0 - s[S::kDrawer];
+  p[2] = S::kDrawerHandleZ;
 }
-void button(int i, float* p) {  // red, green, blue along x at y 0.26, top at z 0.03
-  p[0] = 0.12f + 0.12f * static_cast<float>(i);
-  p[1] = 0.26f;
-  p[2] = 0.03f;
-}
-
-float dist3(const float* a, const float* b) {
-  float dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
-  return std::sqrt(dx * dx + dy * dy + dz * dz);
-}
-
-// angle difference mod pi (the block is symmetric), in [-pi/2, pi/2).
-float wrap_half(float a) {
-  const float pi = 3.14159265f;
-  a = std::fmod(a + pi / 2, pi);
-  if (a < 0) a += pi;
-  return a - pi / 2;
+void button(int i, float* p) {  // red, green, blue along x, at the top of the button
+  p[0] = S::button_row_x(i);
+  p[1] = S::kButtonY;
+  p[2] = S::kButtonTopZ;
 }
 
 bool resting(S::BlockPlace p) { return p == S::BlockPlace::kFlat || p == S::BlockPlace::kUpright; }
@@ -79,8 +69,8 @@ double uniform(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) *
 // a gripper-only fact to add as a second clause, or "" if the fingers did not move.
 std::string_view gripper_fact(const float* a, const float* b) {
   const float df = 0.5f * ((b[S::kFingers] + b[S::kFingers + 1]) - (a[S::kFingers] + a[S::kFingers + 1]));
-  if (df >= kFingerMove) return "open_gripper";
-  if (df <= -kFingerMove) return "close_gripper";
+  if (df >= kFingerMove) return non_task_name(NonTask::kOpenGripper);
+  if (df <= -kFingerMove) return non_task_name(NonTask::kCloseGripper);
   return "";
 }
 
@@ -247,7 +237,8 @@ bool is_people_line(const std::string& text) {
 // task is done. the rest of the task's own motion ("open the drawer then open the drawer a
 // little", "rotate the block then turn it a little") reads as a repetition, so it is left out.
 bool follows_task(std::string_view m) {
-  return m.substr(0, 6) == "reach_" || m == "open_gripper" || m == "close_gripper";
+  const std::optional<NonTask> l = non_task_from_name(m);
+  return l && (is_reach(*l) || *l == NonTask::kOpenGripper || *l == NonTask::kCloseGripper);
 }
 
 }  // namespace
@@ -315,34 +306,36 @@ std::string_view motion_label(const float* a, const float* b) {
   // 1. the door or the drawer moved (but not far enough for a task).
   const float dd = b[S::kDoor] - a[S::kDoor], dr = b[S::kDrawer] - a[S::kDrawer];
   if (std::max(std::abs(dd), std::abs(dr)) >= kSlideMove) {
-    if (std::abs(dr) >= std::abs(dd)) return dr > 0 ? "open_drawer_slightly" : "close_drawer_slightly";
-    return dd > 0 ? "open_sliding_slightly" : "close_sliding_slightly";
+    if (std::abs(dr) >= std::abs(dd))
+      return non_task_name(dr > 0 ? NonTask::kOpenDrawerSlightly : NonTask::kCloseDrawerSlightly);
+    return non_task_name(dd > 0 ? NonTask::kOpenSlidingSlightly : NonTask::kCloseSlidingSlightly);
   }
   // 2. the block: dropped, held, turned or moved.
   const S::BlockPlace pa = S::block_place(a), pb = S::block_place(b);
   const float bdx = b[S::kBlockPos] - a[S::kBlockPos], bdy = b[S::kBlockPos + 1] - a[S::kBlockPos + 1],
               bdz = b[S::kBlockPos + 2] - a[S::kBlockPos + 2];
   const float bmove = std::sqrt(bdx * bdx + bdy * bdy + bdz * bdz);
-  const float turn = std::abs(wrap_half(b[S::kBlockEuler + 2] - a[S::kBlockEuler + 2]));
-  if (pa == S::BlockPlace::kHeld && resting(pb)) return "drop_block";
-  if (pb == S::BlockPlace::kHeld) return "hold_block";
-  if (turn >= kBlockTurn && bmove < kTurnStay && resting(pb)) return "rotate_block";
-  if (bmove >= kBlockMove || turn >= kBlockTurn) return "move_block";
+  const float turn = std::abs(S::wrap_half(b[S::kBlockEuler + 2] - a[S::kBlockEuler + 2]));
+  if (pa == S::BlockPlace::kHeld && resting(pb)) return non_task_name(NonTask::kDropBlock);
+  if (pb == S::BlockPlace::kHeld) return non_task_name(NonTask::kHoldBlock);
+  if (turn >= kBlockTurn && bmove < kTurnStay && resting(pb)) return non_task_name(NonTask::kRotateBlock);
+  if (bmove >= kBlockMove || turn >= kBlockTurn) return non_task_name(NonTask::kMoveBlock);
   // 3. the hand went to something: the nearest target it ended at.
   float targets[6][3];
   std::copy(a + S::kBlockPos, a + S::kBlockPos + 3, targets[0]);
   door_handle(b, targets[1]);
   drawer_handle(b, targets[2]);
   for (int i = 0; i < 3; ++i) button(i, targets[3 + i]);
-  static constexpr std::string_view kReach[6] = {"reach_block",      "reach_door_handle",  "reach_drawer_handle",
-                                                 "reach_red_button", "reach_green_button", "reach_blue_button"};
+  static constexpr NonTask kReach[6] = {NonTask::kReachBlock,        NonTask::kReachDoorHandle,
+                                        NonTask::kReachDrawerHandle, NonTask::kReachRedButton,
+                                        NonTask::kReachGreenButton,  NonTask::kReachBlueButton};
   int best = -1;
   float best_d = kReachNear;
   for (int i = 0; i < 6; ++i) {
-    const float d1 = dist3(b + S::kGripperPos, targets[i]), d0 = dist3(a + S::kGripperPos, targets[i]);
+    const float d1 = S::dist3(b + S::kGripperPos, targets[i]), d0 = S::dist3(a + S::kGripperPos, targets[i]);
     if (d1 < best_d && d0 - d1 >= kReachGain) best = i, best_d = d1;
   }
-  if (best >= 0) return kReach[best];
+  if (best >= 0) return non_task_name(kReach[best]);
   // 4. where the hand went (x right, y away from the robot, z up), else the fingers, else nothing.
   float d[3];
   for (int i = 0; i < 3; ++i) d[i] = b[S::kGripperPos + i] - a[S::kGripperPos + i];
@@ -351,12 +344,13 @@ std::string_view motion_label(const float* a, const float* b) {
     int ax = 0;
     for (int i = 1; i < 3; ++i)
       if (std::abs(d[i]) > std::abs(d[ax])) ax = i;
-    static constexpr std::string_view kDir[3][2] = {
-        {"reach_left", "reach_right"}, {"reach_back", "reach_forward"}, {"reach_down", "reach_up"}};
-    return kDir[ax][d[ax] > 0 ? 1 : 0];
+    static constexpr NonTask kDir[3][2] = {{NonTask::kReachLeft, NonTask::kReachRight},
+                                           {NonTask::kReachBack, NonTask::kReachForward},
+                                           {NonTask::kReachDown, NonTask::kReachUp}};
+    return non_task_name(kDir[ax][d[ax] > 0 ? 1 : 0]);
   }
   if (auto g = gripper_fact(a, b); !g.empty()) return g;
-  return "do_nothing";
+  return non_task_name(NonTask::kDoNothing);
 }
 
 Annotation annotate(const float* states, int T, uint64_t seed, PhraseSet set, const AnnotatorOptions& opt) {
@@ -395,7 +389,8 @@ Annotation annotate(const float* states, int T, uint64_t seed, PhraseSet set, co
   } else {
     a.label = std::string(motion_label(first, last));
     a.described = {a.label};
-    if (join && a.label.substr(0, 6) == "reach_") {
+    const std::optional<NonTask> l = non_task_from_name(a.label);
+    if (join && l && is_reach(*l)) {
       if (auto g = gripper_fact(first, last); !g.empty()) a.described.emplace_back(g);
     }
   }

@@ -11,35 +11,13 @@ namespace mcil::lang {
 
 using sim::Task;
 
-const std::string_view kNonTaskLabels[kNumNonTask] = {
-    "reach_left",
-    "reach_right",
-    "reach_forward",
-    "reach_back",
-    "reach_up",
-    "reach_down",
-    "open_gripper",
-    "close_gripper",
-    "reach_block",
-    "move_block",
-    "rotate_block",
-    "hold_block",
-    "drop_block",
-    "open_drawer_slightly",
-    "close_drawer_slightly",
-    "open_sliding_slightly",
-    "close_sliding_slightly",
-    "reach_door_handle",
-    "reach_drawer_handle",
-    "reach_red_button",
-    "reach_green_button",
-    "reach_blue_button",
-    "do_nothing",
-};
-
-bool is_non_task_label(std::string_view l) {
-  return std::find(std::begin(kNonTaskLabels), std::end(kNonTaskLabels), l) != std::end(kNonTaskLabels);
+std::optional<NonTask> non_task_from_name(std::string_view l) {
+  for (int i = 0; i < kNumNonTask; ++i)
+    if (kNonTaskLabels[i] == l) return static_cast<NonTask>(i);
+  return std::nullopt;
 }
+
+bool is_non_task_label(std::string_view l) { return non_task_from_name(l).has_value(); }
 
 std::string_view phrase_set_name(PhraseSet s) {
   switch (s) {
@@ -198,64 +176,72 @@ const std::vector<const char*> kSweepSideTemplates = {
     "(sweep|slide) the {block} (across|along) the {table} to the {D}",
 };
 
-const Templates kNonTaskTemplates[] = {
-    {"reach_left",
+// the training phrasings of each non-task behaviour, in NonTask order.
+struct NonTaskTemplates {
+  NonTask label;
+  std::vector<const char*> t;
+};
+const NonTaskTemplates kNonTaskTemplates[] = {
+    {NonTask::kReachLeft,
      {"move {hand} (to the left|left)", "(go|reach|move) (left|to the left)", "move {hand} {bit} to the left",
       "slide {hand} to the left"}},
-    {"reach_right",
+    {NonTask::kReachRight,
      {"move {hand} (to the right|right)", "(go|reach|move) (right|to the right)", "move {hand} {bit} to the right",
       "slide {hand} to the right"}},
-    {"reach_forward",
+    {NonTask::kReachForward,
      {"move {hand} (forward|forwards|away from you|ahead)", "(go|reach) (forward|forwards)", "push {hand} forward",
       "move {hand} {bit} forward"}},
-    {"reach_back",
+    {NonTask::kReachBack,
      {"move {hand} (back|backward|backwards|towards you|closer)", "(go|pull) back", "pull {hand} back",
       "move {hand} {bit} back"}},
-    {"reach_up", {"move {hand} (up|upwards|higher)", "lift {hand} [up]", "(go|reach) up", "move {hand} {bit} up"}},
-    {"reach_down", {"move {hand} (down|downwards|lower)", "lower {hand}", "(go|reach) down", "move {hand} {bit} down"}},
-    {"open_gripper",
+    {NonTask::kReachUp,
+     {"move {hand} (up|upwards|higher)", "lift {hand} [up]", "(go|reach) up", "move {hand} {bit} up"}},
+    {NonTask::kReachDown,
+     {"move {hand} (down|downwards|lower)", "lower {hand}", "(go|reach) down", "move {hand} {bit} down"}},
+    {NonTask::kOpenGripper,
      {"open {fingers}", "[slightly] open your hand", "(release|let go)", "spread your fingers",
       "release your fingers"}},
-    {"close_gripper",
+    {NonTask::kCloseGripper,
      {"close {fingers}", "slightly close your hand", "make a fist", "pinch your fingers [together]",
       "squeeze your fingers"}},
-    {"reach_block",
+    {NonTask::kReachBlock,
      {"reach for the {block}", "(move|go) [your hand] (to|towards) the {block}", "go to the {block}",
       "hover over the {block}", "approach the {block}"}},
-    {"move_block",
+    {NonTask::kMoveBlock,
      {"move the {block} [a little|a bit|slightly|around]", "push the {block} [a little|a bit]",
       "(fiddle|play) with the {block}"}},
-    {"rotate_block", {"(turn|rotate) the {block} {bit}"}},
-    {"hold_block",
+    {NonTask::kRotateBlock, {"(turn|rotate) the {block} {bit}"}},
+    {NonTask::kHoldBlock,
      {"hold the {block} (up|in the air|up high)", "keep holding the {block}", "carry the {block} [around]"}},
-    {"drop_block",
+    {NonTask::kDropBlock,
      {"drop the {block}", "let go of the {block}", "release the {block}", "put the {block} down",
       "drop the {block} (on|onto) the {table}", "place the {block} on [top of] the {table}"}},
-    {"open_drawer_slightly",
+    {NonTask::kOpenDrawerSlightly,
      {"slightly (open|pull) the {drawer}", "(open|pull) the {drawer} {bit}",
       "(open|pull out) the {drawer} (partway|halfway)"}},
-    {"close_drawer_slightly",
+    {NonTask::kCloseDrawerSlightly,
      {"slightly (close|push) the {drawer}", "(close|push) the {drawer} {bit}",
       "(close|push in) the {drawer} (partway|halfway)"}},
-    {"open_sliding_slightly",
+    {NonTask::kOpenSlidingSlightly,
      {"slightly open the {door}", "(open|slide open) the {door} {bit}",
       "(slide|move) the {door} {bit} to the {door_open_dir}"}},
-    {"close_sliding_slightly",
+    {NonTask::kCloseSlidingSlightly,
      {"slightly close the {door}", "(close|slide closed) the {door} {bit}",
       "(slide|move) the {door} {bit} to the {door_close_dir}"}},
-    {"reach_door_handle",
+    {NonTask::kReachDoorHandle,
      {"(reach for|go to|move your hand (to|towards)) the door handle", "go (grasp|grab) the door handle",
       "(grab|grasp|hold) the door handle"}},
-    {"reach_drawer_handle",
+    {NonTask::kReachDrawerHandle,
      {"(reach for|go to|move your hand (to|towards)) the drawer handle", "go (grasp|grab) the drawer handle",
       "(grab|grasp|hold) the drawer handle"}},
-    {"reach_red_button", {"(reach for|go to|move your hand (to|towards)|hover over) the red button"}},
-    {"reach_green_button", {"(reach for|go to|move your hand (to|towards)|hover over) the green button"}},
-    {"reach_blue_button", {"(reach for|go to|move your hand (to|towards)|hover over) the blue button"}},
-    {"do_nothing",
+    {NonTask::kReachRedButton, {"(reach for|go to|move your hand (to|towards)|hover over) the red button"}},
+    {NonTask::kReachGreenButton, {"(reach for|go to|move your hand (to|towards)|hover over) the green button"}},
+    {NonTask::kReachBlueButton, {"(reach for|go to|move your hand (to|towards)|hover over) the blue button"}},
+    {NonTask::kDoNothing,
      {"do nothing", "stay still", "(don't|do not) move", "wait", "hold still", "stay (where you are|put|there)",
       "nothing", "just wait [there]", "(stop|pause)", "remain still", "keep still"}},
 };
+static_assert(static_cast<int>(std::size(kNonTaskTemplates)) == kNumNonTask, "one template entry per NonTask");
 
 const char* kPrefix = "(please|now|ok|okay|go and|try to|can you|could you|i want you to|you should|just)";
 const char* kSuffix = "(please|now|for me|again|quickly|slowly|gently|carefully)";
@@ -411,10 +397,10 @@ Phrasebook::Phrasebook() {
   }
   non_task_.resize(kNumNonTask);
   for (int i = 0; i < kNumNonTask; ++i) {
-    const Templates& T = kNonTaskTemplates[i];
-    if (kNonTaskLabels[i] != T.label) throw std::logic_error("phrasebook: non-task table out of order");
+    const NonTaskTemplates& T = kNonTaskTemplates[i];
+    if (static_cast<int>(T.label) != i) throw std::logic_error("phrasebook: non-task table out of order");
     int id = g.add_rule(alternatives(std::vector<std::string>(T.t.begin(), T.t.end())));
-    rules->label_rule[T.label] = id;
+    rules->label_rule[std::string(non_task_name(T.label))] = id;
     non_task_[i] = g.expand_all(id);
   }
   rules->prefix = g.add_rule(kPrefix);

@@ -31,9 +31,69 @@ std::optional<PhraseSet> phrase_set_from_name(std::string_view);
 // reach_block: the hand ended near the block; move/rotate/hold/drop_block: the block moved
 // without a task being done; <open|close>_<drawer|sliding>_slightly: part of a task's motion;
 // reach_<thing>: the hand ended at a handle or button without using it; do_nothing: nothing moved.
+enum class NonTask : int {
+  kReachLeft,
+  kReachRight,
+  kReachForward,
+  kReachBack,
+  kReachUp,
+  kReachDown,
+  kOpenGripper,
+  kCloseGripper,
+  kReachBlock,
+  kMoveBlock,
+  kRotateBlock,
+  kHoldBlock,
+  kDropBlock,
+  kOpenDrawerSlightly,
+  kCloseDrawerSlightly,
+  kOpenSlidingSlightly,
+  kCloseSlidingSlightly,
+  kReachDoorHandle,
+  kReachDrawerHandle,
+  kReachRedButton,
+  kReachGreenButton,
+  kReachBlueButton,
+  kDoNothing,
+};
 inline constexpr int kNumNonTask = 23;
-extern const std::string_view kNonTaskLabels[kNumNonTask];
+static_assert(static_cast<int>(NonTask::kDoNothing) + 1 == kNumNonTask);
+// the label of each, in NonTask order: written into annotation files and the phrasebook's keys,
+// so a name never changes.
+inline constexpr std::string_view kNonTaskLabels[kNumNonTask] = {
+    "reach_left",
+    "reach_right",
+    "reach_forward",
+    "reach_back",
+    "reach_up",
+    "reach_down",
+    "open_gripper",
+    "close_gripper",
+    "reach_block",
+    "move_block",
+    "rotate_block",
+    "hold_block",
+    "drop_block",
+    "open_drawer_slightly",
+    "close_drawer_slightly",
+    "open_sliding_slightly",
+    "close_sliding_slightly",
+    "reach_door_handle",
+    "reach_drawer_handle",
+    "reach_red_button",
+    "reach_green_button",
+    "reach_blue_button",
+    "do_nothing",
+};
+constexpr std::string_view non_task_name(NonTask l) { return kNonTaskLabels[static_cast<int>(l)]; }
+std::optional<NonTask> non_task_from_name(std::string_view);
 bool is_non_task_label(std::string_view);
+// the reach_* labels: the hand went along an axis (reach_left .. reach_down) or to a thing
+// (reach_block, reach_door_handle .. reach_blue_button).
+constexpr bool is_reach(NonTask l) {
+  return l <= NonTask::kReachDown || l == NonTask::kReachBlock ||
+         (l >= NonTask::kReachDoorHandle && l <= NonTask::kReachBlueButton);
+}
 
 // kinds of filler the annotator adds to training text besides the politeness prefix and suffix.
 enum class Filler : int { kOpener, kLeadIn, kCloser, kTag };

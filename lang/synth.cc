@@ -3,11 +3,14 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
 #include <set>
 #include <stdexcept>
 
 #include "lang/annotator.h"
 #include "lang/grammar.h"
+#include "lang/phrases.h"
+#include "sim/scene_facts.h"
 #include "sim/tasks.h"
 
 namespace mcil::lang {
@@ -27,6 +30,11 @@ void hand_to(St& s, float x, float y, float z) {
   s[S::kGripperPos + 2] = z;
 }
 void hand_at_block(St& s, float dz) { hand_to(s, s[S::kBlockPos], s[S::kBlockPos + 1], s[S::kBlockPos + 2] + dz); }
+// the hand at the door's / the drawer's handle, wherever the door / the drawer is.
+void hand_to_door_handle(St& s) { hand_to(s, S::kDoorHandleX0 + s[S::kDoor], S::kDoorHandleY, S::kDoorHandleZ); }
+void hand_to_drawer_handle(St& s) {
+  hand_to(s, S::kDrawerHandleX, S::kDrawerHandleY0 - s[S::kDrawer], S::kDrawerHandleZ);
+}
 void fingers(St& s, float f) { s[S::kFingers] = s[S::kFingers + 1] = f; }
 void block_to(St& s, float x, float y, float z) {
   s[S::kBlockPos] = x;
@@ -34,7 +42,7 @@ void block_to(St& s, float x, float y, float z) {
   s[S::kBlockPos + 2] = z;
 }
 void lay_flat(St& s) {  // resting flat on the desk, keeping its yaw
-  s[S::kBlockPos + 2] = 0.025f;
+  s[S::kBlockPos + 2] = S::kBlockHalfShort;
   s[S::kBlockEuler] = s[S::kBlockEuler + 1] = 0.0f;
 }
 
@@ -68,9 +76,9 @@ std::vector<St> keys_for(std::string_view label, S::Rng& rng) {
     switch (t) {
       case Task::kOpenSliding:
       case Task::kCloseSliding: {
-        hand_to(s, -0.385f + s[S::kDoor], 0.135f, 0.08f);
+        hand_to_door_handle(s);
         k.push_back(s);
-        const float to = t == Task::kOpenSliding ? uni(rng, 0.16f, 0.20f) : uni(rng, 0.0f, 0.04f);
+        const float to = t == Task::kOpenSliding ? uni(rng, 0.16f, S::kDoorTravel) : uni(rng, 0.0f, 0.04f);
         s[S::kGripperPos] += to - s[S::kDoor];
         s[S::kDoor] = to;
         k.push_back(s);
@@ -78,9 +86,9 @@ std::vector<St> keys_for(std::string_view label, S::Rng& rng) {
       }
       case Task::kOpenDrawer:
       case Task::kCloseDrawer: {
-        hand_to(s, 0.25f, -0.30f - s[S::kDrawer], -0.07f);
+        hand_to_drawer_handle(s);
         k.push_back(s);
-        const float to = t == Task::kOpenDrawer ? uni(rng, 0.20f, 0.25f) : uni(rng, 0.0f, 0.04f);
+        const float to = t == Task::kOpenDrawer ? uni(rng, 0.20f, S::kDrawerTravel) : uni(rng, 0.0f, 0.04f);
         s[S::kGripperPos + 1] -= to - s[S::kDrawer];
         s[S::kDrawer] = to;
         k.push_back(s);
@@ -118,7 +126,7 @@ std::vector<St> keys_for(std::string_view label, S::Rng& rng) {
         k.push_back(s);
         s[S::kBlockEuler + 1] = 0.0f;
         s[S::kBlockPos] += 0.03f;
-        s[S::kBlockPos + 2] = 0.025f;
+        s[S::kBlockPos + 2] = S::kBlockHalfShort;
         s[S::kGripperPos] += 0.06f;
         k.push_back(s);
         break;
@@ -146,7 +154,7 @@ std::vector<St> keys_for(std::string_view label, S::Rng& rng) {
         block_to(s, uni(rng, -0.38f, -0.18f), uni(rng, 0.24f, 0.28f), 0.25f);
         hand_at_block(s, 0.0f);
         k.push_back(s);
-        s[S::kBlockPos + 2] = 0.185f;
+        s[S::kBlockPos + 2] = S::kShelfTopZ + S::kBlockHalfShort;  // flat on the shelf
         hand_at_block(s, 0.0f);
         fingers(s, 0.045f);
         k.push_back(s);
@@ -157,10 +165,10 @@ std::vector<St> keys_for(std::string_view label, S::Rng& rng) {
       case Task::kPushBlue: {
         const int i = t == Task::kPushRed ? 0 : t == Task::kPushGreen ? 1 : 2;
         const int idx = t == Task::kPushRed ? S::kRed : t == Task::kPushGreen ? S::kGreen : S::kBlue;
-        hand_to(s, 0.12f + 0.12f * static_cast<float>(i), 0.26f, 0.08f);
+        hand_to(s, S::button_row_x(i), S::kButtonY, 0.08f);
         k.push_back(s);
-        s[S::kGripperPos + 2] = 0.03f;
-        s[idx] = uni(rng, 0.011f, 0.015f);
+        s[S::kGripperPos + 2] = S::kButtonTopZ;
+        s[idx] = uni(rng, 0.011f, S::kButtonTravel);
         k.push_back(s);
         if (rng() & 1) {  // released again inside the window
           s[S::kGripperPos + 2] = 0.08f;
@@ -183,10 +191,10 @@ std::vector<St> keys_for(std::string_view label, S::Rng& rng) {
       case Task::kSweep: {
         hand_to(s, s[S::kBlockPos], s[S::kBlockPos + 1] + 0.06f, 0.03f);
         k.push_back(s);
-        block_to(s, std::clamp(s[S::kBlockPos], 0.12f, 0.38f), -0.2f, 0.025f);
+        block_to(s, std::clamp(s[S::kBlockPos], 0.12f, 0.38f), -0.2f, S::kBlockHalfShort);
         hand_to(s, s[S::kBlockPos], s[S::kBlockPos + 1] + 0.06f, 0.03f);
         k.push_back(s);
-        block_to(s, s[S::kBlockPos], -0.13f - s[S::kDrawer], -0.105f);
+        block_to(s, s[S::kBlockPos], -0.13f - s[S::kDrawer], S::kDrawerFloorZ + S::kBlockHalfShort);
         k.push_back(s);
         break;
       }
@@ -206,116 +214,136 @@ std::vector<St> keys_for(std::string_view label, S::Rng& rng) {
     return k;
   }
 
-  const std::string_view l = label;
+  const std::optional<NonTask> l = non_task_from_name(label);
+  if (!l) throw std::invalid_argument("synth_window: unknown label '" + std::string(label) + "'");
+  using N = NonTask;
   const auto any = [&]() {
     St s;
     S::sample_any_start(rng, s.data());
     return s;
   };
-  if (l.substr(0, 6) == "reach_" && (l == "reach_left" || l == "reach_right" || l == "reach_forward" ||
-                                     l == "reach_back" || l == "reach_up" || l == "reach_down")) {
-    const int ax = (l == "reach_left" || l == "reach_right") ? 0 : (l == "reach_forward" || l == "reach_back") ? 1 : 2;
-    const float sign = (l == "reach_right" || l == "reach_forward" || l == "reach_up") ? 1.0f : -1.0f;
-    St s = any();
-    k.push_back(s);
-    for (int i = 0; i < 3; ++i)
-      s[S::kGripperPos + i] += i == ax ? sign * uni(rng, 0.06f, 0.14f) : uni(rng, -0.015f, 0.015f);
-    k.push_back(s);
-    return k;
-  }
-  if (l == "open_gripper" || l == "close_gripper") {
-    St s = any();
-    fingers(s, l == "open_gripper" ? 0.01f : 0.045f);
-    k.push_back(s);
-    fingers(s, l == "open_gripper" ? 0.045f : 0.01f);
-    s[S::kGripperPos] += uni(rng, -0.01f, 0.01f);
-    k.push_back(s);
-    return k;
-  }
-  if (l == "reach_block") {
-    St s = start_sym(rng, rng() & 1, rng() & 1, S::BlockPlace::kFlat);
-    k.push_back(s);
-    hand_at_block(s, 0.04f);
-    k.push_back(s);
-    return k;
-  }
-  if (l == "reach_door_handle" || l == "reach_drawer_handle" || l == "reach_red_button" || l == "reach_green_button" ||
-      l == "reach_blue_button") {
-    St s = start_sym(rng, rng() & 1, rng() & 1, S::BlockPlace::kFlat);
-    k.push_back(s);
-    if (l == "reach_door_handle") hand_to(s, -0.385f + s[S::kDoor], 0.135f, 0.08f);
-    if (l == "reach_drawer_handle") hand_to(s, 0.25f, -0.30f - s[S::kDrawer], -0.07f);
-    if (l == "reach_red_button") hand_to(s, 0.12f, 0.26f, 0.06f);
-    if (l == "reach_green_button") hand_to(s, 0.24f, 0.26f, 0.06f);
-    if (l == "reach_blue_button") hand_to(s, 0.36f, 0.26f, 0.06f);
-    for (int i = 0; i < 3; ++i) s[S::kGripperPos + i] += uni(rng, -0.01f, 0.01f);
-    k.push_back(s);
-    return k;
-  }
-  if (l == "move_block" || l == "rotate_block") {
-    St s = start_sym(rng, rng() & 1, rng() & 1, S::BlockPlace::kFlat);
-    k.push_back(s);
-    hand_at_block(s, 0.02f);
-    k.push_back(s);
-    if (l == "move_block") {
-      const float a = uni(rng, -3.14159f, 3.14159f), r = uni(rng, 0.03f, 0.07f);
-      s[S::kBlockPos] += r * std::cos(a);
-      s[S::kBlockPos + 1] += r * std::sin(a);
-    } else {
-      s[S::kBlockEuler + 2] += ((rng() & 1) ? 1.0f : -1.0f) * uni(rng, 0.2f, 0.45f);
+  switch (*l) {
+    case N::kReachLeft:
+    case N::kReachRight:
+    case N::kReachForward:
+    case N::kReachBack:
+    case N::kReachUp:
+    case N::kReachDown: {
+      const int ax = (*l == N::kReachLeft || *l == N::kReachRight)     ? 0
+                     : (*l == N::kReachForward || *l == N::kReachBack) ? 1
+                                                                       : 2;
+      const float sign = (*l == N::kReachRight || *l == N::kReachForward || *l == N::kReachUp) ? 1.0f : -1.0f;
+      St s = any();
+      k.push_back(s);
+      for (int i = 0; i < 3; ++i)
+        s[S::kGripperPos + i] += i == ax ? sign * uni(rng, 0.06f, 0.14f) : uni(rng, -0.015f, 0.015f);
+      k.push_back(s);
+      return k;
     }
-    hand_at_block(s, 0.02f);
-    k.push_back(s);
-    return k;
-  }
-  if (l == "hold_block" || l == "drop_block") {
-    St s = held_start(rng);
-    k.push_back(s);
-    if (l == "hold_block") {
-      const float dx = uni(rng, -0.04f, 0.04f), dz = uni(rng, -0.02f, 0.04f);
-      s[S::kBlockPos] += dx;
-      s[S::kGripperPos] += dx;
-      s[S::kBlockPos + 2] += dz;
-      s[S::kGripperPos + 2] += dz;
+    case N::kOpenGripper:
+    case N::kCloseGripper: {
+      const bool open = *l == N::kOpenGripper;
+      St s = any();
+      fingers(s, open ? 0.01f : 0.045f);
       k.push_back(s);
-    } else {
-      fingers(s, 0.045f);
+      fingers(s, open ? 0.045f : 0.01f);
+      s[S::kGripperPos] += uni(rng, -0.01f, 0.01f);
       k.push_back(s);
-      lay_flat(s);
-      k.push_back(s);
+      return k;
     }
-    return k;
+    case N::kReachBlock: {
+      St s = start_sym(rng, rng() & 1, rng() & 1, S::BlockPlace::kFlat);
+      k.push_back(s);
+      hand_at_block(s, 0.04f);
+      k.push_back(s);
+      return k;
+    }
+    case N::kReachDoorHandle:
+    case N::kReachDrawerHandle:
+    case N::kReachRedButton:
+    case N::kReachGreenButton:
+    case N::kReachBlueButton: {
+      St s = start_sym(rng, rng() & 1, rng() & 1, S::BlockPlace::kFlat);
+      k.push_back(s);
+      if (*l == N::kReachDoorHandle) hand_to_door_handle(s);
+      if (*l == N::kReachDrawerHandle) hand_to_drawer_handle(s);
+      if (*l == N::kReachRedButton) hand_to(s, S::kButtonX[0], S::kButtonY, 0.06f);
+      if (*l == N::kReachGreenButton) hand_to(s, S::kButtonX[1], S::kButtonY, 0.06f);
+      if (*l == N::kReachBlueButton) hand_to(s, S::kButtonX[2], S::kButtonY, 0.06f);
+      for (int i = 0; i < 3; ++i) s[S::kGripperPos + i] += uni(rng, -0.01f, 0.01f);
+      k.push_back(s);
+      return k;
+    }
+    case N::kMoveBlock:
+    case N::kRotateBlock: {
+      St s = start_sym(rng, rng() & 1, rng() & 1, S::BlockPlace::kFlat);
+      k.push_back(s);
+      hand_at_block(s, 0.02f);
+      k.push_back(s);
+      if (*l == N::kMoveBlock) {
+        const float a = uni(rng, -3.14159f, 3.14159f), r = uni(rng, 0.03f, 0.07f);
+        s[S::kBlockPos] += r * std::cos(a);
+        s[S::kBlockPos + 1] += r * std::sin(a);
+      } else {
+        s[S::kBlockEuler + 2] += ((rng() & 1) ? 1.0f : -1.0f) * uni(rng, 0.2f, 0.45f);
+      }
+      hand_at_block(s, 0.02f);
+      k.push_back(s);
+      return k;
+    }
+    case N::kHoldBlock:
+    case N::kDropBlock: {
+      St s = held_start(rng);
+      k.push_back(s);
+      if (*l == N::kHoldBlock) {
+        const float dx = uni(rng, -0.04f, 0.04f), dz = uni(rng, -0.02f, 0.04f);
+        s[S::kBlockPos] += dx;
+        s[S::kGripperPos] += dx;
+        s[S::kBlockPos + 2] += dz;
+        s[S::kGripperPos + 2] += dz;
+        k.push_back(s);
+      } else {
+        fingers(s, 0.045f);
+        k.push_back(s);
+        lay_flat(s);
+        k.push_back(s);
+      }
+      return k;
+    }
+    case N::kOpenDrawerSlightly:
+    case N::kCloseDrawerSlightly: {
+      const bool open = *l == N::kOpenDrawerSlightly;
+      St s = start_sym(rng, rng() & 1, !open, S::BlockPlace::kFlat);
+      hand_to_drawer_handle(s);  // already at the handle
+      k.push_back(s);
+      const float d = (open ? 1.0f : -1.0f) * uni(rng, 0.05f, 0.1f);
+      s[S::kDrawer] += d;
+      s[S::kGripperPos + 1] -= d;
+      k.push_back(s);
+      return k;
+    }
+    case N::kOpenSlidingSlightly:
+    case N::kCloseSlidingSlightly: {
+      const bool open = *l == N::kOpenSlidingSlightly;
+      St s = start_sym(rng, !open, rng() & 1, S::BlockPlace::kFlat);
+      hand_to_door_handle(s);
+      k.push_back(s);
+      const float d = (open ? 1.0f : -1.0f) * uni(rng, 0.05f, 0.09f);
+      s[S::kDoor] += d;
+      s[S::kGripperPos] += d;
+      k.push_back(s);
+      return k;
+    }
+    case N::kDoNothing: {
+      St s = any();
+      k.push_back(s);
+      for (int i = 0; i < 3; ++i) s[S::kGripperPos + i] += uni(rng, -0.01f, 0.01f);
+      k.push_back(s);
+      return k;
+    }
   }
-  if (l == "open_drawer_slightly" || l == "close_drawer_slightly") {
-    const bool open = l == "open_drawer_slightly";
-    St s = start_sym(rng, rng() & 1, !open, S::BlockPlace::kFlat);
-    hand_to(s, 0.25f, -0.30f - s[S::kDrawer], -0.07f);  // already at the handle
-    k.push_back(s);
-    const float d = (open ? 1.0f : -1.0f) * uni(rng, 0.05f, 0.1f);
-    s[S::kDrawer] += d;
-    s[S::kGripperPos + 1] -= d;
-    k.push_back(s);
-    return k;
-  }
-  if (l == "open_sliding_slightly" || l == "close_sliding_slightly") {
-    const bool open = l == "open_sliding_slightly";
-    St s = start_sym(rng, !open, rng() & 1, S::BlockPlace::kFlat);
-    hand_to(s, -0.385f + s[S::kDoor], 0.135f, 0.08f);
-    k.push_back(s);
-    const float d = (open ? 1.0f : -1.0f) * uni(rng, 0.05f, 0.09f);
-    s[S::kDoor] += d;
-    s[S::kGripperPos] += d;
-    k.push_back(s);
-    return k;
-  }
-  if (l == "do_nothing") {
-    St s = any();
-    k.push_back(s);
-    for (int i = 0; i < 3; ++i) s[S::kGripperPos + i] += uni(rng, -0.01f, 0.01f);
-    k.push_back(s);
-    return k;
-  }
-  throw std::invalid_argument("synth_window: unknown label '" + std::string(label) + "'");
+  // not reached: every NonTask is a case above.
+  throw std::logic_error("synth_window: no keyframes for label '" + std::string(label) + "'");
 }
 
 }  // namespace

@@ -13,37 +13,6 @@ namespace mcil::learner {
 
 namespace fs = std::filesystem;
 
-namespace {
-
-// where element i of a buffer laid out as `p`'s tensors falls: "tensor "name" element k".
-std::string element_name(const nn::Params& p, size_t i) {
-  for (const auto& t : p.tensors())
-    if (i >= t.offset && i < t.offset + t.size)
-      return "tensor \"" + t.name + "\" element " + std::to_string(i - t.offset);
-  return "alignment padding element " + std::to_string(i);
-}
-
-// "tensor "name" element k is nan" for the first non-finite value of `v` (p.size() values: the
-// parameters, or an Adam moment); "" if all are finite.
-std::string first_non_finite(const nn::Params& p, const float* v) {
-  for (size_t i = 0; i < p.size(); ++i)
-    if (!std::isfinite(v[i])) return element_name(p, i) + " is " + std::to_string(v[i]);
-  return "";
-}
-
-}  // namespace
-
-void check_finite(const std::string& path, const nn::Params& params, const nn::Adam* adam) {
-  std::string bad = first_non_finite(params, params.value());
-  if (bad.empty() && adam && adam->size() == params.size()) {
-    bad = first_non_finite(params, adam->m());
-    if (bad.empty()) bad = first_non_finite(params, adam->v());
-    if (!bad.empty()) bad = "optimizer state of " + bad;
-  }
-  if (!bad.empty())
-    throw nn::CheckpointError("checkpoint " + path + ": " + bad + ": non-finite values are never saved or loaded");
-}
-
 std::string checkpoint_path(const std::string& dir, int64_t step) {
   char name[64];
   std::snprintf(name, sizeof name, "ckpt-%09lld.ckpt", static_cast<long long>(step));
@@ -74,7 +43,7 @@ std::string write_checkpoint(const std::string& dir, int64_t step, const model::
   st.extra["learner.ranks"] = std::to_string(ranks);
   st.extra["learner.seed"] = std::to_string(cfg.train().seed());
   const std::string path = checkpoint_path(dir, step);
-  check_finite(path, m.params(), &adam);
+  nn::check_finite(path, m.params(), &adam);
   nn::save_checkpoint(path, m.params(), &adam, st);
   const std::vector<std::string> all = list_checkpoints(dir);
   for (size_t i = std::max(1, keep); i < all.size(); ++i) {
@@ -88,15 +57,8 @@ std::optional<Resumed> load_latest_checkpoint(const std::string& dir, model::Mod
   Resumed r;
   for (const std::string& p : list_checkpoints(dir)) {
     try {
-      // into copies, so that m and adam change only when the whole file checks out
-      nn::Params params = m.params();
-      nn::Adam opt = adam;
-      r.step = nn::load_checkpoint(p, params, &opt).step;
-      check_finite(p, params, &opt);
-      std::copy_n(params.value(), params.size(), m.params().value());
-      std::copy_n(opt.m(), opt.size(), adam.m());
-      std::copy_n(opt.v(), opt.size(), adam.v());
-      adam.set_t(opt.t());
+      // nn::load_checkpoint changes m and adam only when the whole file checks out
+      r.step = nn::load_checkpoint(p, m.params(), &adam).step;
       r.path = p;
       return r;
     } catch (const std::exception& e) {

@@ -29,13 +29,10 @@ std::vector<std::string> list_checkpoints(const std::string& dir);
 
 // writes dir/ckpt-<step>.ckpt atomically (write_file_atomic through nn::save_checkpoint), then
 // deletes all but the newest `keep` checkpoints. returns the path. non-finite parameters or
-// moments throw (check_finite) before anything is written or deleted.
+// moments throw (nn::check_finite) before anything is written or deleted.
 std::string write_checkpoint(const std::string& dir, int64_t step, const model::Model& m, const nn::Adam& adam,
                              const proto::Config& cfg, const lang::Tokenizer* tok, int ranks, int keep);
 
-// throws nn::CheckpointError naming `path` and the tensor of the first NaN or infinity in the
-// parameters (or, with `adam`, in its moments): such a model is never written nor loaded.
-void check_finite(const std::string& path, const nn::Params& params, const nn::Adam* adam = nullptr);
 
 struct Resumed {
   std::string path;

@@ -37,9 +37,9 @@ struct Workspace {
   // posterior (bidirectional LSTM layers)
   Buf<F> xpost, dxpost;                // [N,S+8]
   std::vector<nn::LstmWork<F>> pf, pb;
-  std::vector<Buf<F>> pof, pob, dpof, dpob;   // per layer [N,Hr]
-  std::vector<Buf<F>> pcat, dpcat;            // per layer [N,2Hr] (input of the next)
-  Buf<F> hnf, hnb, cnf, cnb, hq, dhq;         // [B,Hr], [B,2Hr]
+  std::vector<Buf<F>> pof, pob, dpof, dpob;   // per layer [N,Hq] (Hq: ModelDims::post_H())
+  std::vector<Buf<F>> pcat, dpcat;            // per layer [N,2Hq] (input of the next)
+  Buf<F> hnf, hnb, cnf, cnb, hq, dhq;         // [B,Hq], [B,2Hq]
   Buf<F> rawq, drawq, muq, sdq, dmuq, dsdq;   // [B,2P], [B,P]
 
   // prior

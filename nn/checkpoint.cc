@@ -1,5 +1,6 @@
 #include "nn/checkpoint.h"
 
+#include <cmath>
 #include <cstring>
 #include <sstream>
 
@@ -10,6 +11,28 @@
 namespace mcil::nn {
 
 namespace {
+// where element i of a buffer laid out as `p`'s tensors falls: "tensor "name" element k".
+std::string element_name(const Params& p, size_t i) {
+  for (const auto& t : p.tensors())
+    if (i >= t.offset && i < t.offset + t.size)
+      return "tensor \"" + t.name + "\" element " + std::to_string(i - t.offset);
+  return "alignment padding element " + std::to_string(i);
+}
+
+// "tensor "name" element k is nan" for the first non-finite of the p.size() floats at `bytes`
+// (a byte buffer, so read with memcpy); "" if all are finite.
+std::string first_non_finite(const Params& p, const char* bytes) {
+  for (size_t i = 0; i < p.size(); ++i) {
+    float v;
+    std::memcpy(&v, bytes + i * sizeof(float), sizeof v);
+    if (!std::isfinite(v)) return element_name(p, i) + " is " + std::to_string(v);
+  }
+  return "";
+}
+
+// what the k-th buffer of a payload (parameters, then Adam's m and v) holds, for error messages.
+constexpr const char* kBufferWhat[3] = {"", "optimizer state (m) of ", "optimizer state (v) of "};
+
 constexpr char kMagic[8] = {'M', 'C', 'I', 'L', 'C', 'K', 'P', 'T'};
 constexpr size_t kPrefix = sizeof(kMagic) + 2 * sizeof(uint32_t);
 
@@ -159,6 +182,10 @@ CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* a
   if (adam && adam->size() != n)
     fail(path, "optimizer has " + std::to_string(adam->size()) + " values, model has " + std::to_string(n));
 
+  for (int k = 0; k < (h.has_adam() ? 3 : 1); ++k)
+    if (std::string bad = first_non_finite(params, payload.data() + k * bytes); !bad.empty())
+      fail(path, kBufferWhat[k] + bad + ": non-finite values are never loaded");
+
   // all checks passed: now modify.
   std::memcpy(params.value(), payload.data(), bytes);
   if (adam) {
@@ -170,6 +197,15 @@ CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* a
   st.step = h.step();
   for (const auto& e : h.extra()) st.extra[e.key()] = e.value();
   return st;
+}
+
+void check_finite(const std::string& path, const Params& params, const Adam* adam) {
+  const bool moments = adam && adam->size() == params.size();
+  const float* buffers[3] = {params.value(), moments ? adam->m() : nullptr, moments ? adam->v() : nullptr};
+  for (int k = 0; k < 3; ++k)
+    if (buffers[k])
+      if (std::string bad = first_non_finite(params, reinterpret_cast<const char*>(buffers[k])); !bad.empty())
+        fail(path, kBufferWhat[k] + bad + ": non-finite values are never saved or loaded");
 }
 
 }  // namespace mcil::nn

@@ -39,7 +39,13 @@ void save_checkpoint(const std::string& path, const Params& params, const Adam* 
 // (may be null: its state in the file is then ignored; if non-null and the file has none, it
 // is an error). throws CheckpointError naming the file and what is wrong: bad magic, truncated,
 // checksum mismatch, unknown version, missing/extra tensor names, shape differences.
+// a NaN or infinity among the stored values (parameters or moments) is an error naming the tensor.
 // nothing is modified unless the whole file checks out.
 CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* adam);
+
+// throws CheckpointError naming `path` and the tensor of the first NaN or infinity in the
+// parameters (or, with `adam`, in its moments). save_checkpoint writes whatever it is given: the
+// writers that must never store such a model (learner/, evaluator/) call this first.
+void check_finite(const std::string& path, const Params& params, const Adam* adam = nullptr);
 
 }  // namespace mcil::nn

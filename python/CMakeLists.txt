@@ -12,10 +12,11 @@ target_link_libraries(mcil_python PRIVATE mcil_evaluator mcil_replay mcil_collec
 execute_process(COMMAND ${MCIL_PYTHON} -c "import pytest, numpy" RESULT_VARIABLE _mcil_py_test_deps OUTPUT_QUIET
                 ERROR_QUIET)
 if(_mcil_py_test_deps EQUAL 0)
-  add_test(NAME python_mcil COMMAND ${MCIL_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests)
+  # -rs prints each skip's reason; a skip marks the whole ctest test Skipped (deploy/test.sh counts it)
+  add_test(NAME python_mcil COMMAND ${MCIL_PYTHON} -m pytest -q -rs -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   set_tests_properties(python_mcil PROPERTIES
                        ENVIRONMENT "PYTHONPATH=$<TARGET_FILE_DIR:mcil_python>;MCIL_BIN=$<TARGET_FILE:mcil>"
-                       TIMEOUT 600)
+                       SKIP_REGULAR_EXPRESSION "[0-9]+ skipped" TIMEOUT 600)
 else()
   message(STATUS "python: pytest or numpy missing for ${MCIL_PYTHON} (apt-get install python3-pytest python3-numpy); "
                  "the python_mcil test is not registered")

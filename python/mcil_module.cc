@@ -291,18 +291,10 @@ class PySkill {
 class PyPolicy {
  public:
   PyPolicy(eval::TrainedModel tm, uint64_t seed) : tm_(std::move(tm)) {
-    // the eval options stored with the model, as evaluator/episode.cc's PolicyAgent uses them.
-    const proto::EvalConfig& e = tm_.cfg.eval();
-    model::PolicyOptions opt;
-    opt.replan_every = std::max(1, e.replan_every());
-    opt.sample_plan = e.sample_plan();
-    opt.plan_temperature = e.plan_temperature();
-    opt.sample_action = e.sample_actions();
-    opt.reset_on_replan = e.reset_on_replan();
-    opt.control_stride = std::max(1, tm_.cfg.model().control_stride());
-    opt.seed = seed;
+    // the eval options stored with the model, as the evaluator acts
     policy_ = std::make_unique<model::Policy>(
-        *tm_.model, model::action_quantizer(tm_.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi), opt);
+        *tm_.model, model::action_quantizer(tm_.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
+        eval::policy_options(tm_.cfg, seed));
   }
 
   static std::unique_ptr<PyPolicy> load(const std::string& checkpoint, uint64_t seed) {
@@ -372,12 +364,8 @@ class PyPolicy {
     if (goal_ == Goal::kInstruction && goal_text_ == text) return;
     const model::ModelDims& d = tm_.model->dims();
     if (d.has_goal[static_cast<int>(model::GoalKind::kLangScratch)]) {
-      // as evaluator/episode.cc's PolicyAgent (method lang) tokenizes instructions.
       if (!tm_.tokenizer) throw std::invalid_argument("act: " + tm_.path + " carries no tokenizer");
-      tm_.tokenizer->encode_into(text, &tokens_);
-      for (auto& id : tokens_)
-        if (id >= d.vocab) id = id % d.vocab;
-      if (tokens_.empty()) tokens_.push_back(lang::Tokenizer::kFirstByteId + ' ');
+      eval::instruction_tokens(*tm_.tokenizer, d.vocab, text, &tokens_);
       policy_->set_goal_tokens(tokens_.data(), static_cast<int>(tokens_.size()));
     } else if (d.has_goal[static_cast<int>(model::GoalKind::kLangPretrained)]) {
       if (!encoder_) {  // as `mcil interact` opens it (lang.pretrained_dir, relative to the working directory)

@@ -1,6 +1,6 @@
 // the 18 task oracles, their validity tests, start samplers and the Chain-N enumeration.
 // every threshold is a named constant below with the reason for its value; sim/README.md
-// repeats them in one table. geometry numbers refer to playroom_xml.cc.
+// repeats them in one table. the scene's geometry is in scene_facts.h.
 #include "sim/tasks.h"
 
 #include <algorithm>
@@ -8,6 +8,9 @@
 #include <functional>
 #include <stdexcept>
 #include <string>
+
+#include "sim/geometry.h"
+#include "sim/scene_facts.h"
 
 namespace mcil::sim {
 
@@ -17,15 +20,6 @@ constexpr const char* kNames[kNumTasks] = {
     "open_sliding",  "close_sliding", "open_drawer",    "close_drawer", "grasp_flat", "grasp_lift",
     "grasp_upright", "knock",         "pull_out_shelf", "put_in_shelf", "push_red",   "push_green",
     "push_blue",     "rotate_left",   "rotate_right",   "sweep",        "sweep_left", "sweep_right"};
-
-// --- scene geometry (playroom_xml.cc) ---
-constexpr float kHalfLong = 0.05f, kHalfShort = 0.025f;  // block half sizes
-constexpr float kDeskX = 0.53f, kDeskYLo = -0.25f, kDeskYHi = 0.35f;
-constexpr float kCabXLo = -0.50f, kCabXHi = -0.06f, kCabYLo = 0.17f, kCabYHi = 0.35f;
-constexpr float kShelfTop = 0.16f;
-constexpr float kDrawerXLo = 0.08f, kDrawerXHi = 0.42f;
-constexpr float kDrawerYLo0 = -0.24f, kDrawerYHi0 = 0.04f;  // interior at drawer = 0
-constexpr float kDrawerFloor = -0.13f;
 
 // --- thresholds ---
 // door and drawer: "open" / "closed" must be clearly apart (the door travels 0.20, the drawer
@@ -58,31 +52,18 @@ float block_yaw(const float* s) { return s[kBlockEuler + 2]; }
 
 bool over_desk(float x, float y) {
   bool in_cab = x > kCabXLo && x < kCabXHi && y > kCabYLo && y < kCabYHi;
-  return std::abs(x) < kDeskX && y > kDeskYLo && y < kDeskYHi && !in_cab;
+  return std::abs(x) < kDeskUsableX && y > kDeskYLo && y < kDeskYHi && !in_cab;
 }
 
 bool in_drawer(const float* s) {
   float x = s[kBlockPos], y = s[kBlockPos + 1], z = s[kBlockPos + 2], r = s[kDrawer];
-  return x > kDrawerXLo && x < kDrawerXHi && y > kDrawerYLo0 - r && y < kDrawerYHi0 - r && z > kDrawerFloor - 0.005f &&
+  return x > kDrawerXLo && x < kDrawerXHi && y > kDrawerYLo0 - r && y < kDrawerYHi0 - r && z > kDrawerFloorZ - 0.005f &&
          z < -0.06f;
 }
 
 bool in_shelf(const float* s) {
   float x = s[kBlockPos], y = s[kBlockPos + 1], z = s[kBlockPos + 2];
-  return x > kCabXLo && x < kCabXHi && y > kCabYLo && y < kCabYHi && z > kShelfTop + 0.005f && z < kShelfTop + 0.08f;
-}
-
-float dist3(const float* a, const float* b) {
-  float dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
-  return std::sqrt(dx * dx + dy * dy + dz * dz);
-}
-
-// angle difference mod pi, in [-pi/2, pi/2).
-float wrap_half(float a) {
-  const float pi = 3.14159265f;
-  a = std::fmod(a + pi / 2, pi);
-  if (a < 0) a += pi;
-  return a - pi / 2;
+  return x > kCabXLo && x < kCabXHi && y > kCabYLo && y < kCabYHi && z > kShelfTopZ + 0.005f && z < kShelfTopZ + 0.08f;
 }
 
 bool resting_on_desk(const float* s) {
@@ -110,9 +91,9 @@ BlockPlace block_place(const float* s) {
   if (in_drawer(s)) return BlockPlace::kDrawer;
   if (in_shelf(s)) return BlockPlace::kShelf;
   if (over_desk(x, y)) {
-    if (az < kFlatAxis && std::abs(z - kHalfShort) < kRestTol) return BlockPlace::kFlat;
-    if (az > kUprightAxis && std::abs(z - kHalfLong) < kRestTol) return BlockPlace::kUpright;
-    if (z > kHalfShort + 0.02f && dist3(s + kGripperPos, s + kBlockPos) < kHeldDist) return BlockPlace::kHeld;
+    if (az < kFlatAxis && std::abs(z - kBlockHalfShort) < kRestTol) return BlockPlace::kFlat;
+    if (az > kUprightAxis && std::abs(z - kBlockHalfLong) < kRestTol) return BlockPlace::kUpright;
+    if (z > kBlockHalfShort + 0.02f && dist3(s + kGripperPos, s + kBlockPos) < kHeldDist) return BlockPlace::kHeld;
   }
   return BlockPlace::kOther;
 }
@@ -139,7 +120,7 @@ bool scene_lost(const float* s) {
   // block in mid-fall into the drawer is not lost.
   float x = s[kBlockPos], y = s[kBlockPos + 1], z = s[kBlockPos + 2];
   if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) return true;
-  return z < kDrawerFloor - 0.03f || std::abs(x) > 0.6f || y < -0.62f || y > 0.42f;
+  return z < kDrawerFloorZ - 0.03f || std::abs(x) > 0.6f || y < -0.62f || y > 0.42f;
 }
 
 bool task_valid(Task t, const float* s) {
@@ -332,7 +313,7 @@ float uni(Rng& rng, float lo, float hi) { return std::uniform_real_distribution<
 void place_flat(Rng& rng, float* s) {
   s[kBlockPos] = uni(rng, -0.18f, 0.30f);
   s[kBlockPos + 1] = uni(rng, -0.15f, 0.05f);
-  s[kBlockPos + 2] = kHalfShort + kSpawnGap;
+  s[kBlockPos + 2] = kBlockHalfShort + kSpawnGap;
   s[kBlockEuler] = 0.0f;
   s[kBlockEuler + 1] = 0.0f;
   s[kBlockEuler + 2] = uni(rng, -1.5f, 1.5f);
@@ -344,25 +325,25 @@ void sample_scene(Rng& rng, const Symbolic& y, float* s) {
   std::fill(s, s + kStateDim, 0.0f);
   const auto& g = neutral_pose();
   std::copy(g.begin(), g.end(), s);
-  s[kDoor] = y.door_open ? uni(rng, 0.16f, 0.20f) : uni(rng, 0.0f, 0.04f);
-  s[kDrawer] = y.drawer_open ? uni(rng, 0.20f, 0.25f) : uni(rng, 0.0f, 0.04f);
+  s[kDoor] = y.door_open ? uni(rng, 0.16f, kDoorTravel) : uni(rng, 0.0f, 0.04f);
+  s[kDrawer] = y.drawer_open ? uni(rng, 0.20f, kDrawerTravel) : uni(rng, 0.0f, 0.04f);
   switch (y.block) {
     case BlockPlace::kUpright:
       place_flat(rng, s);
-      s[kBlockPos + 2] = kHalfLong + kSpawnGap;
+      s[kBlockPos + 2] = kBlockHalfLong + kSpawnGap;
       s[kBlockEuler + 1] = 1.5707963f;
       break;
     case BlockPlace::kShelf:
       s[kBlockPos] = uni(rng, -0.40f, -0.16f);
       s[kBlockPos + 1] = uni(rng, 0.24f, 0.28f);
-      s[kBlockPos + 2] = kShelfTop + kHalfShort + kSpawnGap;
+      s[kBlockPos + 2] = kShelfTopZ + kBlockHalfShort + kSpawnGap;
       s[kBlockEuler + 2] = uni(rng, -0.5f, 0.5f);
       break;
     case BlockPlace::kDrawer:
       // drawer-relative y in [-0.15, -0.11] is out from under the desk once the drawer is open.
       s[kBlockPos] = uni(rng, 0.18f, 0.32f);
       s[kBlockPos + 1] = uni(rng, -0.15f, -0.11f) - s[kDrawer];
-      s[kBlockPos + 2] = kDrawerFloor + kHalfShort + kSpawnGap;
+      s[kBlockPos + 2] = kDrawerFloorZ + kBlockHalfShort + kSpawnGap;
       // long axis along y, so the fingers close along x and stay clear of the desk edge.
       s[kBlockEuler + 2] = 1.5707963f + uni(rng, -0.4f, 0.4f);
       break;

@@ -30,7 +30,7 @@ int64_t elements_up_to(const std::vector<int64_t>& shape, uint64_t max) {
     if (uint64_t(d) > max / n) return -1;
     n *= uint64_t(d);
   }
-  return int64_t(n);
+  return n <= max ? int64_t(n) : -1;  // a scalar (empty shape) is 1 element, also when max is 0
 }
 
 std::string read_or_fail(const std::string& path) {

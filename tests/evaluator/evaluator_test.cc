@@ -412,6 +412,12 @@ TEST(Runner, FailedStageRecordsWhatWasDoneInstead) {
   EXPECT_EQ(sum[0].tasks.at("open_drawer").failed_did.at("push_red"), 3);
   const std::string t = format_table(sum[0]);
   EXPECT_NE(t.find("1/4    [  4.6,  69.9]  failed: push_red 3"), std::string::npos) << t;
+  // a line whose other_done has the wrong number of stages, or an unknown task, is refused
+  const std::string head = R"({"format":1,"episode":0,"method":"x","kind":"multi","tasks":["open_drawer"],)"
+                           R"("success":[false],)";
+  EXPECT_NO_THROW(record_from_json(head + R"("other_done":[["push_red"]]})", "f:1"));
+  for (const char* bad : {R"("other_done":[["push_red"],[]]})", R"("other_done":[["fly"]]})", R"("other_done":[5]})"})
+    EXPECT_THROW(record_from_json(head + bad, "f:1"), std::runtime_error) << bad;
 }
 
 TEST(Runner, UntrainedPolicyRunsAndScoresLow) {

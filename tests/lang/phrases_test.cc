@@ -162,6 +162,24 @@ TEST(Phrases, LabelsMatchTheSimTaskNames) {
   }
 }
 
+TEST(Phrases, NonTaskEnumNamesEveryLabelOnce) {
+  // the names are written into annotation files: these are the labels the data already holds.
+  EXPECT_EQ(non_task_name(NonTask::kReachLeft), "reach_left");
+  EXPECT_EQ(non_task_name(NonTask::kReachBlueButton), "reach_blue_button");
+  EXPECT_EQ(non_task_name(NonTask::kDoNothing), "do_nothing");
+  std::set<std::string_view> seen;
+  for (int i = 0; i < kNumNonTask; ++i) {
+    const auto l = static_cast<NonTask>(i);
+    const std::string_view name = non_task_name(l);
+    EXPECT_TRUE(seen.insert(name).second) << name;
+    EXPECT_TRUE(non_task_from_name(name) == l) << name;
+    EXPECT_TRUE(is_non_task_label(name));
+    EXPECT_EQ(is_reach(l), name.substr(0, 6) == "reach_") << name;
+  }
+  EXPECT_FALSE(non_task_from_name("open_drawer").has_value());
+  EXPECT_FALSE(non_task_from_name("").has_value());
+}
+
 TEST(Phrases, SynonymVariantsEnumerateEveryCombination) {
   const std::vector<std::pair<std::string, std::vector<std::string>>> syn = {
       {"push the", {"shove the"}}, {"red", {"scarlet", "crimson"}}, {"push", {"never"}}};

@@ -92,6 +92,22 @@ TEST(TfjsWeightsFuzz, CraftedShapesAndTypes) {
   EXPECT_LT(loaded, cases);
 }
 
+// the scalar "n" comes last: with 0-3 of its 4 bytes left the file is too short. (An element count
+// not compared with the bytes left for a scalar once read past the end and wrapped the offset.)
+TEST(TfjsWeightsFuzz, TrailingScalarWithoutItsBytesIsTooShort) {
+  testing::TempDir d;
+  const std::string good = shard_bytes();
+  for (size_t cut = 24; cut < 28; ++cut) {
+    write_model(d.path, manifest(), good.substr(0, cut));
+    try {
+      read_tfjs_weights(d.path);
+      ADD_FAILURE() << "read with " << cut << " of 28 bytes";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("short"), std::string::npos) << cut << ": " << e.what();
+    }
+  }
+}
+
 TEST(TfjsWeightsFuzz, RandomTruncationsAndBitFlips) {
   testing::TempDir d;
   const std::string model = manifest(), shards = shard_bytes();

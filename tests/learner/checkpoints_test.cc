@@ -90,7 +90,7 @@ TEST(Checkpoints, NonFiniteValuesAreNeverWritten) {
   t.m.params().value(1)[0] = 0;
   t.adam.v()[t.m.params().info(0).offset] = kInf;
   e = error_of([&] { write_checkpoint(dir, 30, t.m, t.adam, t.cfg, nullptr, 1, 1); });
-  EXPECT_NE(e.find("optimizer state of tensor \"" + t.m.params().info(0).name + "\""), std::string::npos) << e;
+  EXPECT_NE(e.find("optimizer state (v) of tensor \"" + t.m.params().info(0).name + "\""), std::string::npos) << e;
   EXPECT_EQ(list_checkpoints(dir), std::vector<std::string>{ok});
 }
 

@@ -190,14 +190,16 @@ TEST(ShardFuzz, CraftedHeaderFieldsBehindAValidChecksum) {
         h.mutable_pixels()->set_bytes(v * kImage * kImage * 3);
       },
   };
-  int opened = 0;
+  int opened = 0, cases = 0;
   for (const Set& set : fields)
     for (uint64_t v : crafted_values(good.size())) {
       proto::ShardHeader h = h0;
       set(h, v);
       opened += shard_opens(p, with_header(good, h));
+      ++cases;
     }
-  EXPECT_GT(opened, 0);
+  EXPECT_GT(opened, 0);      // values that change nothing (or only unchecked fields) open
+  EXPECT_LT(opened, cases);  // and the crafted ones are refused
 }
 
 TEST(ShardFuzz, RandomTruncationsAndBitFlips) {

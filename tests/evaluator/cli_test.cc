@@ -12,23 +12,12 @@
 
 #include "common/atomic_file.h"
 #include "evaluator/results.h"
+#include "tests/common/run_mcil.h"
 
 namespace {
 
-struct CmdOut {
-  int rc;
-  std::string out;
-};
-CmdOut run(const std::string& args) {
-  const std::string cmd = std::string(MCIL_BINARY_DIR) + "/mcil " + args + " 2>&1";
-  FILE* p = ::popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = ::pclose(p);
-  return {WEXITSTATUS(st), out};
-}
+using mcil::testing::CmdOut;
+CmdOut run(const std::string& args) { return mcil::testing::run_mcil(args); }
 
 std::string tmp(const std::string& name) {
   auto dir = std::filesystem::temp_directory_path() / ("mcil_eval_cli_" + std::to_string(::getpid()));

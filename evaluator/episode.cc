@@ -248,7 +248,7 @@ class PolicyAgent : public Agent {
 
   void begin_episode(uint64_t seed) override {
     rng_.seed(seed);
-    policy_.reset();
+    policy_.reset(rng_());
   }
 
   void begin_stage(Task task, const std::string& text, const float* start) override {

@@ -44,6 +44,11 @@ void Policy::reset() {
   need_plan_ = true;
 }
 
+void Policy::reset(uint64_t noise_seed) {
+  reset();
+  rng_ = nn::Rng(noise_seed);
+}
+
 void Policy::set_goal_tokens(const int32_t* ids, int n) {
   const ModelDims& d = m_.dims();
   if (!d.has_goal[int(GoalKind::kLangScratch)]) throw std::invalid_argument("the model has no lang_scratch encoder");

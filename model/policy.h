@@ -46,6 +46,9 @@ class Policy {
 
   // zero the LSTM state and the step counter (new episode); the goal is kept.
   void reset();
+  // reset(), and the plan and action noise restart from noise_seed: an episode's draws then
+  // depend on its own seed only, not on the episodes this Policy ran before.
+  void reset(uint64_t noise_seed);
 
   // one control step: observation (state19 for state obs; rgb [S,S,3] + proprio8 for pixels;
   // the other pointer may be null) → action8 in the quantizer's range. throws std::logic_error

@@ -338,9 +338,12 @@ class PyPolicy {
     return float_array(a, sim::kActionDim);
   }
 
-  void reset() {
+  void reset(std::optional<uint64_t> seed) {
     std::lock_guard<std::mutex> lock(mu_);
-    policy_->reset();
+    if (seed)
+      policy_->reset(*seed);
+    else
+      policy_->reset();
   }
 
   const std::string& path() const { return tm_.path; }
@@ -627,7 +630,9 @@ void define_module(py::module_& m) {
            py::arg("goal_state") = py::none(), py::arg("task") = py::none(), py::arg("image") = py::none(),
            "One control step -> 8-float action. The goal (one of instruction, goal_state, task) is kept until "
            "another is given; pixel models also need image=.")
-      .def("reset", &PyPolicy::reset, "A new episode: zero the policy state (the goal is kept).")
+      .def("reset", &PyPolicy::reset, py::arg("seed") = py::none(),
+           "A new episode: zero the policy state (the goal is kept); with seed=, the plan and action noise "
+           "restart from it, so the episode does not depend on the ones before.")
       .def_property_readonly("path", &PyPolicy::path)
       .def_property_readonly("step", &PyPolicy::step)
       .def_property_readonly("method", &PyPolicy::method)

@@ -178,6 +178,26 @@ def test_policy_acts_on_instruction_goal_state_and_keeps_its_goal(untrained):
     assert policy.act(obs).shape == (8,)
 
 
+def test_policy_reset_with_a_seed_repeats_the_episode(untrained):
+    ckpt, _ = untrained
+    policy = mcil.Policy.load(str(ckpt))
+
+    def episode(seed):
+        policy.reset(seed=seed)
+        env = mcil.Env(seed=4)
+        obs, _ = env.reset()
+        actions = []
+        for _ in range(12):
+            a = policy.act(obs, instruction="open the drawer")
+            actions.append(a)
+            obs, *_ = env.step(a)
+        return np.stack(actions)
+
+    first = episode(7)
+    episode(8)  # another episode between must not change what seed 7 does
+    assert np.array_equal(episode(7), first)
+
+
 def test_policy_errors(untrained, tmp_path):
     ckpt, _ = untrained
     policy = mcil.Policy.load(str(ckpt))

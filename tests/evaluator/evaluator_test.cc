@@ -347,7 +347,7 @@ TEST(Runner, ChainStagesScoredAgainstTheirOwnStart) {
   EXPECT_TRUE(st[2].attempted && st[2].success);
   EXPECT_EQ(skip_on.stages_begun(), 3);
   {
-    const auto paper = summarize({make_record(ep, {{true, true, true, 50}, {true, true, false, 240}, {}}, Method::kScripted,
+    const auto paper = summarize({make_record(ep, {{true, true, true, 50, {}}, {true, true, false, 240, {}}, {}}, Method::kScripted,
                                               0, "x", 0, ChainProtocol::kPaper)});
     EXPECT_NEAR(paper[0].chains.at(3).mean(), 1.0 / 3.0, 1e-12);
     const auto cont = summarize({make_record(ep, st, Method::kScripted, 0, "x", 0, ChainProtocol::kContinue)});
@@ -439,6 +439,30 @@ TEST(Runner, UntrainedPolicyRunsAndScoresLow) {
   }
   EXPECT_LE(ok, 2);
   EXPECT_THROW(make_policy_agent(tm, Method::kPretrained, scene, nullptr), std::invalid_argument);
+}
+
+// An episode's plan and action noise come from its own seed: running another episode on the same
+// agent first changes nothing (the benchmark's split of episodes over evaluators must not matter).
+TEST(Runner, PolicyEpisodeDoesNotDependOnTheEpisodesBefore) {
+  const TrainedModel tm = load_trained_model(write_untrained("untrained.ckpt"));
+  auto scene = sim::Scene::load(tm.cfg.sim());
+  sim::Env env(scene, tm.cfg.sim());
+  BenchmarkOptions bo;
+  bo.episodes_per_task = 1;
+  bo.tasks = {Task::kOpenDrawer, Task::kGraspLift};
+  const auto work = make_work_list(bo, load_instructions("test"));
+  ASSERT_EQ(work.size(), 2u);
+  std::vector<StageResult> st;
+  const auto final_state = [&](const std::vector<const EpisodeSpec*>& episodes) {
+    auto agent = make_policy_agent(tm, Method::kLang, scene, nullptr);
+    for (const EpisodeSpec* e : episodes) run_episode(env, *agent, *e, {60, 5}, st);
+    std::vector<float> s(sim::kStateDim);
+    env.state(s.data());
+    return s;
+  };
+  const std::vector<float> alone = final_state({&work[1]});
+  EXPECT_EQ(final_state({&work[0], &work[1]}), alone);
+  EXPECT_EQ(final_state({&work[1], &work[1]}), alone);
 }
 
 TEST(Results, JsonRoundTripAndBadLines) {

@@ -12,32 +12,19 @@ PlayAgent::PlayAgent(uint64_t seed, float speed) : rng_(seed), speed_(speed) {}
 namespace {
 // how often each valid task is picked, relative to 1: the three buttons are always valid, so they
 // share one task's weight between them; tasks that are valid only in rarer scenes (block in the
-// drawer, upright) are picked more when they can be. The policy follows a task about as often as
-// the play shows it (docs/learning.md finding 22), so the tasks it learns last (the rotations,
-// the sideways sweeps) are picked more, and those it learns first and that are nearly always
-// valid (the drawer, the sliding door) less (finding 28).
+// drawer, upright, drawer moves) are picked more when they can be.
 float task_weight(Task t) {
   switch (t) {
     case Task::kPushRed:
     case Task::kPushGreen:
     case Task::kPushBlue:
       return 0.4f;
-    case Task::kOpenSliding:
-    case Task::kCloseSliding:
-      return 0.7f;
-    case Task::kSweepLeft:
-    case Task::kSweepRight:
-      return 1.3f;
-    case Task::kOpenDrawer:
-    case Task::kCloseDrawer:
-      return 1.5f;
-    case Task::kRotateLeft:
-    case Task::kRotateRight:
-      return 2.0f;
     case Task::kGraspLift:
     case Task::kSweep:
     case Task::kKnock:
     case Task::kGraspUpright:
+    case Task::kOpenDrawer:
+    case Task::kCloseDrawer:
       return 2.5f;
     default:
       return 1.0f;
@@ -55,10 +42,9 @@ void PlayAgent::choose(const float* s) {
   bool unusable = place == BlockPlace::kOther ||
                   (place == BlockPlace::kDrawer && s[kDrawer] >= 0.18f && !task_valid(Task::kGraspLift, s));
   stuck_ = unusable ? stuck_ + 1 : 0;
-  // a held block (after a grasp) is put somewhere: into the shelf (more often: the policy's carry
-  // to the shelf is its weakest part) or back on the desk.
+  // a held block (after a grasp) is put somewhere: into the shelf or back on the desk.
   if (place == BlockPlace::kHeld) {
-    if (u(rng_) < 0.65f) {
+    if (u(rng_) < 0.5f) {
       skill_ = make_skill(Task::kPutInShelf, seed, speed_);
       name_ = task_name(Task::kPutInShelf);
     } else {

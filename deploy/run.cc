@@ -11,7 +11,10 @@
 // While it trains, --live-evaluators `mcil eval --live` processes (niced)
 // evaluate each published parameter version into <dir>/live-results.jsonl, and --dashboard starts
 // `mcil dashboard` (the terminal UI when stdout is a terminal; then the others log to <dir>/logs/);
-// all of them are stopped (SIGTERM) when training ends.
+// all of them are stopped (SIGTERM) when training ends. If the run itself dies, even by SIGKILL,
+// every child gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and stops as on a scheduler's stop:
+// the learner with a final checkpoint; nothing of the run is left running.
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -21,6 +24,7 @@
 #include <cstdlib>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -29,6 +33,8 @@
 #include "learner/checkpoints.h"
 #include "lang/annotator.h"
 #include "replay/annotations.h"
+#include "replay/batch_builder.h"
+#include "replay/shard.h"
 #include "proto/config.h"
 
 namespace mcil {
@@ -65,11 +71,16 @@ pid_t spawn_logged(const std::vector<std::string>& argv, const std::string& log)
   for (const auto& a : argv) line += (line.empty() ? "" : " ") + a;
   MCIL_LOG(info) << "run: " << line << (log.empty() ? "" : " > " + log);
   std::fflush(nullptr);
+  const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error("fork failed");
   if (pid == 0) {
     std::signal(SIGINT, SIG_DFL);
     std::signal(SIGTERM, SIG_DFL);
+    // the child is told (SIGTERM) when the run dies, however it dies. The setting survives exec,
+    // through `nice` too; mpirun passes the SIGTERM on to its ranks. A run that died before this
+    // line would never tell us, hence the check against its pid taken before fork.
+    if (::prctl(PR_SET_PDEATHSIG, SIGTERM) != 0 || ::getppid() != parent) _exit(127);
     if (!log.empty()) {
       FILE* f = std::fopen(log.c_str(), "a");
       if (!f) {
@@ -199,12 +210,37 @@ int cmd_run(int argc, char** argv) {
     const int want_min = cfg.train().window_min() * stride, want_max = cfg.train().window_max() * stride;
     int have_min = -1, have_max = -1;
     std::string have_annotator;
+    std::map<std::string, uint32_t> annotated;  // shard name -> states crc32 when annotated
     try {
       const proto::AnnotationSet a = replay::read_annotations(ann);
       have_min = a.window_min(), have_max = a.window_max();
       have_annotator = a.annotator();
+      for (const auto& s : a.shards()) annotated[s.name()] = s.states_crc32();
     } catch (const std::exception& e) {
       throw std::runtime_error("run: " + std::string(e.what()) + " (move it away to annotate the play anew)");
+    }
+    // ... and one written while the collection was incomplete (or over other shards) would leave
+    // the play it lacks without language, silently: it must cover exactly the shards collect
+    // has just found whole.
+    std::string coverage;
+    {
+      const replay::ShardSet shards = replay::ShardSet::open_dir(play, {replay::Verify::kHeader, false});
+      size_t covered = 0;
+      std::string differ;
+      for (size_t i = 0; i < shards.num_shards(); ++i) {
+        auto it = annotated.find(shards.shard_name(i));
+        if (it == annotated.end()) continue;
+        if (it->second == shards.shard(i).header().states().crc32())
+          ++covered;
+        else if (differ.empty())
+          differ = shards.shard_name(i);
+      }
+      if (!differ.empty() || covered != annotated.size())
+        coverage = "points into shards that are not in " + play + " as they are now" +
+                   (differ.empty() ? "" : " (" + differ + " has changed since)");
+      else if (covered != shards.num_shards())
+        coverage = "covers " + std::to_string(covered) + " of the " + std::to_string(shards.num_shards()) +
+                   " shards in " + play + " (annotated while the collection was incomplete?)";
     }
     // ... and one typed by another annotator version would train on other text than this one writes.
     const std::string want_annotator = std::string(lang::annotator_version()) + " ";
@@ -212,6 +248,10 @@ int cmd_run(int argc, char** argv) {
       const std::string aside = ann + ".old-annotator";
       MCIL_LOG(warn) << "run: " << ann << " was written by '" << have_annotator << "', this build's annotator is "
                      << lang::annotator_version() << "; moved it to " << aside << " and annotating anew";
+      fs::rename(ann, aside);
+    } else if (!coverage.empty()) {
+      const std::string aside = ann + ".partial-play";
+      MCIL_LOG(warn) << "run: " << ann << " " << coverage << "; moved it to " << aside << " and annotating anew";
       fs::rename(ann, aside);
     } else if (have_min != want_min || have_max != want_max) {
       const std::string aside = ann + ".frames" + std::to_string(have_min) + "-" + std::to_string(have_max);
@@ -227,6 +267,11 @@ int cmd_run(int argc, char** argv) {
   } else {
     MCIL_LOG(info) << "run: using the annotations in " << ann;
   }
+  if (g_interrupted) return g_terminated ? 143 : 130;
+  // TransferLangLfP: embed the instructions here, once, rather than in the learner and in every
+  // loader side by side (the same work three times over on two cores); they then read the cache.
+  if (replay::warm_embedding_cache(cfg) > 0)
+    MCIL_LOG(info) << "run: the instructions' embeddings are in " << cfg.lang().embedding_cache();
   if (g_interrupted) return g_terminated ? 143 : 130;
 
   std::vector<std::string> learn = with_common({exe, "learn", "--play", play, "--annotations", ann, "--checkpoint-dir",

@@ -192,15 +192,14 @@ int cmd_eval(int argc, char** argv) {
   }
   const std::string version = method == eval::Method::kScripted ? "scripted" : tm.path;
   std::vector<eval::EpisodeRecord> recs;
-  FILE* out = nullptr;
-  {
-    const std::filesystem::path dir = std::filesystem::path(results).parent_path();
-    std::error_code ec_dir;
-    if (!dir.empty()) std::filesystem::create_directories(dir, ec_dir);
-    out = std::fopen(results.c_str(), f.on("append") ? "a" : "w");
-    if (!out) throw std::runtime_error("cannot open results file " + results + " for writing");
-  }
-  MCIL_LOG(info) << work.size() << " episodes over " << M << " evaluators, results to " << results;
+  // the results go through a temporary file in the results file's directory, renamed over it at
+  // the end (eval::ResultsWriter): an existing file is not emptied before this run has its
+  // results, and a run that fails (a full disk, an error, a kill) leaves it as it was. this run is
+  // its file's only writer, so one rename at the end is possible; live evaluators share theirs
+  // and append instead (evaluator/live.h). --append copies the old lines in first.
+  eval::ResultsWriter out(results, f.on("append"));
+  const std::string through = out.temp_path().empty() ? "" : " (through " + out.temp_path() + ", renamed at the end)";
+  MCIL_LOG(info) << work.size() << " episodes over " << M << " evaluators, results to " << results << through;
   const auto t0 = std::chrono::steady_clock::now();
 
   eval::MakeWorker make = [&](int e) -> std::function<std::string(int)> {
@@ -220,21 +219,31 @@ int cmd_eval(int argc, char** argv) {
   };
   int done = 0;
   const int progress_every = std::max(20, static_cast<int>(work.size()) / 20);  // ~20 progress lines
-  const eval::ParallelReport rep =
-      eval::run_parallel(static_cast<int>(work.size()), M, make, [&](int item, int e, const std::string& line) {
+  // a write error (a full disk) stops the evaluators (the pool's cancel) and ends the run with it
+  std::string write_error;
+  const eval::ParallelReport rep = eval::run_parallel(
+      static_cast<int>(work.size()), M, make,
+      [&](int item, int e, const std::string& line) {
+        if (!write_error.empty()) return;
         eval::EpisodeRecord r = eval::record_from_json(line, "evaluator " + std::to_string(e));
-        std::fprintf(out, "%s\n", line.c_str());
-        std::fflush(out);
+        try {
+          out.write_line(line);
+        } catch (const std::exception& ex) {
+          write_error = ex.what();
+          return;
+        }
         recs.push_back(std::move(r));
         if (++done % progress_every == 0) MCIL_LOG(info) << done << "/" << work.size() << " episodes";
-      });
+      },
+      [&] { return !write_error.empty(); });
+  if (!write_error.empty()) throw std::runtime_error(write_error + " (evaluation stopped)");
   for (int i : rep.lost) {
     eval::EpisodeRecord r = eval::make_record(work[i], {}, method, tm.step, version, -1, timing.chain_protocol);
     r.lost = true;
-    std::fprintf(out, "%s\n", eval::record_to_json(r).c_str());
+    out.write_line(eval::record_to_json(r));
     recs.push_back(std::move(r));
   }
-  std::fclose(out);
+  out.commit();
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (standard) {
     // per task over the five seeds with the test instructions, then the standard table.

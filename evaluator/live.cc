@@ -38,13 +38,18 @@ void install_live_stop() {
 }
 
 // one write per line on an O_APPEND descriptor: lines of several evaluator processes never interleave.
+// (append-only, not a temporary file renamed at the end as `mcil eval`'s: several processes share
+// the file.) a failed write (a full disk) throws naming the file; a line cut short by it is the
+// file's last, which `mcil results` skips with a warning.
 void append_line(int fd, const std::string& path, std::string line) {
   line += '\n';
   size_t off = 0;
   while (off < line.size()) {
     const ssize_t w = ::write(fd, line.data() + off, line.size() - off);
     if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) throw std::runtime_error("cannot append to the results file " + path + ": " + std::strerror(errno));
+    if (w <= 0)
+      throw std::runtime_error("cannot append to the results file " + path + ": " +
+                               (w < 0 ? std::strerror(errno) : "nothing written"));
     off += size_t(w);
   }
 }
@@ -177,19 +182,30 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
     };
     std::vector<EpisodeRecord> recs;
     int skipped = 0;
+    std::string write_error;  // a failed append stops the round's workers (the pool's cancel), then the process
     const ParallelReport rep = run_parallel(
         int(work.size()), opt.evaluators, make,
         [&](int, int e, const std::string& line) {
+          if (!write_error.empty()) return;
           if (line.empty()) {
             ++skipped;
             return;
           }
           EpisodeRecord r = record_from_json(line, "evaluator " + std::to_string(int(opt.id) + e));
-          append_line(out, opt.results, line);
+          try {
+            append_line(out, opt.results, line);
+          } catch (const std::exception& ex) {
+            write_error = ex.what();
+            return;
+          }
           tel.send(make_eval_result(r));
           recs.push_back(std::move(r));
         },
-        [] { return g_live_stop != 0; });
+        [&] { return g_live_stop != 0 || !write_error.empty(); });
+    if (!write_error.empty()) {
+      ::close(out);
+      throw std::runtime_error(write_error + " (live evaluator stopped)");
+    }
     for (int i : rep.lost) {
       EpisodeRecord r = make_record(work[i], {}, method, tm.step, version, -1, timing.chain_protocol);
       r.lost = true;
@@ -217,7 +233,8 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
     std::fflush(stdout);
     if (rep.cancelled) break;
   }
-  ::close(out);
+  if (::close(out) != 0)
+    throw std::runtime_error("cannot write the results file " + opt.results + ": " + std::strerror(errno));
   MCIL_LOG(info) << "live evaluator " << opt.id << ": stopped after " << rounds << " round(s)";
   return lost_total == 0 ? 0 : 3;
 }

@@ -1,6 +1,7 @@
 #include "evaluator/parallel.h"
 
 #include <poll.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -62,9 +63,13 @@ Child spawn(int evaluator, std::vector<int> items, const MakeWorker& make) {
   int p[2];
   if (::pipe(p) != 0) throw std::runtime_error(std::string("eval: pipe: ") + std::strerror(errno));
   std::fflush(nullptr);
+  const pid_t parent = ::getpid();
   pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error(std::string("eval: fork: ") + std::strerror(errno));
   if (pid == 0) {
+    // a worker dies with its evaluator, even one killed by SIGKILL (`mcil run` killed leaves no
+    // episode running); the pid check closes the race with an evaluator dead before prctl.
+    if (::prctl(PR_SET_PDEATHSIG, SIGKILL) != 0 || ::getppid() != parent) _exit(4);
     ::close(p[0]);
     child_main(evaluator, p[1], items, make);
   }

@@ -1,14 +1,21 @@
 #include "evaluator/results.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
 
 #include "actors/collect/png.h"
 #include "common/atomic_file.h"
+#include "common/log.h"
 #include "nn/params.h"
 
 namespace mcil::eval {
@@ -127,8 +134,31 @@ EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>&
   return r;
 }
 
+namespace {
+// where the text of results file `path` ends once a torn last line is dropped: text.size() when
+// the file ends with a newline or its last line is a whole record, else that line's start (with
+// a warning naming the file and line). only the last line can be torn: every writer ends a line
+// with its newline, so a line followed by another was written whole.
+size_t without_torn_last_line(const std::string& text, const std::string& path) {
+  if (text.empty() || text.back() == '\n') return text.size();
+  const size_t nl = text.rfind('\n');
+  const size_t start = nl == std::string::npos ? 0 : nl + 1;
+  const int line_no = 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<long>(start), '\n'));
+  try {
+    record_from_json(text.substr(start), path + ":" + std::to_string(line_no));
+    return text.size();
+  } catch (const std::exception& e) {
+    MCIL_LOG(warn) << "skipping a torn last line (no newline at the end of the file, not a whole record: a write cut "
+                      "short, e.g. by a full disk): "
+                   << e.what();
+  }
+  return start;
+}
+}  // namespace
+
 std::vector<EpisodeRecord> read_results(const std::string& path) {
-  const std::string text = read_file(path);
+  std::string text = read_file(path);
+  text.resize(without_torn_last_line(text, path));
   std::vector<EpisodeRecord> out;
   std::istringstream in(text);
   std::string line;
@@ -137,6 +167,87 @@ std::vector<EpisodeRecord> read_results(const std::string& path) {
     out.push_back(record_from_json(line, path + ":" + std::to_string(no)));
   }
   return out;
+}
+
+ResultsWriter::ResultsWriter(const std::string& path, bool append) : path_(path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  // /dev/stdout, /dev/fd/N, /proc/self/fd/N: a descriptor of this process, written directly even
+  // when it is redirected to a regular file (renaming over that file would lose the rest of stdout)
+  const bool descriptor = path.rfind("/dev/", 0) == 0 || path.rfind("/proc/", 0) == 0;
+  // a link is followed: the file it names is the one replaced
+  if (!descriptor && fs::is_symlink(path, ec)) {
+    const fs::path target = fs::canonical(path, ec);
+    if (!ec) path_ = target.string();
+  }
+  const bool exists = fs::exists(path_, ec);
+  if (descriptor || (exists && !fs::is_regular_file(path_, ec))) {  // a pipe or device: nothing to keep, nothing to rename over
+    f_ = std::fopen(path_.c_str(), append ? "a" : "w");
+    if (!f_) fail("open", errno);
+    return;
+  }
+  const fs::path dir = fs::path(path_).parent_path();
+  if (!dir.empty()) fs::create_directories(dir, ec);
+  std::string old;
+  if (append && exists) {
+    old = read_file(path_);  // throws IoError naming the file
+    old.resize(without_torn_last_line(old, path_));
+    if (!old.empty() && old.back() != '\n') old += '\n';  // a whole last record without its newline
+  }
+  tmp_ = path_ + ".tmp." + std::to_string(::getpid());
+  f_ = std::fopen(tmp_.c_str(), "w");
+  if (!f_) fail("create a temporary file for", errno);
+  errno = 0;
+  if (std::fwrite(old.data(), 1, old.size(), f_) != old.size() || std::fflush(f_) != 0) {
+    const int err = errno;  // the destructor of an object whose constructor throws does not run: clean up here
+    std::fclose(f_);
+    f_ = nullptr;
+    ::unlink(tmp_.c_str());
+    fail("write", err);
+  }
+}
+
+ResultsWriter::~ResultsWriter() {
+  if (f_) std::fclose(f_);
+  if (!committed_ && !tmp_.empty()) ::unlink(tmp_.c_str());
+}
+
+void ResultsWriter::fail(const std::string& what, int err) const {
+  throw std::runtime_error("cannot " + what + " the results file " + path_ +
+                           (tmp_.empty() ? std::string() : " (through " + tmp_ + ")") + ": " +
+                           (err ? std::strerror(err) : "write error"));
+}
+
+void ResultsWriter::write_line(const std::string& line) {
+  if (!f_) throw std::runtime_error("results file " + path_ + ": a line written after commit");
+  errno = 0;
+  if (std::fwrite(line.data(), 1, line.size(), f_) != line.size() || std::fputc('\n', f_) == EOF ||
+      std::fflush(f_) != 0 || std::ferror(f_))
+    fail("write", errno);
+}
+
+void ResultsWriter::commit() {
+  if (!f_) throw std::runtime_error("results file " + path_ + ": committed twice");
+  errno = 0;
+  if (std::fflush(f_) != 0 || std::ferror(f_)) fail("write", errno);
+  if (!tmp_.empty() && ::fsync(::fileno(f_)) != 0) fail("flush", errno);
+  std::FILE* f = f_;
+  f_ = nullptr;
+  if (std::fclose(f) != 0) fail("close", errno);
+  if (tmp_.empty()) {
+    committed_ = true;
+    return;
+  }
+  if (::rename(tmp_.c_str(), path_.c_str()) != 0) fail("rename the temporary file onto", errno);
+  committed_ = true;
+  // make the rename durable too
+  const std::filesystem::path p(path_);
+  const std::string dir = p.has_parent_path() ? p.parent_path().string() : ".";
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
 }
 
 Interval wilson95(int k, int n) {

@@ -11,6 +11,7 @@
 // lost episodes are written as {"format":1,"lost":true,"episode":i,...} and counted apart.
 #pragma once
 #include <cstdint>
+#include <cstdio>
 #include <map>
 #include <string>
 #include <vector>
@@ -44,8 +45,40 @@ EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>&
                           const std::string& param_version, int evaluator,
                           ChainProtocol protocol = ChainProtocol::kPaper);
 
-// reads every line of `path`; throws std::runtime_error naming the file and line.
+// reads every line of `path`; throws std::runtime_error naming the file and line. a torn last
+// line (no newline at the end of the file and not a whole record: a write cut short by a full
+// disk or a crash) is skipped with a warning naming the file and line; a bad line anywhere else,
+// or a bad last line that ends with its newline, is an error.
 std::vector<EpisodeRecord> read_results(const std::string& path);
+
+// the results file of `mcil eval`, written so that an existing file is never emptied before the
+// run has its results: lines go to a temporary file in the same directory (<path>.tmp.<pid>,
+// flushed per line) and commit() renames it over `path` (after fsync). with `append` the
+// temporary file starts as a copy of the existing file (a torn last line dropped, with a
+// warning, so that the new lines do not join it). a path that exists and is not a regular file
+// (a pipe, /dev/full), and any path under /dev/ or /proc/ (/dev/stdout even when redirected to a
+// file), is written directly. every write is checked: a failure (a full
+// disk) throws std::runtime_error naming the file; a writer destroyed before commit() removes its
+// temporary file and leaves `path` as it was.
+class ResultsWriter {
+ public:
+  ResultsWriter(const std::string& path, bool append);
+  ~ResultsWriter();
+  ResultsWriter(const ResultsWriter&) = delete;
+  ResultsWriter& operator=(const ResultsWriter&) = delete;
+  // one line (without its newline), flushed.
+  void write_line(const std::string& line);
+  // flush, fsync, close, rename over the path (directly written: flush and close).
+  void commit();
+  const std::string& path() const { return path_; }
+  const std::string& temp_path() const { return tmp_; }  // "" when written directly
+
+ private:
+  [[noreturn]] void fail(const std::string& what, int err) const;
+  std::string path_, tmp_;
+  std::FILE* f_ = nullptr;
+  bool committed_ = false;
+};
 
 // 95% Wilson score interval of k successes in n trials, as fractions (n = 0: [0, 1]).
 struct Interval {

@@ -6,6 +6,7 @@
 #pragma once
 #include <cstdint>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -28,11 +29,28 @@ std::string checkpoint_path(const std::string& dir, int64_t step);
 std::vector<std::string> list_checkpoints(const std::string& dir);
 
 // writes dir/ckpt-<step>.ckpt atomically (write_file_atomic through nn::save_checkpoint), then
-// deletes all but the newest `keep` checkpoints. returns the path. non-finite parameters or
+// keeps the newest `keep` good checkpoints (nn::verify_checkpoint: checksums and finite values)
+// and deletes the older ones. the file just written is always kept; a damaged file does not
+// count toward `keep`: newer than the keep-th good file it is renamed to <name>.damaged (no
+// longer listed), older it is deleted with the rest. returns the path. non-finite parameters or
 // moments throw (nn::check_finite) before anything is written or deleted.
 std::string write_checkpoint(const std::string& dir, int64_t step, const model::Model& m, const nn::Adam& adam,
                              const proto::Config& cfg, const lang::Tokenizer* tok, int ranks, int keep);
 
+// the fields of a stored config that differ in `requested` and matter to a resumed run, each
+// "path stored -> requested" (text format values: model.rnn_hidden 256 -> 512,
+// model.action_coding "absolute" -> "relative", repeated fields as [a, b], datasets by index:
+// train.datasets[1].goal). Every field is compared except those a resumed run may change (the
+// list is in checkpoints.cc): how long to train, where checkpoints, logs and data live, how
+// often to checkpoint and publish, the transport and the evaluation settings.
+std::vector<std::string> resume_config_differences(const proto::Config& stored, const proto::Config& requested);
+
+// resuming with a config that differs from the checkpoint's in a field that matters, or with a
+// model whose tensors are not the file's (a shape change): the message names the fields (or the
+// tensors) and the file. never "damaged".
+struct ConfigDiffers : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 struct Resumed {
   std::string path;
@@ -42,6 +60,11 @@ struct Resumed {
 // loads the newest checkpoint of `dir` that checks out into m and adam, skipping (and
 // reporting in `skipped`, and in the log) the damaged ones and those holding non-finite values.
 // nullopt when there is none at all or none is good (then m and adam are untouched).
-std::optional<Resumed> load_latest_checkpoint(const std::string& dir, model::Model& m, nn::Adam& adam);
+// with `requested` (the config the run was started with), the newest good file's stored config
+// (mcil.config) is compared with it first (resume_config_differences), and a difference, or a
+// file whose tensors are not the model's, throws ConfigDiffers before m or adam is changed;
+// without it a file of other tensors is skipped like a damaged one.
+std::optional<Resumed> load_latest_checkpoint(const std::string& dir, model::Model& m, nn::Adam& adam,
+                                              const proto::Config* requested = nullptr);
 
 }  // namespace mcil::learner

@@ -3,11 +3,13 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -119,6 +121,14 @@ int step_delay_ms() {
   return s && *s ? std::atoi(s) : 0;
 }
 
+// "" when every row given to the metrics file so far has reached it (a full disk shows here, at
+// the flush), else the error naming the file.
+std::string metrics_write_error(std::FILE* f, const std::string& path) {
+  errno = 0;
+  if (std::fflush(f) == 0 && !std::ferror(f)) return "";
+  return "cannot write the metrics file " + path + ": " + (errno ? std::strerror(errno) : "write error");
+}
+
 }  // namespace
 }  // namespace mcil::learner
 
@@ -225,7 +235,14 @@ int cmd_learn(int argc, char** argv) {
     if (rank != 0) return;
     const std::vector<std::string> existing = list_checkpoints(dir);
     if (f.on("resume")) {
-      const auto r = load_latest_checkpoint(dir, *m, *adam);
+      // the checkpoint's config against this run's (learner/checkpoints.h: a change that matters,
+      // a shape change included, is refused naming the field; steps, budget, paths may change)
+      std::optional<Resumed> r;
+      try {
+        r = load_latest_checkpoint(dir, *m, *adam, &cfg);
+      } catch (const ConfigDiffers& e) {
+        throw std::runtime_error(std::string("--resume: ") + e.what());
+      }
       if (r) {
         step = r->step;
         for (const auto& s : r->skipped) std::fprintf(stderr, "mcil learn: skipped damaged checkpoint %s\n", s.c_str());
@@ -260,21 +277,32 @@ int cmd_learn(int argc, char** argv) {
   // rank 0 publishes parameters (evaluators) and metrics (dashboard); never blocks (learner/publish.h)
   std::unique_ptr<Publisher> pub = make_publisher(cfg, m->params(), rank);
 
+  // the metrics file (rank 0). every write is checked at its flush: a failure before training
+  // (the header) is an error on every rank; one during training stops it like a signal, with a
+  // final checkpoint, and the run exits 1 naming the file (metrics_error).
   std::FILE* metrics = nullptr;
-  if (rank == 0) {
+  std::string metrics_error;
+  on_all_ranks(dist, "metrics file", [&] {
+    if (rank != 0) return;
     std::filesystem::create_directories(std::filesystem::path(metrics_path).parent_path().empty()
                                             ? std::filesystem::path(".")
                                             : std::filesystem::path(metrics_path).parent_path());
     const bool fresh = !std::filesystem::exists(metrics_path) || step == 0;
     metrics = std::fopen(metrics_path.c_str(), fresh ? "w" : "a");
-    if (!metrics) throw std::runtime_error("cannot write the metrics file " + metrics_path);
+    if (!metrics)
+      throw std::runtime_error("cannot write the metrics file " + metrics_path + ": " + std::strerror(errno));
     if (fresh) {
       std::fprintf(metrics, "step\tloss");
       for (int k = 0; k < data->num_datasets(); ++k)
         std::fprintf(metrics, "\tnll_%s\tkl_%s", data->name(k).c_str(), data->name(k).c_str());
       std::fprintf(metrics, "\tgrad_norm\tframes_per_s\tseconds\tdata_ms\tlr\n");
     }
-  }
+    if (const std::string e = metrics_write_error(metrics, metrics_path); !e.empty()) {
+      std::fclose(metrics);
+      metrics = nullptr;
+      throw std::runtime_error(e);
+    }
+  });
 
   // ---- the training loop
   const int K = data->num_datasets();
@@ -393,7 +421,11 @@ int cmd_learn(int argc, char** argv) {
           std::fprintf(metrics, "\t%.6f\t%.6f", mean_terms[k * 2] / since_log, mean_terms[k * 2 + 1] / since_log);
         std::fprintf(metrics, "\t%.6f\t%.1f\t%.1f\t%.3f\t%.3g\n", stats.grad_norm, fps, elapsed_min * 60,
                      1e3 * data_wait_since_log / since_log, lr_now);
-        std::fflush(metrics);
+        if (metrics_error.empty()) {
+          metrics_error = metrics_write_error(metrics, metrics_path);
+          if (!metrics_error.empty())
+            MCIL_LOG(error) << metrics_error << "; stopping at step " << step << " with a final checkpoint";
+        }
         if (pub) {
           LogPeriod lp;
           lp.step = step;
@@ -418,18 +450,27 @@ int cmd_learn(int argc, char** argv) {
       smooth_loss = 0;
       std::fill(mean_terms.begin(), mean_terms.end(), 0.0);
     }
-    // stop on a signal (any rank's) or when the wall-time budget is spent; every rank agrees
-    const bool stop = dist.any(g_stop_signal != 0 || (minutes > 0 && elapsed_min >= minutes));
+    // stop on a signal (any rank's), when the wall-time budget is spent, or when rank 0 cannot
+    // write the metrics file; every rank agrees
+    const bool stop = dist.any(g_stop_signal != 0 || (minutes > 0 && elapsed_min >= minutes) || !metrics_error.empty());
     if (step % tc.checkpoint_every() == 0 || stop) save();
     if (stop) {
       if (rank == 0)
-        MCIL_LOG(info) << (g_stop_signal ? "stop signal" : "time budget") << ": stopped at step " << step;
+        MCIL_LOG(info) << (g_stop_signal            ? "stop signal"
+                           : !metrics_error.empty() ? "metrics write error"
+                                                    : "time budget")
+                       << ": stopped at step " << step;
       break;
     }
   }
   if (last_written != step) save();
   if (pub) pub->after_step(step, m->params(), true);  // the final parameters, for live evaluators
-  if (metrics) std::fclose(metrics);
+  if (metrics) {
+    if (metrics_error.empty()) metrics_error = metrics_write_error(metrics, metrics_path);
+    if (std::fclose(metrics) != 0 && metrics_error.empty())
+      metrics_error = "cannot write the metrics file " + metrics_path + ": " + std::strerror(errno);
+    metrics = nullptr;
+  }
   if (rank == 0) {
     // this rank's GEMM work over its wall time (data waits, checkpoints and collectives included).
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
@@ -440,6 +481,11 @@ int cmd_learn(int argc, char** argv) {
     std::printf("final checkpoint: %s (step %lld)\n", last_ckpt.c_str(), static_cast<long long>(step));
   }
   dist.barrier();
+  if (!metrics_error.empty()) {
+    std::fprintf(stderr, "mcil learn: error: %s (training stopped at step %lld, checkpoint %s)\n",
+                 metrics_error.c_str(), static_cast<long long>(step), last_ckpt.c_str());
+    return 1;
+  }
   return 0;
 }
 

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 
 #include "common/log.h"
 #include "net/socket_util.h"
@@ -51,6 +52,7 @@ BatchSender::BatchSender(const proto::Config& cfg, uint32_t loader_id, SenderOpt
     : cfg_(cfg),
       id_(loader_id),
       opt_(std::move(opt)),
+      nonce_(opt_.nonce != 0 ? opt_.nonce : process_nonce()),
       limits_(batch_limits(cfg)),
       drops_(opt_.role + "-" + std::to_string(loader_id)) {
   if (opt_.endpoints.empty())
@@ -145,6 +147,7 @@ void BatchSender::beat(Clock::time_point now, bool force) {
       h.set_pid(getpid());
       h.set_host(host_name());
       h.set_started_unix_ms(unix_ms());
+      h.set_nonce(nonce_);
       for (const auto& d : opt_.datasets) h.add_datasets(d);
       m = make_message(header_, proto::HELLO, h);
     } else {
@@ -154,6 +157,7 @@ void BatchSender::beat(Clock::time_point now, bool force) {
       hb.set_unix_ms(unix_ms());
       hb.set_status(status_);
       hb.set_sent(sent_);
+      hb.set_nonce(nonce_);
       m = make_message(header_, proto::HEARTBEAT, hb);
     }
     send_msg(r, m);  // not connected yet: dropped (immediate), the next beat tries again
@@ -173,6 +177,7 @@ int BatchSender::send(const BatchView& b, int timeout_ms) {
   if (!err.empty()) throw NetError(header_.sender + ": refusing to send a bad batch: " + err);
   batch_to_proto(b, &scratch_);
   scratch_.set_loader_id(id_);
+  scratch_.set_loader_nonce(nonce_);
   zmq::message_t msg = make_message(header_, proto::BATCH, scratch_);
   const auto start = Clock::now();
   const auto deadline = start + std::chrono::milliseconds(std::max(0, timeout_ms));
@@ -235,7 +240,11 @@ BatchReceiver::BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions
       curve_(ctx_, cfg.net()),
       router_(ctx_, zmq::socket_type::router),
       drops_("learner rank " + std::to_string(rank) + " batches"),
-      health_(cfg.net().peer_timeout_ms()) {
+      health_(cfg.net().peer_timeout_ms()),
+      // a restart's last in-flight messages are drained right after the new process's first;
+      // two processes alive together keep being heard, once a heartbeat.
+      nonces_(std::chrono::milliseconds(std::max(1000, 2 * cfg.net().heartbeat_ms())),
+              10 * std::chrono::milliseconds(cfg.net().peer_timeout_ms())) {
   if (datasets_.empty()) throw NetError("batch receiver: no datasets to receive (train.datasets is empty)");
   header_.config_hash = hash_;
   header_.sender = "learner-" + std::to_string(rank);
@@ -318,18 +327,22 @@ bool BatchReceiver::recv_one() {
   switch (env.kind) {
     case proto::HELLO: {
       proto::Hello h;
-      if (h.ParseFromArray(p, n))
+      if (h.ParseFromArray(p, n)) {
         health_.describe(sender, h.role(), h.id());
-      else
+        note_nonce(sender, h.nonce(), h.pid(), h.host(), now);
+      } else {
         drops_.add(Drop::kPayload, "HELLO from " + sender + " does not parse");
+      }
       return true;
     }
     case proto::HEARTBEAT: {
       proto::Heartbeat h;
-      if (h.ParseFromArray(p, n))
+      if (h.ParseFromArray(p, n)) {
         health_.describe(sender, h.role(), h.id());
-      else
+        note_nonce(sender, h.nonce(), 0, "", now);
+      } else {
         drops_.add(Drop::kPayload, "HEARTBEAT from " + sender + " does not parse");
+      }
       return true;
     }
     case proto::BATCH: {
@@ -345,6 +358,7 @@ bool BatchReceiver::recv_one() {
         d = Drop::kPayload;
         what = "BATCH from " + sender + " does not parse as a Batch";
       } else {
+        note_nonce(sender, it.batch->loader_nonce(), 0, "", now);
         d = batch_from_proto(*it.batch, limits_, &it.view, &what);
       }
       size_t di = datasets_.size();
@@ -377,6 +391,27 @@ bool BatchReceiver::recv_one() {
                                   " on the batch socket");
       return true;
   }
+}
+
+void BatchReceiver::note_nonce(const std::string& sender, uint64_t nonce, int64_t pid, std::string_view host,
+                               Clock::time_point now) {
+  NonceTable::Process self, other;
+  const NonceTable::Event ev = nonces_.heard(sender, nonce, pid, host, now, &self, &other);
+  auto who = [](const NonceTable::Process& p) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(p.nonce));
+    std::string s = std::string("nonce ") + buf;
+    if (p.pid != 0) s += ", pid " + std::to_string(p.pid);
+    if (!p.host.empty()) s += " on " + p.host;
+    return s;
+  };
+  if (ev == NonceTable::Event::kRestart)
+    MCIL_LOG(info) << "learner rank " << rank_ << ": " << sender << " restarted (" << who(self) << "; before: "
+                   << who(other) << "): a new process, whose batches come from a new sampling stream";
+  else if (ev == NonceTable::Event::kDuplicate)
+    MCIL_LOG(warn) << "learner rank " << rank_ << ": two processes send as " << sender << " at once (" << who(other)
+                   << ", and " << who(self) << "): give every loader its own --loader-id (their batches are "
+                   << "still taken; the pair is reported once)";
 }
 
 const BatchView* BatchReceiver::take(std::string_view slot_name, size_t di) {

@@ -36,6 +36,7 @@ struct SenderOptions {
   std::vector<std::string> endpoints;  // empty: rank_endpoint(net.batch_endpoint, r), r < net.learner_ranks
   std::vector<std::string> datasets;   // advertised in Hello (informational)
   std::string role = "loader";
+  uint64_t nonce = 0;  // restart nonce sent with every message (Hello.nonce); 0: net::process_nonce()
 };
 
 class BatchSender {
@@ -47,8 +48,8 @@ class BatchSender {
 
   // checks `b` (throws NetError naming what is wrong: a loader bug), waits until some rank has
   // granted credit for b.dataset (timeout_ms < 0: as long as it takes), and sends it to that
-  // rank. Returns the rank, or -1 on timeout. b.loader_id is replaced by this sender's id.
-  // Heartbeats keep going while it waits.
+  // rank. Returns the rank, or -1 on timeout. b.loader_id and b.loader_nonce are replaced by this
+  // sender's id and nonce. Heartbeats keep going while it waits.
   int send(const BatchView& b, int timeout_ms = -1);
   // takes credits and sends due heartbeats without sending a batch (call when idle).
   void poll(int timeout_ms = 0);
@@ -58,6 +59,7 @@ class BatchSender {
   double blocked_seconds() const { return blocked_s_; }  // time spent in send() waiting for credit
   const DropCounter& drops() const { return drops_; }
   const std::string& name() const { return header_.sender; }
+  uint64_t nonce() const { return nonce_; }
 
  private:
   struct Rank {
@@ -74,6 +76,7 @@ class BatchSender {
   proto::Config cfg_;
   uint32_t id_;
   SenderOptions opt_;
+  uint64_t nonce_;
   BatchLimits limits_;
   zmq::context_t ctx_{1};
   std::vector<Rank> ranks_;
@@ -114,10 +117,13 @@ class BatchReceiver {
   const DropCounter& drops() const { return drops_; }
   std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }  // loaders as last heard
   int alive_loaders() const { return health_.alive_count(); }
-  size_t stashed() const;
-  uint64_t auth_refused() const {
-    return curve_.refused();
-  }  // CURVE handshakes with unknown keys  // received, not yet taken (bounded by loaders x datasets x credits)
+  size_t stashed() const;  // received, not yet taken (bounded by loaders x datasets x credits)
+  uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with unknown keys
+  // a known sender name heard with a new restart nonce (a restarted loader; logged at info).
+  uint64_t restarts() const { return nonces_.restarts(); }
+  // pairs of processes found alive together under one sender name (two loaders with one id;
+  // one MCIL_LOG(warn) per pair).
+  uint64_t duplicate_ids() const { return nonces_.duplicates(); }
   const std::string& endpoint() const { return endpoint_; }  // as bound (tcp://host:* resolved)
   const std::vector<std::string>& datasets() const { return datasets_; }
 
@@ -131,6 +137,9 @@ class BatchReceiver {
   };
   bool recv_one();  // false when nothing was waiting
   void grant(const std::string& routing_id, const std::string* dataset);
+  // tracks which process (restart nonce) speaks as `sender`; logs restarts and duplicate ids.
+  void note_nonce(const std::string& sender, uint64_t nonce, int64_t pid, std::string_view host,
+                  std::chrono::steady_clock::time_point now);
   const BatchView* take(std::string_view slot, size_t dataset_index);
 
   proto::Config cfg_;
@@ -146,6 +155,7 @@ class BatchReceiver {
   proto::Credit credit_;
   DropCounter drops_;
   PeerTable health_;
+  NonceTable nonces_;
   std::map<std::string, std::chrono::steady_clock::time_point, std::less<>> routes_;  // routing ids that got credit
   std::vector<std::deque<Item>> stash_;                                               // per dataset, in arrival order
   std::map<std::string, Item, std::less<>> slots_;                                    // handed out, per next() argument

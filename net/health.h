@@ -38,4 +38,48 @@ class PeerTable {
   std::map<std::string, Peer, std::less<>> peers_;
 };
 
+// which process speaks under each sender name, told apart by the restart nonce every process
+// sends (net::process_nonce, in Hello/Heartbeat/Batch). A new nonce under a known name is a
+// restart (Slurm restarts a loader with the same id); two nonces of one name that are both heard
+// more than `grace` after the later of them first appeared are two live processes with one name
+// (two loaders given one --loader-id). The grace keeps a restart's last in-flight messages,
+// drained after the new process's first, from reading as a second live process. Bounded: a
+// process silent for `forget` is dropped, at most kMaxPerName per name and kMaxNames names.
+class NonceTable {
+ public:
+  using Clock = std::chrono::steady_clock;
+  static constexpr size_t kMaxPerName = 8;
+  static constexpr size_t kMaxNames = 4096;
+  struct Process {
+    uint64_t nonce = 0;
+    int64_t pid = 0;   // from its Hello; 0 until one is heard
+    std::string host;  // from its Hello
+    Clock::time_point first, last;
+  };
+  enum class Event {
+    kNone,       // a known process, or a message without a nonce
+    kFirst,      // the first process heard under this name
+    kRestart,    // a new process under a known name (`other`: the one heard last before it)
+    kDuplicate,  // `self` and `other` are both alive; reported once per pair
+  };
+  NonceTable(Clock::duration grace, Clock::duration forget) : grace_(grace), forget_(forget) {}
+
+  // a message from `sender` with `nonce` (0: none; ignored) and, from a Hello, its pid and host
+  // (0 / "" otherwise). Fills *self and, for kRestart and kDuplicate, *other.
+  Event heard(std::string_view sender, uint64_t nonce, int64_t pid, std::string_view host, Clock::time_point now,
+              Process* self, Process* other);
+  uint64_t restarts() const { return restarts_; }
+  uint64_t duplicates() const { return duplicates_; }  // pairs of one name found alive together
+  size_t size() const { return names_.size(); }
+
+ private:
+  struct Name {
+    std::vector<Process> procs;
+    std::vector<std::pair<uint64_t, uint64_t>> warned;  // (smaller, larger) nonce pairs reported
+  };
+  Clock::duration grace_, forget_;
+  std::map<std::string, Name, std::less<>> names_;
+  uint64_t restarts_ = 0, duplicates_ = 0;
+};
+
 }  // namespace mcil::net

@@ -70,6 +70,7 @@ void TelemetryPublisher::beat_loop() {
         h.set_pid(getpid());
         h.set_host(host_name());
         h.set_started_unix_ms(unix_ms());
+        h.set_nonce(process_nonce());
         msg = make_message(header_, proto::HELLO, h);
         hello = false;
       } else {
@@ -79,6 +80,7 @@ void TelemetryPublisher::beat_loop() {
         hb.set_unix_ms(unix_ms());
         hb.set_status(status_);
         hb.set_sent(sent_.load());
+        hb.set_nonce(process_nonce());
         msg = make_message(header_, proto::HEARTBEAT, hb);
       }
       (void)pub_.send(msg, zmq::send_flags::dontwait);

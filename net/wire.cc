@@ -4,9 +4,12 @@
 #include <google/protobuf/wire_format_lite.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <climits>
 #include <cmath>
 #include <cstring>
+#include <mutex>
+#include <random>
 
 #include "common/log.h"
 
@@ -376,6 +379,7 @@ void batch_to_proto(const BatchView& v, proto::Batch* o) {
   o->set_loader_id(v.loader_id);
   o->set_loader_seed(v.loader_seed);
   o->set_batch_index(v.batch_index);
+  o->set_loader_nonce(v.loader_nonce);
 }
 
 Drop batch_from_proto(const proto::Batch& b, const BatchLimits& lim, BatchView* v, std::string* what) {
@@ -392,6 +396,7 @@ Drop batch_from_proto(const proto::Batch& b, const BatchLimits& lim, BatchView* 
   v->loader_id = b.loader_id();
   v->loader_seed = b.loader_seed();
   v->batch_index = b.batch_index();
+  v->loader_nonce = b.loader_nonce();
   const char* bad = nullptr;
   if (!as_span(b.lengths(), &v->lengths))
     bad = "lengths";
@@ -453,6 +458,28 @@ std::string host_name() {
 int64_t unix_ms() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
       .count();
+}
+
+uint64_t process_nonce() {
+  static std::mutex mu;
+  static pid_t owner = 0;  // the process the nonce was drawn in
+  static uint64_t nonce = 0;
+  std::lock_guard<std::mutex> lock(mu);
+  const pid_t pid = ::getpid();
+  if (owner != pid || nonce == 0) {
+    std::random_device rd;
+    uint64_t x = (uint64_t(rd()) << 32) ^ uint64_t(rd());
+    x ^= uint64_t(pid) * 0x9e3779b97f4a7c15ull;
+    x ^= uint64_t(std::chrono::steady_clock::now().time_since_epoch().count()) * 0xbf58476d1ce4e5b9ull;
+    x ^= uint64_t(std::chrono::system_clock::now().time_since_epoch().count());
+    // splitmix64 finalizer: every input bit reaches every output bit
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+    x ^= x >> 31;
+    nonce = x == 0 ? 1 : x;
+    owner = pid;
+  }
+  return nonce;
 }
 
 }  // namespace mcil::net

@@ -20,7 +20,10 @@ namespace mcil::net {
 static_assert(std::endian::native == std::endian::little, "bulk arrays are sent as host little-endian bytes");
 
 // bumped whenever a message's meaning changes; receivers refuse other versions.
-inline constexpr uint32_t kWireVersion = 1;
+// 2: Hello, Heartbeat and Batch carry the sender's restart nonce (process_nonce), and a loader's
+//    batches are drawn from a stream that depends on it; a version-1 loader would resend its
+//    earlier batches after a restart, so it is refused by name rather than taken.
+inline constexpr uint32_t kWireVersion = 2;
 inline constexpr int kStateDim = 19;   // docs/design.md §2 state vector
 inline constexpr int kProprioDim = 8;  // gripper position 3, euler 3, fingers 2
 inline constexpr int kActionDim = 8;
@@ -127,7 +130,8 @@ struct BatchView {
   uint32_t loader_id = 0;
   uint64_t loader_seed = 0;
   uint64_t batch_index = 0;
-  std::string_view sender;  // decoded only: Envelope.sender
+  uint64_t loader_nonce = 0;  // the sending process's process_nonce (set by BatchSender::send)
+  std::string_view sender;    // decoded only: Envelope.sender
 };
 
 // what a batch may look like under a config; shape checks use it on both ends.
@@ -163,5 +167,11 @@ Drop decode_batch(std::span<const uint8_t> bytes, uint64_t expect_hash, const Ba
 // "host" name of this machine for Hello messages.
 std::string host_name();
 int64_t unix_ms();
+
+// this process's restart nonce: random per process start (std::random_device mixed with the pid
+// and the time), never 0, the same on every call in one process (a child forked without exec
+// gets its own). Sent in Hello/Heartbeat/Batch, so a receiver tells a restarted process (same
+// name, new nonce) and two processes with one name (two nonces alive together) apart.
+uint64_t process_nonce();
 
 }  // namespace mcil::net

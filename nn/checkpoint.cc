@@ -2,7 +2,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <sstream>
+#include <string_view>
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
@@ -114,14 +116,19 @@ void save_checkpoint(const std::string& path, const Params& params, const Adam* 
   write_file_atomic(path, file);
 }
 
-CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* adam) {
-  if (!params.allocated()) fail(path, "load_checkpoint: params are not allocated");
-  std::string file;
+namespace {
+// the file's bytes; a read error as a CheckpointError naming the path.
+std::string read_checkpoint_file(const std::string& path) {
   try {
-    file = read_file(path);
+    return read_file(path);
   } catch (const IoError& e) {
     throw CheckpointError(std::string("checkpoint: ") + e.what());
   }
+}
+
+// the checks that need no model: magic, header length and checksum, version, dtype, payload size
+// and checksum. fills `h`; returns the payload (a view into `file`).
+std::string_view check_file(const std::string& path, const std::string& file, proto::CheckpointHeader& h) {
   if (file.size() < kPrefix || std::memcmp(file.data(), kMagic, sizeof kMagic) != 0)
     fail(path, "not a checkpoint (bad magic or shorter than its prefix)");
   const uint32_t hlen = get_u32(file.data() + 8), hcrc = get_u32(file.data() + 12);
@@ -130,7 +137,6 @@ CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* a
          "truncated: header of " + std::to_string(hlen) + " bytes, file has " + std::to_string(file.size()) + " bytes");
   std::string_view header(file.data() + kPrefix, hlen);
   if (crc32(header) != hcrc) fail(path, "header checksum mismatch (file is damaged)");
-  proto::CheckpointHeader h;
   if (!h.ParseFromArray(header.data(), static_cast<int>(header.size()))) fail(path, "header does not parse");
   if (h.version() != kCheckpointVersion)
     fail(path, "unknown checkpoint version " + std::to_string(h.version()) + " (this build reads " +
@@ -141,6 +147,35 @@ CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* a
     fail(path, "truncated payload: expected " + std::to_string(h.payload_bytes()) + " bytes, found " +
                    std::to_string(payload.size()));
   if (crc32(payload) != h.payload_crc32()) fail(path, "payload checksum mismatch (file is damaged)");
+  return payload;
+}
+
+// what element i of a payload array is by the file's own tensor table ("tensor "name" element k"),
+// for verify_checkpoint's messages; the table is not trusted: sizes saturate, no match is fine.
+std::string file_element_name(const proto::CheckpointHeader& h, uint64_t i) {
+  constexpr uint64_t kMax = std::numeric_limits<uint64_t>::max();
+  for (const auto& t : h.tensors()) {
+    uint64_t size = 1;
+    for (int64_t d : t.shape()) size = d <= 0 ? uint64_t{0} : (size > kMax / uint64_t(d) ? kMax : size * uint64_t(d));
+    if (i >= t.offset() && i - t.offset() < size)
+      return "tensor \"" + t.name() + "\" element " + std::to_string(i - t.offset());
+  }
+  return "value " + std::to_string(i);
+}
+
+CheckpointState state_of(const proto::CheckpointHeader& h) {
+  CheckpointState st;
+  st.step = h.step();
+  for (const auto& e : h.extra()) st.extra[e.key()] = e.value();
+  return st;
+}
+}  // namespace
+
+CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* adam) {
+  if (!params.allocated()) fail(path, "load_checkpoint: params are not allocated");
+  const std::string file = read_checkpoint_file(path);
+  proto::CheckpointHeader h;
+  const std::string_view payload = check_file(path, file, h);
 
   // tensors: same names, shapes and offsets as the registered params.
   std::ostringstream diff;
@@ -169,11 +204,12 @@ CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* a
       note("tensor \"" + params.info(i).name + "\" " + shape_str(params.info(i).shape) +
            " is in the model but not in the file");
   if (ndiff)
-    fail(path,
-         std::to_string(ndiff) + " tensor mismatch(es) with the model:" + diff.str() + (ndiff > 8 ? "\n  ..." : ""));
+    throw CheckpointMismatch("checkpoint " + path + ": " + std::to_string(ndiff) +
+                             " tensor mismatch(es) with the model:" + diff.str() + (ndiff > 8 ? "\n  ..." : ""));
   const size_t n = params.size();
   if (h.num_values() != n)
-    fail(path, "file has " + std::to_string(h.num_values()) + " values, model has " + std::to_string(n));
+    throw CheckpointMismatch("checkpoint " + path + ": file has " + std::to_string(h.num_values()) +
+                             " values, model has " + std::to_string(n));
   const size_t bytes = n * sizeof(float);
   if (h.payload_bytes() != bytes * (h.has_adam() ? 3 : 1))
     fail(path, "payload size " + std::to_string(h.payload_bytes()) + " does not match " + std::to_string(n) +
@@ -193,10 +229,29 @@ CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* a
     std::memcpy(adam->v(), payload.data() + 2 * bytes, bytes);
     adam->set_t(h.adam_t());
   }
-  CheckpointState st;
-  st.step = h.step();
-  for (const auto& e : h.extra()) st.extra[e.key()] = e.value();
-  return st;
+  return state_of(h);
+}
+
+CheckpointState verify_checkpoint(const std::string& path) {
+  const std::string file = read_checkpoint_file(path);
+  proto::CheckpointHeader h;
+  const std::string_view payload = check_file(path, file, h);
+  // by division: a crafted num_values times 12 could wrap around to the payload's size
+  const int arrays = h.has_adam() ? 3 : 1;
+  const uint64_t per_value = uint64_t(arrays) * sizeof(float);
+  if (h.payload_bytes() % per_value != 0 || h.payload_bytes() / per_value != h.num_values())
+    fail(path, "payload of " + std::to_string(h.payload_bytes()) + " bytes does not hold " +
+                   std::to_string(h.num_values()) + " values" + (h.has_adam() ? " with optimizer state" : ""));
+  const uint64_t n = h.num_values();
+  for (int k = 0; k < arrays; ++k)
+    for (uint64_t i = 0; i < n; ++i) {
+      float v;
+      std::memcpy(&v, payload.data() + (uint64_t(k) * n + i) * sizeof(float), sizeof v);
+      if (!std::isfinite(v))
+        fail(path, kBufferWhat[k] + file_element_name(h, i) + " is " + std::to_string(v) +
+                       ": non-finite values are never loaded");
+    }
+  return state_of(h);
 }
 
 void check_finite(const std::string& path, const Params& params, const Adam* adam) {

@@ -21,6 +21,11 @@ namespace mcil::nn {
 struct CheckpointError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
+// the file checks out (checksums, version) but holds other tensors than the model it is loaded
+// into (names, shapes, order or count): a model of another config, not a damaged file.
+struct CheckpointMismatch : CheckpointError {
+  using CheckpointError::CheckpointError;
+};
 
 // current CheckpointHeader.version; readers refuse other versions.
 inline constexpr uint32_t kCheckpointVersion = 1;
@@ -38,10 +43,17 @@ void save_checkpoint(const std::string& path, const Params& params, const Adam* 
 // reads `path` into params (already registered and allocated with the same tensors) and adam
 // (may be null: its state in the file is then ignored; if non-null and the file has none, it
 // is an error). throws CheckpointError naming the file and what is wrong: bad magic, truncated,
-// checksum mismatch, unknown version, missing/extra tensor names, shape differences.
-// a NaN or infinity among the stored values (parameters or moments) is an error naming the tensor.
-// nothing is modified unless the whole file checks out.
+// checksum mismatch, unknown version; CheckpointMismatch for missing/extra tensor names, shape
+// differences, another value count. a NaN or infinity among the stored values (parameters or
+// moments) is an error naming the tensor. nothing is modified unless the whole file checks out.
 CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* adam);
+
+// checks `path` without a model: magic, header length and checksum, version, dtype, payload size
+// and checksum, a payload of num_values floats (x 3 with optimizer state), every one finite.
+// returns its step and extra state; throws CheckpointError naming the file and what is wrong. a
+// file that passes loads into any model of its tensors (load_checkpoint's remaining checks compare
+// the file with the model).
+CheckpointState verify_checkpoint(const std::string& path);
 
 // throws CheckpointError naming `path` and the tensor of the first NaN or infinity in the
 // parameters (or, with `adam`, in its moments). save_checkpoint writes whatever it is given: the

@@ -10,7 +10,8 @@ target_include_directories(mcil_proto PUBLIC ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_
 set_source_files_properties(${MCIL_PROTOS} PROPERTIES COMPILE_OPTIONS "-w")
 
 # configs/*.pbtxt are compiled into the binary so `mcil run` works with no files around.
-file(GLOB MCIL_CONFIGS ${CMAKE_SOURCE_DIR}/configs/*.pbtxt)
+# CONFIGURE_DEPENDS: a new configs/*.pbtxt is embedded by the next build without a manual re-run of cmake.
+file(GLOB MCIL_CONFIGS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/configs/*.pbtxt)
 add_custom_command(
   OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cc
   COMMAND ${CMAKE_COMMAND} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cc

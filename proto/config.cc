@@ -7,8 +7,10 @@
 #include <google/protobuf/text_format.h>
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <system_error>
 #include <utility>
 
 namespace mcil {
@@ -133,7 +135,88 @@ void check_finite_fields(const pb::Message& m, const std::string& prefix) {
   }
 }
 
+std::string embedded_name_list() {
+  std::string names;
+  for (auto& n : embedded_config_names()) names += (names.empty() ? "" : ", ") + n;
+  return names;
+}
+
+// one config's text, before its base is merged.
+struct ConfigSource {
+  std::string text;
+  std::string origin;  // how errors name it
+  std::string key;     // identity for the base cycle check: "embedded:<name>" or the file's canonical path
+  std::string dir;     // a file's directory, where its relative base paths start ("" for embedded configs)
+};
+
+// an embedded config's name, or a path (relative paths from `dir` when it is not empty). `what`
+// opens the error when it is neither ("config 'x'", "base 'x' of y.pbtxt").
+ConfigSource read_config_source(const std::string& name_or_path, const std::string& dir, const std::string& what) {
+  for (auto& [n, t] : embedded_configs()) {
+    if (n == name_or_path)
+      return {std::string(t), "configs/" + std::string(n) + ".pbtxt (embedded)", "embedded:" + std::string(n), ""};
+  }
+  std::filesystem::path p(name_or_path);
+  if (!dir.empty() && p.is_relative()) p = std::filesystem::path(dir) / p;
+  std::ifstream in(p.string());
+  if (!in) throw ConfigError(what + " is neither an embedded config (" + embedded_name_list() + ") nor a readable file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::error_code ec;
+  std::filesystem::path canon = std::filesystem::weakly_canonical(p, ec);
+  if (ec) canon = p.lexically_normal();
+  return {ss.str(), p.string(), canon.string(), p.parent_path().string()};
+}
+
+// clears in `base` every repeated field `child` sets, in every sub-message both hold, so that the
+// MergeFrom after it replaces those lists instead of appending to them (Config.base).
+void clear_replaced_lists(pb::Message& base, const pb::Message& child) {
+  const pb::Descriptor* d = child.GetDescriptor();
+  const pb::Reflection* rb = base.GetReflection();
+  const pb::Reflection* rc = child.GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const pb::FieldDescriptor* f = d->field(i);
+    if (f->is_repeated()) {
+      if (rc->FieldSize(child, f) > 0) rb->ClearField(&base, f);
+    } else if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE && rc->HasField(child, f) &&
+               rb->HasField(base, f)) {
+      clear_replaced_lists(*rb->MutableMessage(&base, f), rc->GetMessage(child, f));
+    }
+  }
+}
+
+// the config `name_or_path` with its bases merged (Config.base). `keys` / `origins`: the configs
+// whose base is being resolved, outermost first (the cycle check and its message).
+proto::Config resolve_config(const std::string& name_or_path, const std::string& dir, const std::string& what,
+                             std::vector<std::string>& keys, std::vector<std::string>& origins) {
+  const ConfigSource src = read_config_source(name_or_path, dir, what);
+  for (size_t i = 0; i < keys.size(); ++i) {
+    if (keys[i] != src.key) continue;
+    std::string chain;
+    for (size_t j = i; j < origins.size(); ++j) chain += origins[j] + " -> ";
+    throw ConfigError("config base cycle: " + chain + src.origin + " (each config's base field names the next)");
+  }
+  proto::Config cfg = parse_config_text(src.text, src.origin);
+  if (!cfg.has_base()) return cfg;
+  if (cfg.base().empty())
+    throw ConfigError(src.origin + ": base is empty (name an embedded config (" + embedded_name_list() +
+                      ") or a .pbtxt file, or leave the field out)");
+  keys.push_back(src.key);
+  origins.push_back(src.origin);
+  proto::Config merged = resolve_config(cfg.base(), src.dir, "base '" + cfg.base() + "' of " + src.origin, keys, origins);
+  keys.pop_back();
+  origins.pop_back();
+  merge_config(merged, cfg);
+  return merged;
+}
+
 }  // namespace
+
+void merge_config(proto::Config& base, const proto::Config& child) {
+  clear_replaced_lists(base, child);
+  base.MergeFrom(child);
+  base.clear_base();
+}
 
 std::vector<std::string> embedded_config_names() {
   std::vector<std::string> names;
@@ -153,26 +236,9 @@ proto::Config parse_config_text(std::string_view text, std::string_view origin) 
 }
 
 proto::Config load_config(std::string_view name_or_path, const std::vector<std::string>& overrides) {
-  proto::Config cfg;
-  bool found = false;
-  for (auto& [n, t] : embedded_configs()) {
-    if (n == name_or_path) {
-      cfg = parse_config_text(t, "configs/" + std::string(n) + ".pbtxt (embedded)");
-      found = true;
-    }
-  }
-  if (!found) {
-    std::ifstream in{std::string(name_or_path)};
-    if (!in) {
-      std::string names;
-      for (auto& n : embedded_config_names()) names += (names.empty() ? "" : ", ") + n;
-      throw ConfigError("config '" + std::string(name_or_path) + "' is neither an embedded config (" + names +
-                        ") nor a readable file");
-    }
-    std::stringstream ss;
-    ss << in.rdbuf();
-    cfg = parse_config_text(ss.str(), name_or_path);
-  }
+  const std::string n(name_or_path);
+  std::vector<std::string> keys, origins;
+  proto::Config cfg = resolve_config(n, "", "config '" + n + "'", keys, origins);
   for (const auto& o : overrides) apply_override(cfg, o);
   validate_config(cfg);
   return cfg;
@@ -219,6 +285,9 @@ void apply_override(proto::Config& cfg, std::string_view assignment) {
 }
 
 void validate_config(const proto::Config& c) {
+  if (c.has_base())
+    bad("base", "'" + c.base() + "' is not merged: load_config merges a config's base (name the config with "
+                "--config; --set cannot change the base)");
   check_finite_fields(c, "");
   const auto& s = c.sim();
   if (s.control_hz() <= 0 || s.control_hz() > 1000) bad("sim.control_hz", "must be in 1..1000");

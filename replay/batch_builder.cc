@@ -481,4 +481,14 @@ void BatchBuilder::build(int k, int B, model::Batch& out) {
   }
 }
 
+int warm_embedding_cache(const proto::Config& cfg) {
+  proto::Config pretrained = cfg;
+  pretrained.mutable_train()->clear_datasets();
+  for (const auto& dc : cfg.train().datasets())
+    if (dc.goal() == "lang_pretrained") *pretrained.mutable_train()->add_datasets() = dc;
+  if (pretrained.train().datasets_size() == 0 || cfg.lang().embedding_cache().empty()) return 0;
+  BatchBuilder warm(pretrained, nullptr, 0, 0);  // embeds what the cache lacks, then saves it
+  return warm.num_datasets();
+}
+
 }  // namespace mcil::replay

@@ -58,6 +58,13 @@ lang::Tokenizer training_tokenizer(const proto::Config& cfg);
 // model::normalization_from_batches). throws std::invalid_argument on an empty set.
 void state_normalization(const replay::ShardSet& play, float* mean19, float* std19);
 
+// embeds every instruction the config's lang_pretrained datasets train on into the
+// lang.embedding_cache file, so the processes that build batches next (the learner and each
+// loader) find them all there instead of embedding the same instructions side by side. does
+// nothing when no dataset is lang_pretrained or the cache is memory only; returns how many datasets were warmed. throws as
+// BatchBuilder does.
+int warm_embedding_cache(const proto::Config& cfg);
+
 class BatchBuilder {
  public:
   // opens the shards and annotation files the datasets need (replay.play_dir,

@@ -183,7 +183,8 @@ int cmd_loader(int argc, char** argv) {
   f.add("loader-id", "0", "this loader's id: its sampling stream (distinct batches per loader) and its name");
   f.add("play", "", "play shard directory (replay.play_dir)");
   f.add("annotations", "", "annotation file from `mcil annotate` (replay.annotations)");
-  f.add("seed", "", "sampling seed (train.seed); with --loader-id it fixes every batch this loader sends");
+  f.add("seed", "", "sampling seed (train.seed); with --loader-id and the process's restart nonce (new at every "
+        "start, logged, carried in every batch) it fixes every batch this loader sends");
   f.add("max-batches", "0", "send this many batches (all datasets together), then exit; 0 = until a signal");
   f.add("every", "10", "seconds between progress lines (0: none)");
   if (!f.parse(argc, argv)) return 0;
@@ -205,18 +206,24 @@ int cmd_loader(int argc, char** argv) {
   std::unique_ptr<lang::Tokenizer> tok;
   for (const auto& d : cfg.train().datasets())
     if (d.goal() == "lang_scratch" && !tok) tok = std::make_unique<lang::Tokenizer>(replay::training_tokenizer(cfg));
-  replay::BatchBuilder data(cfg, tok.get(), seed, replay::loader_stream(uint32_t(id)));
+  // a restart (Slurm restarts loaders with the same id and seed) gets a new nonce and so a new
+  // stream: it does not send the batches of the process before it again.
+  const uint64_t nonce = net::process_nonce();
+  replay::BatchBuilder data(cfg, tok.get(), seed, replay::loader_stream(uint32_t(id), nonce));
   const int K = data.num_datasets();
   if (K == 0) throw FlagError("the config has no train.datasets to build batches for");
   net::SenderOptions opt;
+  opt.nonce = nonce;
   for (int k = 0; k < K; ++k) opt.datasets.push_back(data.name(k));
   net::BatchSender tx(cfg, uint32_t(id), opt);
   {
+    char nonce_hex[24];
+    std::snprintf(nonce_hex, sizeof nonce_hex, "%016llx", static_cast<unsigned long long>(nonce));
     std::string ds;
     for (int k = 0; k < K; ++k) ds += std::string(k ? ", " : "") + data.name(k) + " (" + std::to_string(data.num_windows(k)) + " windows)";
     MCIL_LOG(info) << "sending " << B << " x " << cfg.train().window_max() << " batches of " << ds << " to "
                    << cfg.net().learner_ranks() << " rank(s) at " << cfg.net().batch_endpoint() << " (seed " << seed
-                   << ")";
+                   << ", restart nonce " << nonce_hex << ")";
   }
 
   std::vector<model::Batch> batches(K);
@@ -239,6 +246,7 @@ int cmd_loader(int argc, char** argv) {
       data.build(k, B, batches[k]);
       wire.to_view(batches[k], data.name(k), &view);
       view.loader_seed = seed;
+      view.loader_nonce = nonce;
       view.batch_index = round;
       build_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       built = true;

@@ -2,10 +2,12 @@
 // conversion, and LoaderFeed, which gives a learner rank one batch per context dataset per step
 // from the loaders over net::BatchReceiver (replay/README.md "Loaders").
 //
-// a loader is a BatchBuilder with its own stream (loader_stream(id)), so loaders draw distinct
-// batches, and a net::BatchSender to every learner rank. its n-th batch of dataset k is
-// BatchBuilder(cfg, tok, seed, loader_stream(id)) after set_step(n), build(k): the batch carries
-// (loader_seed = seed, batch_index = n), so a receiver can rebuild it and compare.
+// a loader is a BatchBuilder with its own stream (loader_stream(id, nonce)), so loaders draw
+// distinct batches, and a net::BatchSender to every learner rank. its n-th batch of dataset k is
+// BatchBuilder(cfg, tok, seed, loader_stream(id, nonce)) after set_step(n), build(k): the batch
+// carries (loader_seed = seed, loader_nonce = nonce, batch_index = n), so a receiver can rebuild
+// it and compare. nonce is the process's net::process_nonce(), new at every start, so a loader
+// restarted with the same id and seed sends new batches, not the ones it sent before.
 #pragma once
 #include <cstdint>
 #include <functional>
@@ -16,12 +18,18 @@
 #include "model/batch.h"
 #include "net/batch_channel.h"
 #include "net/wire.h"
+#include "replay/windows.h"
 
 namespace mcil::replay {
 
-// the BatchBuilder stream of loader `id`: far from the learner ranks' streams (0..R-1), so a
-// loader never draws what an in-process rank would.
-inline uint64_t loader_stream(uint32_t id) { return (uint64_t(1) << 32) | id; }
+// the BatchBuilder stream of loader `id` in the process with restart nonce `nonce` (the batch's
+// loader_nonce): far from the learner ranks' streams (0..R-1), so a loader never draws what an
+// in-process rank would, and another one after each restart (bit 63 set, 2^32 + id hashed with
+// the nonce). nonce 0: 2^32 + id, the stream of loaders before restart nonces.
+inline uint64_t loader_stream(uint32_t id, uint64_t nonce = 0) {
+  const uint64_t base = (uint64_t(1) << 32) | id;
+  return nonce == 0 ? base : derive_seed({base, nonce}) | (uint64_t(1) << 63);
+}
 
 // points a net::BatchView into a model::Batch for sending. actions are int32 bins in the model
 // and uint8 on the wire, so they are narrowed into a buffer owned here (reused: no allocation

@@ -332,6 +332,18 @@ ShardSet ShardSet::open_dir(const std::string& dir, const OpenOptions& opt) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw ShardError(dir + ": not a directory of shards");
+  const std::string partial = (fs::path(dir) / kPartialCollectionFile).string();
+  if (!opt.allow_partial && fs::exists(partial, ec)) {
+    std::string note;
+    try {
+      note = read_file(partial);
+    } catch (const IoError&) {
+    }
+    note = note.substr(0, std::min(note.find('\n'), size_t(300)));
+    throw ShardError(dir + ": the collection there is incomplete (" + (note.empty() ? partial : note) +
+                     "): `mcil collect` was stopped part-way or failed; rerun it with the same settings to finish it "
+                     "(mcil run does)");
+  }
   std::vector<std::string> paths;
   for (const auto& ent : fs::directory_iterator(dir, ec)) {
     const std::string name = ent.path().filename().string();

@@ -19,6 +19,12 @@ inline constexpr uint32_t kShardVersion = 1;
 inline constexpr int kShardStateDim = 19;  // sim::kStateDim
 inline constexpr int kShardActionDim = 8;  // sim::kActionDim
 inline constexpr const char* kShardSuffix = ".shard";
+// the file `mcil collect` keeps in its output directory while the collection there is
+// incomplete: written before the first shard of a run, removed once every shard of the plan is
+// whole. ShardSet::open_dir refuses a directory holding it, so a collection stopped part-way (a
+// signal, a failed actor) is never taken as the whole play set; rerunning `mcil collect` with
+// the same settings (`mcil run` always does) finishes it.
+inline constexpr const char* kPartialCollectionFile = ".collect.partial";
 
 // a damaged, foreign, truncated or wrong-version shard; the message names the file.
 struct ShardError : std::runtime_error {
@@ -131,7 +137,8 @@ struct EpisodeRef {
 
 struct OpenOptions {
   Verify verify = Verify::kStateAction;
-  bool skip_bad = false;  // false: the first bad shard throws; true: it is logged and left out
+  bool skip_bad = false;       // false: the first bad shard throws; true: it is logged and left out
+  bool allow_partial = false;  // open_dir: also a directory whose collection is incomplete
 };
 
 // a directory (or list) of shards, episodes numbered 0.. in file-name order.
@@ -142,7 +149,8 @@ class ShardSet {
   ShardSet& operator=(ShardSet&&) = default;
 
   // every "*.shard" file in `dir` (not recursive, temporaries ignored), sorted by name.
-  // throws ShardError if the directory cannot be read or holds no shard.
+  // throws ShardError if the directory cannot be read, holds no shard, or (unless
+  // opt.allow_partial) holds kPartialCollectionFile: its collection was stopped part-way.
   static ShardSet open_dir(const std::string& dir, const OpenOptions& opt = {});
   static ShardSet open_files(const std::vector<std::string>& paths, const OpenOptions& opt = {});
 

@@ -389,7 +389,19 @@ int cmd_collect(int argc, char** argv) {
                  << " actors" << (cfg.sim().pixels() ? ", pixels " + std::to_string(cfg.sim().image_size()) : "")
                  << "); " << done << " already whole (" << done_frames << " frames), " << pending << " to collect in "
                  << out;
-  if (pending == 0) return 0;
+  // while any shard of the plan is missing, the directory says so: readers (annotate, learn, the
+  // loaders: ShardSet::open_dir) refuse it, so a collection stopped part-way is never taken as
+  // complete; only the run that finds every shard whole removes the mark.
+  const std::string partial = out + "/" + replay::kPartialCollectionFile;
+  if (pending == 0) {
+    if (fs::exists(partial, ec)) {
+      MCIL_LOG(info) << "every shard of the plan is whole: the collection in " << out << " is complete";
+      fs::remove(partial, ec);
+    }
+    return 0;
+  }
+  write_file_atomic(partial, "mcil collect: " + std::to_string(done) + " of " + std::to_string(plan.size()) +
+                                 " shards whole when it last started, " + std::to_string(pending) + " to collect\n");
 
   const auto t0 = std::chrono::steady_clock::now();
   int failed = 0;
@@ -441,8 +453,16 @@ int cmd_collect(int argc, char** argv) {
   MCIL_LOG(info) << whole << "/" << plan.size() << " shards whole, " << frames << " frames ("
                  << frames / double(cfg.sim().control_hz()) / 3600.0 << " h simulated); this run " << dt << " s wall, "
                  << (dt > 0 ? (frames - done_frames) / dt : 0) << " frames/s";
+  const bool complete = failed == 0 && whole == static_cast<int64_t>(plan.size());
+  if (complete) {
+    fs::remove(partial, ec);
+  } else {
+    MCIL_LOG(error) << "the collection in " << out << " is incomplete (" << whole << " of " << plan.size()
+                    << " shards whole): readers refuse it (" << partial
+                    << "); rerun mcil collect with the same settings to finish it";
+  }
   ::close(lock_fd);
-  return failed ? 1 : 0;
+  return complete ? 0 : 1;
 }
 
 }  // namespace mcil

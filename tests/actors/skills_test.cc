@@ -1,33 +1,49 @@
-// every scripted skill solves its task from sampled valid starts; demos are deterministic.
-// (the 50-start table is `mcil skills --starts 50`, see sim/README.md.)
+// every scripted skill solves its task from every start of the documented table; demos are
+// deterministic. (the table is `mcil skills --starts 50`, sim/README.md "Scripted skills".)
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstring>
+#include <string>
 
 #include "actors/play_agent.h"
 
 namespace mcil::actors {
 namespace {
 
+// the starts of `mcil skills --seed 1`: start i of task k uses seed 1 * 1000003 + k * 10007 + i
+// (actors/skills_cmd.cc). sim/README.md reports 100.0% of its 900 starts (50 per task) at
+// collect.play_speed 1 and at 2 (the default), docs/learning.md finding 26 360/360 of the first
+// 20 per task at 1, 1.5 and 2; README: "18 skills at 100% over 50 starts each".
+constexpr int kTableStarts = 50;
+uint64_t table_start(sim::Task task, int i) {
+  return 1ull * 1000003ull + static_cast<uint64_t>(task) * 10007ull + static_cast<uint64_t>(i);
+}
+
 class SkillTest : public ::testing::TestWithParam<int> {};
 
+// demos are deterministic (Demo.SameSeedSameEpisodeBitForBit), so "100%" means every start: a
+// single miss fails (this used to accept 3 of 4 seeds).
 TEST_P(SkillTest, SolvesItsTaskFromValidStarts) {
   const sim::Task task = static_cast<sim::Task>(GetParam());
-  proto::SimConfig cfg;
+  proto::SimConfig cfg;  // the defaults are the cpu config's sim settings `mcil skills` ran with
   sim::Env env(sim::Scene::load(cfg), cfg);
   std::vector<float> states, actions;
-  int ok = 0;
-  const int kSeeds = 4;
-  for (int k = 0; k < kSeeds; ++k) {
-    bool s = run_demo(env, task, 7000 + 13 * k, states, actions);
-    ok += s;
-    EXPECT_EQ(states.size() / sim::kStateDim, actions.size() / sim::kActionDim);
-    EXPECT_GT(actions.size(), 0u);
-    EXPECT_LE(actions.size() / sim::kActionDim, 300u);
+  for (const float speed : {1.0f, 2.0f}) {
+    int ok = 0;
+    std::string failed;
+    for (int i = 0; i < kTableStarts; ++i) {
+      const uint64_t seed = table_start(task, i);
+      const bool s = run_demo(env, task, seed, states, actions, speed);
+      ok += s;
+      if (!s) failed += " " + std::to_string(seed);
+      EXPECT_EQ(states.size() / sim::kStateDim, actions.size() / sim::kActionDim);
+      EXPECT_GT(actions.size(), 0u);
+      EXPECT_LE(actions.size() / sim::kActionDim, 300u);
+    }
+    EXPECT_EQ(ok, kTableStarts) << sim::task_name(task) << " at speed " << speed << " failed from seed(s)" << failed;
   }
-  // the skills succeed >= 95% over 50 starts; on 4 fixed seeds allow one miss at most.
-  EXPECT_GE(ok, kSeeds - 1) << sim::task_name(task);
 }
 
 INSTANTIATE_TEST_SUITE_P(AllTasks, SkillTest, ::testing::Range(0, sim::kNumTasks),
@@ -81,13 +97,14 @@ TEST(Skills, FasterTempoShortensTheLongTasksAndStillSolvesThem) {
   for (sim::Task task : {sim::Task::kGraspLift, sim::Task::kPutInShelf, sim::Task::kSweep, sim::Task::kPullOutShelf}) {
     size_t steps_1 = 0, steps_fast = 0;
     int ok_fast = 0;
+    // starts of the table, which docs/learning.md finding 26 measured at 1.5 too (all succeed)
     for (int k = 0; k < 4; ++k) {
-      run_demo(env, task, 7000 + 13 * k, states, actions, 1.0f);
+      run_demo(env, task, table_start(task, k), states, actions, 1.0f);
       steps_1 += actions.size() / sim::kActionDim;
-      ok_fast += run_demo(env, task, 7000 + 13 * k, states, actions, 1.5f);
+      ok_fast += run_demo(env, task, table_start(task, k), states, actions, 1.5f);
       steps_fast += actions.size() / sim::kActionDim;
     }
-    EXPECT_GE(ok_fast, 3) << sim::task_name(task);
+    EXPECT_EQ(ok_fast, 4) << sim::task_name(task) << ": every start succeeds at speed 1.5 too";
     EXPECT_LT(steps_fast, 0.85 * steps_1) << sim::task_name(task);
   }
   // the gripper fiddle (kind 4) moves only fingers and yaw: their rates scale too.

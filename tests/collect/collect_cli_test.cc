@@ -1,5 +1,5 @@
 // end to end through the mcil binary: collect, inspect, render, and a collector killed with
-// SIGKILL mid-write then restarted.
+// SIGKILL mid-write (its directory refused by readers until finished) then restarted.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -190,20 +190,29 @@ TEST(CollectCli, KilledCollectLeavesWholeShardsAndRestartCompletesWithoutDuplica
   const auto after_kill = files_in(dir, false);
   const auto whole = files_in(dir, true);
   EXPECT_LT(whole.size(), ref.size()) << "everything finished before the kill";
+  EXPECT_TRUE(after_kill.count(replay::kPartialCollectionFile)) << "the directory should say it is incomplete";
   for (const auto& n : after_kill) {
     if (!replay::is_shard_name(n)) {
-      EXPECT_TRUE(is_temp_file(n)) << "unexpected file " << n;
+      EXPECT_TRUE(is_temp_file(n) || n == replay::kPartialCollectionFile) << "unexpected file " << n;
       continue;
     }
     EXPECT_NO_THROW(replay::Shard::open(dir + "/" + n, replay::Verify::kFull)) << n << " is not whole";
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   EXPECT_EQ(files_in(dir, true), whole) << "an actor kept writing after its collector died";
+  // the stopped collection is not taken as the play set: annotating it (as the learner and the
+  // loaders would read it) is refused, naming the directory and what to do.
+  EXPECT_NE(run(kMcil + " annotate --play " + dir + " --out " + d / "ann.bin" + " --count 5", &out), 0) << out;
+  EXPECT_NE(out.find("incomplete"), std::string::npos) << out;
+  EXPECT_NE(out.find("rerun"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(d / "ann.bin"));
+  EXPECT_THROW(replay::ShardSet::open_dir(dir), replay::ShardError);
 
   // the restart completes the plan; shards are the reference's, none twice, no temporaries.
   ASSERT_EQ(run(kMcil + " collect --out " + dir + kPlayArgs, &out), 0) << out;
   EXPECT_NE(out.find(std::to_string(whole.size()) + " already whole"), std::string::npos) << out;
-  EXPECT_EQ(files_in(dir, false), ref);
+  EXPECT_EQ(files_in(dir, false), ref) << "the incomplete mark is gone once every shard is whole";
+  EXPECT_EQ(replay::ShardSet::open_dir(dir).num_shards(), ref.size());
   for (const auto& n : ref) {
     auto a = replay::Shard::open(d / "ref/" + n, replay::Verify::kFull);
     auto b = replay::Shard::open(dir + "/" + n, replay::Verify::kFull);

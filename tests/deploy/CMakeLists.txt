@@ -1,4 +1,5 @@
-mcil_add_test(test_deploy_run SOURCES run_test.cc)
+# reads the annotation file a run writes (replay/annotations.h).
+mcil_add_test(test_deploy_run SOURCES run_test.cc LIBS mcil_replay)
 add_dependencies(test_deploy_run mcil)
 # deploy/cluster: Slurm scripts and Kubernetes manifests, checked offline (bash -n, shellcheck,
 # YAML, a dry run with stub srun/scontrol/sbatch, every flag against `mcil <cmd> --help`).

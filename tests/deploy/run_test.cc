@@ -4,14 +4,21 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
+#include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
+#include <system_error>
 #include <thread>
 #include <vector>
+
+#include "replay/annotations.h"
 
 namespace {
 
@@ -32,6 +39,32 @@ std::string joined(const std::vector<std::string>& v) {
   return s;
 }
 
+// the steps of the learner's checkpoints in `dir` by their names (learner/checkpoints.h:
+// ckpt-<step, 9 digits>.ckpt), ascending; empty when there are none.
+std::vector<int64_t> checkpoint_steps(const std::string& dir) {
+  std::vector<int64_t> steps;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string n = e.path().filename().string();
+    if (n.size() == 5 + 9 + 5 && n.rfind("ckpt-", 0) == 0 && n.compare(14, 5, ".ckpt") == 0 &&
+        n.find_first_not_of("0123456789", 5) == 14)
+      steps.push_back(std::stoll(n.substr(5, 9)));
+  }
+  std::sort(steps.begin(), steps.end());
+  return steps;
+}
+
+// the number after the first `key` in `text` (e.g. "rank 0: " -> the steps this learner ran); -1
+// when `key` is not there.
+int64_t number_after(const std::string& text, const std::string& key) {
+  const size_t at = text.find(key);
+  if (at == std::string::npos || at + key.size() >= text.size()) return -1;
+  const size_t from = at + key.size();
+  const size_t end = text.find_first_not_of("0123456789", from);
+  if (end == from) return -1;
+  return std::stoll(text.substr(from, end == std::string::npos ? std::string::npos : end - from));
+}
+
 TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
   const fs::path dir = fs::temp_directory_path() / ("mcil_run_test_" + std::to_string(::getpid()));
   fs::remove_all(dir);
@@ -47,13 +80,59 @@ TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
   for (std::string l; std::getline(in, l);) lines += !l.empty();
   EXPECT_EQ(lines, 18);
   ASSERT_TRUE(fs::exists(d + "/ann.bin"));
-  // a second run reuses the data and resumes from the checkpoint
+  // what the first run's learner left: its checkpoints (the newest is the one a rerun resumes
+  // from) and its metrics file (<checkpoint dir>/metrics.tsv)
+  const std::string ckdir = d + "/run/ckpt", metrics = ckdir + "/metrics.tsv";
+  const std::vector<int64_t> first = checkpoint_steps(ckdir);
+  ASSERT_FALSE(first.empty()) << "the first run left no checkpoint in " << ckdir;
+  const int64_t at = first.back();
+  ASSERT_GT(at, 0);
+  auto read_all = [](const std::string& path) {
+    std::ifstream f(path);
+    return std::string((std::istreambuf_iterator<char>(f)), {});
+  };
+  const std::string metrics_before = read_all(metrics);
+  ASSERT_FALSE(metrics_before.empty()) << "no metrics file " << metrics;
+
+  // a second run reuses the data and resumes from the checkpoint. The log's "--resume" proves
+  // nothing: the echoed command line has it, and so does the learner's "--resume: no checkpoint
+  // ..., starting from step 0". What shows a resume is the learner's own count of its steps.
   ASSERT_EQ(std::system(cmd.c_str()), 0) << "see " << d << "/log.txt";
   std::ifstream log(d + "/log.txt");
   std::string text((std::istreambuf_iterator<char>(log)), {});
   EXPECT_NE(text.find("using the play shards"), std::string::npos);
   EXPECT_NE(text.find(", 0 to collect"), std::string::npos) << "collect checks the shards and has nothing to do";
-  EXPECT_NE(text.find("--resume"), std::string::npos);
+  char name[32];
+  std::snprintf(name, sizeof name, "ckpt-%09lld.ckpt", static_cast<long long>(at));
+  EXPECT_NE(text.find("/run/ckpt/" + std::string(name) + " at step " + std::to_string(at)), std::string::npos)
+      << "the learner should say it resumed from the first run's newest checkpoint (step " << at << "):\n"
+      << text;
+  // learner/learn.cc: "[learner] rank 0: <steps this process ran> steps in ...", then "final checkpoint:
+  // <path> (step <last>)". Resumed at `at`, its first step is at + 1 and its last at + ran; a
+  // rerun that started again from step 0 has last == ran.
+  const int64_t ran = number_after(text, "[learner] rank 0: ");
+  const size_t fc = text.find("final checkpoint: ");
+  const int64_t last_step = fc == std::string::npos ? -1 : number_after(text.substr(fc), " (step ");
+  ASSERT_GE(ran, 1) << "the rerun's learner trained no step in its budget:\n" << text;
+  ASSERT_GE(last_step, 0) << "no \"final checkpoint: ... (step N)\" line:\n" << text;
+  EXPECT_EQ(last_step - ran, at) << "the rerun's first step should be " << at + 1 << " (resumed at " << at
+                                 << "), not " << last_step - ran + 1 << ":\n"
+                                 << text;
+  const std::vector<int64_t> second = checkpoint_steps(ckdir);
+  ASSERT_FALSE(second.empty());
+  EXPECT_EQ(second.back(), last_step) << "the newest checkpoint is the rerun's last step";
+  EXPECT_GT(second.back(), at);
+  // the metrics file is appended to (a restart from step 0 opens it afresh), and every row the
+  // rerun added is of a step after the checkpoint's
+  const std::string metrics_after = read_all(metrics);
+  EXPECT_EQ(metrics_after.compare(0, metrics_before.size(), metrics_before), 0)
+      << "the first run's rows were rewritten:\n"
+      << metrics_after;
+  if (metrics_after.size() > metrics_before.size()) {
+    std::istringstream rows(metrics_after.substr(metrics_before.size()));
+    for (std::string row; std::getline(rows, row);)
+      if (!row.empty()) EXPECT_GT(std::stoll(row), at) << "a row of the rerun before its checkpoint: " << row;
+  }
   fs::remove_all(dir);
 }
 
@@ -168,6 +247,140 @@ void signal_run_alone(int sig) {
 TEST(Run, SigtermToTheRunProcessAloneStopsEveryChildWithACheckpoint) { signal_run_alone(SIGTERM); }
 
 TEST(Run, SigintToTheRunProcessAloneStopsTrainingThenEvaluates) { signal_run_alone(SIGINT); }
+
+// `mcil run` with `args` (after "mcil run") as a child in its own process group, output to `log`.
+pid_t spawn_run(const std::vector<std::string>& args, const std::string& log) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::setpgid(0, 0);  // its own group: nothing but our kill() reaches it, and we can clean it up
+    FILE* f = std::fopen(log.c_str(), "w");
+    if (f) ::dup2(::fileno(f), 1), ::dup2(::fileno(f), 2);
+    std::vector<std::string> all = {"mcil", "run"};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ::execv(MCIL_BINARY_DIR "/mcil", argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+// processes whose command line (NUL-separated arguments) contains `needle` and the argument
+// `arg` (e.g. "learn"), other than `self`.
+int processes_with_arg(const std::string& needle, const std::string& arg, pid_t self) {
+  int n = 0;
+  const std::string word = std::string(1, '\0') + arg + std::string(1, '\0');
+  for (const auto& e : fs::directory_iterator("/proc")) {
+    const std::string name = e.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos || std::stoi(name) == self) continue;
+    std::ifstream in(e.path() / "cmdline", std::ios::binary);
+    std::string cmd((std::istreambuf_iterator<char>(in)), {});
+    n += cmd.find(needle) != std::string::npos && cmd.find(word) != std::string::npos;
+  }
+  return n;
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
+// SIGKILL to `mcil run` (the OOM killer, a scheduler's hard kill) cannot be caught: its children
+// are told by the kernel (PR_SET_PDEATHSIG: SIGTERM) and stop on their own. Before, the learner,
+// both loaders, the live evaluator and the dashboard went on running under init.
+TEST(Run, SigkillLeavesNoChildRunning) {
+  const fs::path dir = fs::temp_directory_path() / ("mcil_run_sigkill_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string d = dir.string();
+  std::vector<std::string> args = {"--minutes", "10", "--episodes-per-task", "1", "--dir", d + "/run",
+                                   "--live-evaluators", "1", "--dashboard", "plain", "--set", "collect.hours=0.01",
+                                   "--set", "replay.play_dir=" + d + "/play", "--set",
+                                   "replay.annotations=" + d + "/ann.bin"};
+  for (const auto& e : endpoint_sets(d)) args.push_back(e);
+  const pid_t pid = spawn_run(args, d + "/log.txt");
+  ASSERT_GT(pid, 0);
+  // the run, two loaders, the live evaluator, the dashboard and (started last) the learner
+  const auto t0 = std::chrono::steady_clock::now();
+  while ((processes_with_arg(d, "learn", ::getpid()) == 0 || processes_mentioning(d, ::getpid()) < 6) &&
+         std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180))
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  std::this_thread::sleep_for(std::chrono::seconds(1));  // the children past their start-up
+  const int before = processes_mentioning(d, ::getpid()) - 1;  // not the run itself
+  ASSERT_EQ(::kill(pid, SIGKILL), 0);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  if (before < 5) {
+    ::kill(-pid, SIGKILL);
+    FAIL() << "the run's children did not all start within 180 s (" << before << " running); see " << d << "/log.txt";
+  }
+  const auto t1 = std::chrono::steady_clock::now();
+  int left = processes_mentioning(d, ::getpid());
+  while (left > 0 && std::chrono::steady_clock::now() - t1 < std::chrono::seconds(60)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    left = processes_mentioning(d, ::getpid());
+  }
+  ::kill(-pid, SIGKILL);  // whatever survived (only if the test fails): the run's process group
+  EXPECT_EQ(left, 0) << before << " processes of the run were running; " << left
+                     << " still ran 60 s after `mcil run` was SIGKILLed; see " << d << "/log.txt";
+  if (left == 0) fs::remove_all(dir);
+}
+
+// annotations written while the collection was incomplete (here: with one of the two shards not
+// yet there) cover only part of the play; `mcil run`, after collect has found every shard whole,
+// must annotate anew rather than train the rest of the play without language.
+TEST(Run, AnnotationsOfAnIncompleteCollectionAreRedone) {
+  const fs::path dir = fs::temp_directory_path() / ("mcil_run_partial_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "aside");
+  const std::string d = dir.string();
+  const std::string collect = std::string(MCIL_BINARY_DIR "/mcil collect --out ") + d +
+                              "/play --set collect.hours=0.01 --set collect.actors=2 > " + d + "/collect.txt 2>&1";
+  ASSERT_EQ(std::system(collect.c_str()), 0) << "see " << d << "/collect.txt";
+  std::vector<fs::path> shards;
+  for (const auto& e : fs::directory_iterator(d + "/play"))
+    if (e.path().extension() == ".shard") shards.push_back(e.path());
+  ASSERT_GE(shards.size(), 2u);
+  // annotate the play as it was part-way: every shard but one
+  fs::rename(shards.back(), dir / "aside" / shards.back().filename());
+  const std::string annotate = std::string(MCIL_BINARY_DIR "/mcil annotate --play ") + d + "/play --out " + d +
+                               "/ann.bin > " + d + "/annotate.txt 2>&1";
+  ASSERT_EQ(std::system(annotate.c_str()), 0) << "see " << d << "/annotate.txt";
+  fs::rename(dir / "aside" / shards.back().filename(), shards.back());
+  ASSERT_EQ(mcil::replay::read_annotations(d + "/ann.bin").shards_size(), int(shards.size()) - 1);
+
+  std::vector<std::string> args = {"--minutes", "0.05", "--episodes-per-task", "1", "--dir", d + "/run",
+                                   "--in-process", "--live-evaluators", "0", "--dashboard", "off", "--set",
+                                   "collect.hours=0.01", "--set", "collect.actors=2", "--set",
+                                   "replay.play_dir=" + d + "/play", "--set", "replay.annotations=" + d + "/ann.bin"};
+  for (const auto& e : endpoint_sets(d)) args.push_back(e);
+  const std::string log = d + "/log.txt";
+  const pid_t pid = spawn_run(args, log);
+  ASSERT_GT(pid, 0);
+  // once the learner is started the data are settled; the run is not needed further
+  const auto t0 = std::chrono::steady_clock::now();
+  int status = 0;
+  bool exited = false;
+  while (slurp(log).find(" learn --") == std::string::npos && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180)) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) {
+      exited = true;
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ::kill(-pid, SIGKILL);
+  if (!exited) ::waitpid(pid, &status, 0);
+  const std::string text = slurp(log);
+  ASSERT_NE(text.find(" learn --"), std::string::npos) << "the run did not reach training:\n" << text;
+  EXPECT_NE(text.find("annotated while the collection was incomplete"), std::string::npos) << text;
+  EXPECT_EQ(text.find("using the annotations in"), std::string::npos) << "the partial annotations were reused:\n"
+                                                                       << text;
+  EXPECT_TRUE(fs::exists(d + "/ann.bin.partial-play")) << "the old file is kept aside";
+  EXPECT_EQ(mcil::replay::read_annotations(d + "/ann.bin").shards_size(), int(shards.size()))
+      << "the annotations cover the whole play";
+  fs::remove_all(dir);
+}
 
 TEST(Run, BadFlagsAreRefused) {
   EXPECT_NE(std::system(MCIL_BINARY_DIR "/mcil run --minutes -1 > /dev/null 2>&1"), 0);

@@ -1,14 +1,19 @@
 // `mcil eval` and `mcil results` end to end through the binary: the scripted oracle over two
-// evaluators, the results file and table, and a damaged checkpoint's error.
+// evaluators, the results file and table, and a damaged checkpoint's error; a full disk (a
+// results write error, a torn last line) and an old results file kept until the run ends.
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <array>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include "common/atomic_file.h"
 #include "evaluator/results.h"
@@ -90,6 +95,80 @@ TEST(EvalCli, BadInputsGiveClearErrors) {
   r = run("results " + junk);
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.out.find(junk + ":1"), std::string::npos) << r.out;
+}
+
+// one results line of a Multi-18 episode.
+std::string result_line(int episode) {
+  mcil::eval::EpisodeRecord r;
+  r.method = "scripted";
+  r.kind = mcil::eval::EpisodeKind::kMulti;
+  r.tasks = {"open_drawer"};
+  r.instructions = {"open the drawer"};
+  r.success = {true};
+  r.valid = {true};
+  r.steps = {100};
+  r.episode = episode;
+  return mcil::eval::record_to_json(r);
+}
+
+// a results file whose last line was cut short (a full disk): the table of the whole lines and a
+// warning naming the file and line (the whole file used to be refused); a bad line in the middle
+// is still an error naming it.
+TEST(ResultsCli, ATornLastLineIsSkippedWithAWarning) {
+  const std::string res = tmp("torn.jsonl");
+  const std::string a = result_line(0), b = result_line(1);
+  mcil::write_file_atomic(res, a + "\n" + b + "\n" + b.substr(0, b.size() / 2));
+  CmdOut r = run("results " + res);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("torn last line"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(res + ":3"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("2/2"), std::string::npos) << r.out;  // open_drawer 2/2
+  mcil::write_file_atomic(res, a + "\n" + b.substr(0, b.size() / 2) + "\n" + b + "\n");
+  r = run("results " + res);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find(res + ":2"), std::string::npos) << r.out;
+}
+
+// /dev/full fails every write with ENOSPC, as a full disk does: the run stops and exits non-zero
+// naming the file (the results writer used to ignore write errors and exit 0).
+TEST(EvalCli, AResultsWriteErrorIsReportedNamingTheFile) {
+  const CmdOut r = run("eval --method scripted --evaluators 1 --episodes-per-task 1 --tasks open_drawer,push_red "
+                       "--results /dev/full");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("cannot write the results file /dev/full: No space left on device"), std::string::npos)
+      << r.out;
+}
+
+// `mcil eval` writes its results through a temporary file renamed over the results file at the
+// end: a run killed part-way leaves the old file as it was (it used to empty it at the start).
+TEST(EvalCli, AnExistingResultsFileIsKeptUntilTheRunEnds) {
+  namespace fs = std::filesystem;
+  const std::string res = tmp("kept.jsonl"), log = tmp("kept.log");
+  const std::string old = result_line(0) + "\n" + result_line(1) + "\n";
+  mcil::write_file_atomic(res, old);
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string c = "exec " + std::string(MCIL_BINARY_DIR) +
+                          "/mcil eval --method scripted --evaluators 1 --episodes-per-task 20 --results " + res +
+                          " > " + log + " 2>&1";
+    ::execl("/bin/sh", "sh", "-c", c.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  // until the run writes its first results: its temporary file appears (or, as it used to, the
+  // results file is emptied)
+  const std::string tmp_file = res + ".tmp." + std::to_string(pid);  // exec: the shell's pid is mcil's
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (!fs::exists(tmp_file) && mcil::read_file(res) == old && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  const bool started = fs::exists(tmp_file);
+  ::kill(pid, SIGKILL);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  EXPECT_TRUE(started) << "no temporary file " << tmp_file << "; " << mcil::read_file(log);
+  EXPECT_TRUE(WIFSIGNALED(status)) << "the run ended before it was killed: " << mcil::read_file(log);
+  EXPECT_EQ(mcil::read_file(res), old) << "the old results file was changed before the run ended";
+  fs::remove(tmp_file);
 }
 
 // `mcil overfit` on a tiny collected play set and a small model: the loss on the one fixed batch

@@ -15,6 +15,7 @@
 
 #include "net/telemetry.h"
 #include "proto/config.h"
+#include "tests/common/run_mcil.h"
 
 namespace {
 
@@ -80,16 +81,12 @@ TEST(DashboardCli, PlainLinesFromLivePublishers) {
   EXPECT_GE(train_lines, 3) << out;
 }
 
+// a refusal is exit 1 (cli/main.cc); run_mcil reads a death by a signal as 128 + the signal,
+// where WEXITSTATUS alone read a crash as 0.
 TEST(DashboardCli, BadFlagsAreErrors) {
-  const std::string cmd = std::string(MCIL_BINARY_DIR) + "/mcil dashboard --every 0 --plain 2>&1";
-  FILE* p = ::popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 1024> buf;
-  size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = ::pclose(p);
-  EXPECT_NE(WEXITSTATUS(st), 0) << out;
-  EXPECT_NE(out.find("--every must be > 0"), std::string::npos) << out;
+  const mcil::testing::CmdOut r = mcil::testing::run_mcil("dashboard --every 0 --plain");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("--every must be > 0"), std::string::npos) << r.out;
 }
 
 TEST(DashboardCli, TerminalScreenIn80x24QuitsOnQ) {

@@ -518,6 +518,110 @@ TEST(Results, JsonRoundTripAndBadLines) {
   }
 }
 
+// one results line of a Multi-18 episode.
+std::string result_line(int episode) {
+  EpisodeRecord r;
+  r.method = "lang";
+  r.kind = EpisodeKind::kMulti;
+  r.tasks = {"open_drawer"};
+  r.instructions = {"open the drawer"};
+  r.success = {episode % 2 == 0};
+  r.valid = {true};
+  r.steps = {100};
+  r.episode = episode;
+  return record_to_json(r);
+}
+
+// a write cut short (a full disk, a crash) leaves a torn last line: skipped with a warning (the
+// whole file used to be refused). a bad line elsewhere, or one that ends with its newline, is
+// still an error naming the line.
+TEST(Results, ATornLastLineIsSkippedAndABadMiddleLineIsAnError) {
+  const std::string p = tmp_path("torn.jsonl");
+  const std::string a = result_line(0), b = result_line(1);
+  write_file_atomic(p, a + "\n" + b + "\n" + b.substr(0, b.size() / 2));
+  std::vector<EpisodeRecord> recs;
+  ASSERT_NO_THROW(recs = read_results(p));
+  ASSERT_EQ(recs.size(), 2u);
+  EXPECT_EQ(recs[1].episode, 1);
+  write_file_atomic(p, a + "\n" + b);  // a whole record without its newline is read
+  EXPECT_EQ(read_results(p).size(), 2u);
+  for (const std::string& text : {a + "\n" + b.substr(0, 10) + "\n" + b + "\n", a + "\n" + b.substr(0, 10) + "\n"}) {
+    write_file_atomic(p, text);
+    try {
+      read_results(p);
+      ADD_FAILURE() << "read: " << text;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(p + ":2"), std::string::npos) << e.what();
+    }
+  }
+}
+
+// `mcil eval`'s results go through a temporary file in the same directory: the old file is kept
+// until commit(); a writer given up (an error) removes its temporary file and leaves the old one.
+TEST(ResultsWriter, AnExistingFileIsReplacedOnlyAtCommit) {
+  namespace fs = std::filesystem;
+  const std::string p = tmp_path("replace.jsonl");
+  const std::string old = result_line(0) + "\n" + result_line(1) + "\n";
+  write_file_atomic(p, old);
+  std::string tmp;
+  {
+    ResultsWriter w(p, false);
+    tmp = w.temp_path();
+    ASSERT_FALSE(tmp.empty());
+    EXPECT_EQ(fs::path(tmp).parent_path(), fs::path(p).parent_path());
+    w.write_line(result_line(7));
+    EXPECT_TRUE(fs::exists(tmp));
+    EXPECT_EQ(read_file(p), old) << "the old results are kept while the run goes on";
+  }
+  EXPECT_FALSE(fs::exists(tmp));
+  EXPECT_EQ(read_file(p), old);
+  ResultsWriter w(p, false);
+  w.write_line(result_line(7));
+  w.commit();
+  EXPECT_EQ(read_file(p), result_line(7) + "\n");
+  EXPECT_FALSE(fs::exists(w.temp_path()));
+}
+
+TEST(ResultsWriter, AppendKeepsTheOldLinesAndDropsATornLastLine) {
+  const std::string p = tmp_path("append.jsonl");
+  const std::string a = result_line(0), b = result_line(1);
+  write_file_atomic(p, a + "\n" + b.substr(0, 20));
+  {
+    ResultsWriter w(p, true);
+    w.write_line(b);
+    w.commit();
+  }
+  EXPECT_EQ(read_file(p), a + "\n" + b + "\n");
+  write_file_atomic(p, a);  // a whole last record without its newline: kept, the new line on a line of its own
+  {
+    ResultsWriter w(p, true);
+    w.write_line(b);
+    w.commit();
+  }
+  EXPECT_EQ(read_file(p), a + "\n" + b + "\n");
+  std::filesystem::remove(p);
+  {
+    ResultsWriter w(p, true);
+    w.write_line(a);
+    w.commit();
+  }
+  EXPECT_EQ(read_file(p), a + "\n");
+}
+
+// /dev/full fails every write with ENOSPC, as a full disk does; not a regular file, it is written
+// directly (no temporary file beside it).
+TEST(ResultsWriter, AWriteErrorNamesTheFile) {
+  ResultsWriter w("/dev/full", false);
+  EXPECT_TRUE(w.temp_path().empty());
+  try {
+    w.write_line(result_line(0));
+    ADD_FAILURE() << "no error writing to /dev/full";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot write the results file /dev/full"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("No space left on device"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Results, WilsonAndTableArithmetic) {
   // reference values of the 95% Wilson interval.
   Interval a = wilson95(8, 10);

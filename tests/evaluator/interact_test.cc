@@ -129,14 +129,19 @@ struct CmdOut {
   int rc;
   std::string out;
 };
+// runs a shell line (pipes and redirections: tests/common/run_mcil.h takes only mcil's
+// arguments). A death by a signal reads as 128 + the signal, as run_mcil reports it: WEXITSTATUS
+// of a status that is not an exit is 0, which read as success.
 CmdOut run(const std::string& shell) {
   FILE* p = ::popen((shell + " 2>&1").c_str(), "r");
+  if (!p) return {-1, "popen failed: " + shell};
   std::string out;
   std::array<char, 4096> buf;
   size_t n;
   while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
   const int st = ::pclose(p);
-  return {WEXITSTATUS(st), out};
+  if (WIFEXITED(st)) return {WEXITSTATUS(st), out};
+  return {WIFSIGNALED(st) ? 128 + WTERMSIG(st) : -1, out};
 }
 
 int count(const std::string& s, const std::string& what) {
@@ -186,8 +191,10 @@ TEST(InteractCli, PipedScriptOfOddInstructionsOnAnUntrainedCheckpoint) {
 
 TEST(InteractCli, ClearErrors) {
   const std::string bin = std::string(MCIL_BINARY_DIR) + "/mcil";
+  // refusals are exit 1 (cli/main.cc: an error thrown by the command), not any nonzero status: a
+  // crash (128 + signal) is not a clear error
   CmdOut r = run("echo hi | " + bin + " interact");
-  EXPECT_NE(r.rc, 0);
+  EXPECT_EQ(r.rc, 1) << r.out;
   EXPECT_NE(r.out.find("--checkpoint is required"), std::string::npos) << r.out;
   const std::string bad = tmp("damaged.ckpt");
   {
@@ -195,9 +202,10 @@ TEST(InteractCli, ClearErrors) {
     f << "not a checkpoint";
   }
   r = run("echo hi | " + bin + " interact --checkpoint " + bad);
-  EXPECT_NE(r.rc, 0);
+  EXPECT_EQ(r.rc, 1) << r.out;
   EXPECT_NE(r.out.find(bad), std::string::npos) << r.out;
   r = run("echo hi | " + bin + " interact --checkpoint " + bad + " --steps 0");
+  EXPECT_EQ(r.rc, 1) << r.out;
   EXPECT_NE(r.out.find("--steps must be >= 1"), std::string::npos) << r.out;
 }
 

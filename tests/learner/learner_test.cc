@@ -1,7 +1,8 @@
 // the learner end to end on a tiny collected play set: batches from the shards, 2 ranks vs 1
 // rank with the full batch, replicas identical, checkpoints (SIGKILL + resume gives the same
 // parameters as an uninterrupted run, damaged checkpoints skipped, SIGTERM checkpoints and
-// exits), NaN stops with a message.
+// exits, a resume with a changed config refused naming the field), NaN stops with a message, a
+// metrics file that cannot be written (a full disk) stops the run naming it.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -269,12 +270,28 @@ TEST_F(Learner, SigtermWritesACheckpointAndExitsCleanly) {
     execl("/bin/sh", "sh", "-c", c.c_str(), static_cast<char*>(nullptr));
     _exit(127);
   }
+  // signalled once the run is past its periodic checkpoint of step 10: the metrics row of step 15
+  // (--log-every 5; flushed as it is written) is on disk. This waited 250 ms after the first
+  // checkpoint, which a loaded machine could spend before step 11.
+  const std::string metrics = d + "/metrics.tsv";
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while (learner::list_checkpoints(d).empty() && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  std::this_thread::sleep_for(std::chrono::milliseconds(250));
-  kill(pid, SIGTERM);
   int status = 0;
+  bool exited = false;
+  while (slurp(metrics).find("\n15\t") == std::string::npos && std::chrono::steady_clock::now() < deadline) {
+    if (waitpid(pid, &status, WNOHANG) == pid) {
+      exited = true;
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  if (exited || slurp(metrics).find("\n15\t") == std::string::npos) {
+    if (!exited) {
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+    }
+    FAIL() << "the run did not reach step 15 (exited early: " << exited << "); log:\n" << slurp(dir("term.log"));
+  }
+  kill(pid, SIGTERM);
   waitpid(pid, &status, 0);
   const std::string log = slurp(dir("term.log"));
   ASSERT_TRUE(WIFEXITED(status)) << log;
@@ -283,6 +300,7 @@ TEST_F(Learner, SigtermWritesACheckpointAndExitsCleanly) {
   const auto ck = learner::list_checkpoints(d);
   ASSERT_FALSE(ck.empty());
   const int64_t step = load(ck.front()).step;
+  EXPECT_GE(step, 15) << "the stop checkpoint is of the step the signal came at, after step 15";
   EXPECT_GT(step, 10) << "the stop checkpoint is newer than the periodic one";
   EXPECT_LT(step, 1000);
   EXPECT_NE(log.find("final checkpoint: " + ck.front()), std::string::npos) << log;
@@ -329,6 +347,46 @@ TEST_F(Learner, NonFiniteLossStopsWithAMessageAndKeepsTheLastGoodCheckpoint) {
   ASSERT_EQ(ck.size(), 1u);
   EXPECT_EQ(ck.front(), learner::checkpoint_path(d, 10));
   for (float x : load(ck.front()).values) ASSERT_TRUE(std::isfinite(x));
+}
+
+// --resume compares the checkpoint's config with the run's: a change that matters is refused
+// naming the field (this used to resume silently), a shape change says "config differs" (it used
+// to say "damaged"), and more steps or a time budget resume.
+TEST_F(Learner, ResumeWithAChangedConfigIsRefusedNamingTheField) {
+  std::string out;
+  const std::string d = dir("changed");
+  ASSERT_EQ(sh(learn(d, 10), &out), 0) << out;
+  EXPECT_EQ(sh(learn(d, 20, "--resume --set model.action_coding=relative"), &out), 1) << out;
+  EXPECT_NE(out.find("--resume: config differs from the checkpoint's: model.action_coding \"absolute\" -> "
+                     "\"relative\""),
+            std::string::npos)
+      << out;
+  EXPECT_EQ(sh(learn(d, 20, "--resume --set model.rnn_hidden=64"), &out), 1) << out;
+  EXPECT_NE(out.find("--resume: config differs from the checkpoint's: model.rnn_hidden 32 -> 64"), std::string::npos)
+      << out;
+  EXPECT_EQ(out.find("damaged"), std::string::npos) << out;
+  EXPECT_EQ(learner::list_checkpoints(d), std::vector<std::string>{learner::checkpoint_path(d, 10)});
+  ASSERT_EQ(sh(learn(d, 20, "--resume --minutes 5 --set eval.replan_every=2"), &out), 0) << out;
+  EXPECT_NE(out.find("at step 10"), std::string::npos) << out;
+  EXPECT_EQ(load(learner::checkpoint_path(d, 20)).step, 20);
+}
+
+// a full disk under the metrics file (/dev/full: every write fails with ENOSPC; the writer used
+// to ignore write errors and exit 0): before training it is an error naming the file; during
+// training the run stops with a final checkpoint and exits 1 naming the file.
+TEST_F(Learner, AMetricsWriteErrorIsReportedNamingTheFile) {
+  std::string out;
+  const std::string d = dir("metrics_full");
+  EXPECT_EQ(sh(learn(d, 10, "--metrics /dev/full"), &out), 1) << out;
+  EXPECT_NE(out.find("cannot write the metrics file /dev/full: No space left on device"), std::string::npos) << out;
+  EXPECT_TRUE(learner::list_checkpoints(d).empty()) << out;
+  ASSERT_EQ(sh(learn(d, 10), &out), 0) << out;
+  // resumed, the metrics file is appended to (no header): the row of step 15 is the first write
+  EXPECT_EQ(sh(learn(d, 20, "--resume --metrics /dev/full"), &out), 1) << out;
+  EXPECT_NE(out.find("cannot write the metrics file /dev/full: No space left on device"), std::string::npos) << out;
+  EXPECT_NE(out.find("metrics write error: stopped at step 15"), std::string::npos) << out;
+  EXPECT_EQ(learner::list_checkpoints(d),
+            (std::vector<std::string>{learner::checkpoint_path(d, 15), learner::checkpoint_path(d, 10)}));
 }
 
 TEST_F(Learner, BadInputIsRefusedWithAMessage) {

@@ -46,7 +46,7 @@ TEST(LrSchedule, AnEarlierEndStepCompressesTheDecay) {
 }
 
 TEST(LrSchedule, TheCpuConfigsDecay) {
-  for (const char* name : {"cpu", "transfer", "langbc", "restricted"}) {
+  for (const char* name : {"cpu", "transfer", "langbc", "restricted", "lfp", "mcil"}) {
     proto::Config c = load_config(name);
     const auto& t = c.train();
     EXPECT_GT(t.lr_decay_share(), 0) << name;

@@ -1,6 +1,7 @@
 // batch transport, params and telemetry within one process (threads), over ipc sockets.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstring>
@@ -8,6 +9,7 @@
 #include <set>
 #include <thread>
 #include <tuple>
+#include <vector>
 
 #include "net/batch_channel.h"
 #include "net/curve.h"
@@ -273,22 +275,46 @@ TEST(Params, LateSubscriberGetsTheLatestAndThenTheNext) {
   EXPECT_GE(other.drops().count(Drop::kShape), 1u);
 }
 
+// a subscriber that does not read while publications 2..6 go out gets the newest, not all five.
+// Each publication is known to be on the wire before the next is made: a second subscriber that
+// reads at once (`probe`) receives it. (This used to sleep 30 ms between publications and 200 ms
+// before reading, which a loaded machine can outlast.) Without conflation the slow subscriber
+// would return 2, 3, 4, 5 and 6 in turn.
 TEST(Params, SlowSubscriberSeesTheNewest) {
   const auto cfg = test_config("conflate");
   ParamsPublisher pub(cfg);
-  ParamsSubscriber sub(cfg);
-  std::vector<float> p(1000, 1.f);
+  ParamsSubscriber sub(cfg), probe(cfg);
+  // small publications: whatever is queued when the subscriber's I/O thread runs arrives in one go
+  std::vector<float> p(16, 1.f);
   pub.publish(1, 1, p);
-  ASSERT_NE(sub.next(3000), nullptr);
+  const ParamsView* v = sub.next(10000);
+  ASSERT_NE(v, nullptr);
+  EXPECT_EQ(v->step, 1);
+  // the probe: the newest publication it is handed, waiting up to 10 s for `step`
+  auto probe_sees = [&](int64_t step) {
+    const auto until = std::chrono::steady_clock::now() + 10s;
+    while (std::chrono::steady_clock::now() < until)
+      if (const ParamsView* q = probe.next(100); q && q->step == step) return true;
+    return false;
+  };
+  ASSERT_TRUE(probe_sees(1)) << "the probe subscriber got nothing";
   for (int s = 2; s <= 6; ++s) {
     pub.publish(s, 1, p);
-    std::this_thread::sleep_for(30ms);
+    ASSERT_TRUE(probe_sees(s)) << "publication " << s << " did not go out within 10 s";
   }
-  std::this_thread::sleep_for(200ms);
-  const ParamsView* v = sub.next(1000);
-  ASSERT_NE(v, nullptr);
-  EXPECT_EQ(v->step, 6) << "conflation should keep only the newest";
-  EXPECT_EQ(sub.next(200), nullptr);
+  // all five were sent; the slow subscriber now reads until it has the newest
+  std::vector<int64_t> got;
+  const auto until = std::chrono::steady_clock::now() + 10s;
+  while ((got.empty() || got.back() != 6) && std::chrono::steady_clock::now() < until)
+    if (const ParamsView* w = sub.next(100)) got.push_back(w->step);
+  ASSERT_FALSE(got.empty()) << "the slow subscriber got nothing";
+  EXPECT_EQ(got.back(), 6) << "the newest publication should reach it";
+  EXPECT_TRUE(std::is_sorted(got.begin(), got.end()));
+  // the five went out one by one before the first read: what the subscriber holds then (the
+  // newest that had reached it), and the newest once the rest arrived, never one per publication
+  EXPECT_LE(got.size(), 2u) << "conflation should keep only the newest; got " << got.size() << " of 5, first "
+                            << got.front();
+  EXPECT_EQ(sub.next(200), nullptr) << "nothing after the newest";
 }
 
 TEST(Telemetry, LateDashboardGetsMetricsResultsAndHealth) {
@@ -383,6 +409,109 @@ TEST(Curve, OnlyAuthorizedClientsDeliver) {
   }
   std::filesystem::remove_all(dir);
   std::filesystem::remove_all(stranger);
+}
+
+// a loader restarted under its id (new nonce, the old one silent) is a restart; two processes
+// with one id, both heard, are reported once per pair; the table forgets silent processes.
+TEST(Health, NonceTableTellsRestartsFromTwoLiveProcesses) {
+  using std::chrono::milliseconds;
+  NonceTable t(milliseconds(1000), milliseconds(5000));
+  const auto t0 = NonceTable::Clock::now();
+  NonceTable::Process self, other;
+  EXPECT_EQ(t.heard("loader-1", 0, 0, "", t0, &self, &other), NonceTable::Event::kNone) << "no nonce: not tracked";
+  EXPECT_EQ(t.heard("loader-1", 11, 100, "h", t0, &self, &other), NonceTable::Event::kFirst);
+  EXPECT_EQ(t.heard("loader-1", 11, 0, "", t0 + milliseconds(500), &self, &other), NonceTable::Event::kNone);
+  // restarted: the old process is never heard again, even if its last messages are drained late
+  EXPECT_EQ(t.heard("loader-1", 22, 101, "h", t0 + milliseconds(600), &self, &other), NonceTable::Event::kRestart);
+  EXPECT_EQ(other.nonce, 11u);
+  EXPECT_EQ(other.pid, 100);
+  EXPECT_EQ(self.pid, 101);
+  EXPECT_EQ(t.heard("loader-1", 11, 0, "", t0 + milliseconds(610), &self, &other), NonceTable::Event::kNone);
+  for (int i = 1; i <= 20; ++i)
+    EXPECT_EQ(t.heard("loader-1", 22, 0, "", t0 + milliseconds(600 + 200 * i), &self, &other),
+              NonceTable::Event::kNone);
+  EXPECT_EQ(t.restarts(), 1u);
+  EXPECT_EQ(t.duplicates(), 0u);
+  // a second live process under loader-2: warned once, however long both go on
+  EXPECT_EQ(t.heard("loader-2", 33, 0, "", t0, &self, &other), NonceTable::Event::kFirst);
+  EXPECT_EQ(t.heard("loader-2", 44, 0, "", t0 + milliseconds(100), &self, &other), NonceTable::Event::kRestart);
+  int warned = 0;
+  for (int i = 1; i <= 30; ++i) {
+    const auto now = t0 + milliseconds(100 + 100 * i);
+    warned += t.heard("loader-2", i % 2 ? 33 : 44, 0, "", now, &self, &other) == NonceTable::Event::kDuplicate;
+  }
+  EXPECT_EQ(warned, 1);
+  EXPECT_EQ(t.duplicates(), 1u);
+  // a known nonce is the same process, however long it was silent; one silent for longer than
+  // `forget` (22, last heard at 4.6 s) is forgotten, so its nonce reads as new again
+  EXPECT_EQ(t.heard("loader-1", 11, 0, "", t0 + milliseconds(10000), &self, &other), NonceTable::Event::kNone);
+  EXPECT_EQ(t.heard("loader-1", 22, 0, "", t0 + milliseconds(10001), &self, &other), NonceTable::Event::kRestart);
+  EXPECT_EQ(other.nonce, 11u);
+  // made-up names do not grow the table without bound
+  for (size_t i = 0; i < NonceTable::kMaxNames + 100; ++i)
+    t.heard("x-" + std::to_string(i), 5, 0, "", t0 + milliseconds(20000), &self, &other);
+  EXPECT_LE(t.size(), NonceTable::kMaxNames);
+}
+
+// the learner rank's side: every message carries its sender's nonce; a sender restarted under its
+// id is logged as a restart, and two live senders with one id get exactly one warning.
+TEST(BatchChannel, RestartedSenderIsARestartTwoLiveSendersWithOneIdAreWarnedOnce) {
+  const auto cfg = test_config("nonce");
+  BatchReceiver rx(cfg, 0);
+  auto one_batch = [&](uint32_t id, uint64_t nonce) {
+    std::thread t([&cfg, id, nonce] {
+      SenderOptions opt;
+      opt.nonce = nonce;
+      BatchSender tx(cfg, id, opt);
+      EXPECT_EQ(tx.nonce(), nonce);
+      SyntheticBatch g(cfg, "play_goal", proto::GOAL_STATE, proto::OBS_STATE, 4);
+      g.fill(id, 0);
+      EXPECT_GE(tx.send(g.view(), 10000), 0) << "no credit within 10 s";
+      for (int i = 0; i < 20; ++i) tx.poll(10);
+    });
+    const BatchView* v = rx.next("play_goal", 10000);
+    EXPECT_NE(v, nullptr) << "no batch from loader-" << id;
+    const uint64_t got = v ? v->loader_nonce : 0;
+    t.join();
+    return got;
+  };
+  EXPECT_EQ(one_batch(4, 111), 111u);
+  EXPECT_EQ(one_batch(4, 222), 222u);  // the first sender is gone: the same id again is a restart
+  EXPECT_EQ(rx.restarts(), 1u);
+  EXPECT_EQ(rx.duplicate_ids(), 0u);
+
+  ::testing::internal::CaptureStderr();
+  {
+    SenderOptions oc, od;
+    oc.nonce = 333;
+    od.nonce = 444;
+    BatchSender c(cfg, 6, oc), d(cfg, 6, od);
+    // both heartbeat until the rank has found them alive together (the grace before two nonces
+    // count as two live processes is 1 s; up to 30 s on a loaded machine), then 2 s more: still
+    // one warning
+    auto until = std::chrono::steady_clock::now() + 30s;
+    bool found = false;
+    while (std::chrono::steady_clock::now() < until) {
+      c.poll(0);
+      d.poll(0);
+      rx.poll(10);
+      if (!found && rx.duplicate_ids() > 0) {
+        found = true;
+        until = std::chrono::steady_clock::now() + 2s;
+      }
+    }
+  }
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  EXPECT_EQ(rx.duplicate_ids(), 1u);
+  int lines = 0;
+  for (size_t at = err.find("two processes send as loader-6"); at != std::string::npos;
+       at = err.find("two processes send as loader-6", at + 1))
+    ++lines;
+  EXPECT_EQ(lines, 1) << err;
+  EXPECT_NE(err.find("--loader-id"), std::string::npos) << "the warning says what to do: " << err;
+  // a sender without an explicit nonce uses its process's
+  BatchSender plain(cfg, 9);
+  EXPECT_EQ(plain.nonce(), process_nonce());
 }
 
 TEST(Health, PeerTableAgesAndForgets) {

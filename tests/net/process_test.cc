@@ -94,9 +94,16 @@ TEST(BatchProcesses, LoaderKilledAndRestartedWhileLearnerKeepsReceiving) {
   const int c1 = count[1], c2 = count[2];
   ASSERT_TRUE(receive_until([&] { return count[2] >= c2 + 40; }, 15s)) << "learner starved after a loader died";
   EXPECT_LE(count[1] - c1, in_flight_limit);
-  rx.poll(0);
-  std::this_thread::sleep_for(600ms);  // past net.peer_timeout_ms without a heartbeat from loader 1
-  receive_until([&] { return false; }, 100ms);
+  // net.peer_timeout_ms (500) without a message from loader 1: it counts as dead, loader 2 (heard
+  // all along, as the learner keeps receiving) as alive. Waited for with a deadline: this used to
+  // sleep 600 ms and then give loader 2 100 ms to be heard, which a loaded machine can miss.
+  auto alive = [&](const std::string& sender) {
+    for (const auto& peer : rx.peers())
+      if (peer.sender() == sender) return peer.alive();
+    return false;  // forgotten (silent for 10 timeouts) or never heard
+  };
+  ASSERT_TRUE(receive_until([&] { return !alive("loader-1") && alive("loader-2"); }, 15s))
+      << "loader 1 still alive, or loader 2 not, 15 s after loader 1 was killed";
   EXPECT_EQ(rx.alive_loaders(), 1);
 
   const int before_restart = count[1];

@@ -2,6 +2,8 @@
 #include "net/wire.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstring>
@@ -45,6 +47,7 @@ void expect_same(const BatchView& a, const BatchView& b) {
   EXPECT_TRUE(same_span(a.task_ids, b.task_ids));
   EXPECT_EQ(a.loader_seed, b.loader_seed);
   EXPECT_EQ(a.batch_index, b.batch_index);
+  EXPECT_EQ(a.loader_nonce, b.loader_nonce);
 }
 
 std::string encode(const BatchView& v, uint64_t hash, const std::string& sender = "loader-7", uint64_t seq = 42) {
@@ -121,7 +124,13 @@ TEST(Wire, RefusesWrongVersionHashKindAndGarbage) {
   auto e2 = env;
   e2.set_version(kWireVersion + 1);
   EXPECT_EQ(check(e2, proto::BATCH), Drop::kVersion);
-  EXPECT_NE(what.find("wire version 2"), std::string::npos) << what;
+  EXPECT_NE(what.find("wire version " + std::to_string(kWireVersion + 1)), std::string::npos) << what;
+  // a loader of a build before restart nonces (version 1) would resend its batches after a
+  // restart: it is refused by name.
+  EXPECT_EQ(kWireVersion, 2u);
+  e2.set_version(1);
+  EXPECT_EQ(check(e2, proto::BATCH), Drop::kVersion);
+  EXPECT_NE(what.find("wire version 1 from 'x'"), std::string::npos) << what;
   e2 = env;
   e2.set_config_hash(hash + 1);
   EXPECT_EQ(check(e2, proto::BATCH), Drop::kConfigHash);
@@ -255,6 +264,30 @@ TEST(Wire, RankEndpoints) {
   EXPECT_EQ(rank_endpoint("ipc:///tmp/b", 2), "ipc:///tmp/b.2");
   EXPECT_THROW(rank_endpoint("tcp://host:65535", 1), NetError);
   EXPECT_THROW(rank_endpoint("tcp://host:abc", 0), NetError);
+}
+
+// the restart nonce every message carries: one per process, another in a child process.
+TEST(Wire, ProcessNonceIsStableInAProcessAndNewInAnother) {
+  const uint64_t n = process_nonce();
+  EXPECT_NE(n, 0u);
+  EXPECT_EQ(process_nonce(), n);
+  int fds[2];
+  ASSERT_EQ(::pipe(fds), 0);
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const uint64_t c = process_nonce();
+    const ssize_t w = ::write(fds[1], &c, sizeof c);
+    ::_exit(w == ssize_t(sizeof c) ? 0 : 1);
+  }
+  ::close(fds[1]);
+  uint64_t child = 0;
+  EXPECT_EQ(::read(fds[0], &child, sizeof child), ssize_t(sizeof child));
+  ::close(fds[0]);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  EXPECT_NE(child, 0u);
+  EXPECT_NE(child, n) << "a forked child must not speak with its parent's nonce";
 }
 
 TEST(Wire, GoalKindNamesMatchConfigNames) {

@@ -5,6 +5,7 @@
 
 #include <cstring>
 #include <filesystem>
+#include <limits>
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
@@ -171,6 +172,42 @@ TEST_F(CheckpointTest, MismatchedModelNamesTensorsAndShapes) {
   fewer.allocate();
   e = error_of([&] { load_checkpoint(path, fewer, nullptr); });
   EXPECT_NE(e.find("\"out.w\" [3,8] is in the file but not in the model"), std::string::npos) << e;
+}
+
+// a file of another model is a CheckpointMismatch (not damage); verify_checkpoint checks a file
+// without a model: checksums and finite values, and gives its step and extra state.
+TEST_F(CheckpointTest, AnotherModelIsAMismatchAndVerifyNeedsNoModel) {
+  write_sample();
+  auto kind = [&](Params& p) -> std::string {
+    try {
+      load_checkpoint(path, p, nullptr);
+    } catch (const CheckpointMismatch&) {
+      return "mismatch";
+    } catch (const CheckpointError&) {
+      return "error";
+    }
+    return "loaded";
+  };
+  auto wider = make_params(16);
+  EXPECT_EQ(kind(*wider), "mismatch");
+  const CheckpointState st = verify_checkpoint(path);
+  EXPECT_EQ(st.step, 1234);
+  EXPECT_EQ(st.extra.at("rng"), std::string("\0\1\2", 3));
+
+  std::string file = read_file(path);
+  file[file.size() - 3] ^= 0x10;  // in the payload
+  write_file_atomic(path, file);
+  EXPECT_EQ(kind(*wider), "error") << "damage is not a mismatch";
+  std::string e = error_of([&] { verify_checkpoint(path); });
+  EXPECT_NE(e.find(path), std::string::npos) << e;
+  EXPECT_NE(e.find("payload checksum mismatch"), std::string::npos) << e;
+
+  auto p = make_params();
+  p->value()[3] = std::numeric_limits<float>::quiet_NaN();
+  save_checkpoint(path, *p, nullptr);  // writes whatever it is given
+  e = error_of([&] { verify_checkpoint(path); });
+  EXPECT_NE(e.find("tensor \"enc.w\" element 3 is"), std::string::npos) << e;
+  EXPECT_NE(e.find("non-finite"), std::string::npos) << e;
 }
 
 }  // namespace

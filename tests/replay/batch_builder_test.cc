@@ -1,7 +1,7 @@
 // the batch builder's context datasets beyond relabeled play and scratch language
 // (replay/batch_builder.h): lang_pretrained over annotations, demos + language (LangBC),
 // task ids, restricted play; and the configs that use them (configs/transfer, langbc,
-// restricted). tiny synthetic shards; a fake encoder stands in for the pretrained one except in
+// restricted, lfp, mcil). tiny synthetic shards; a fake encoder stands in for the pretrained one except in
 // the test that checks the real one (skipped when data/encoders/use-lite is not fetched).
 #include "replay/batch_builder.h"
 
@@ -556,8 +556,28 @@ TEST(BatchBuilder, RealEncoderEmbeddingsReachTheBatchAndTheCacheFile) {
   }
 }
 
+TEST(BatchBuilder, AWarmedCacheHoldsEveryInstructionOfThePretrainedDatasets) {
+  const std::string dir = MCIL_SOURCE_DIR "/data/encoders/use-lite";
+  if (!fs::exists(dir + "/model.json")) GTEST_SKIP() << dir << " not fetched (deploy/fetch-encoder.sh)";
+  Data data;
+  proto::Config cfg = data.config({{"state", "play"}, {"lang_pretrained", "annotations"}});
+  cfg.mutable_lang()->set_pretrained_dir(dir);
+  proto::Config memory_only = cfg;
+  memory_only.mutable_lang()->set_embedding_cache("");
+  EXPECT_EQ(warm_embedding_cache(memory_only), 0) << "nothing to keep without a cache file";
+  EXPECT_EQ(warm_embedding_cache(data.config({{"state", "play"}})), 0) << "no pretrained dataset";
+  cfg.mutable_lang()->set_embedding_cache(data.tmp / "warm.cache");
+  EXPECT_EQ(warm_embedding_cache(cfg), 1);
+  ASSERT_TRUE(fs::exists(data.tmp / "warm.cache"));
+  CachedSentenceEncoder enc(open_sentence_encoder(dir), data.tmp / "warm.cache");
+  std::vector<float> v(512);
+  for (const auto& t : data.texts) enc.encode(t, v.data());
+  EXPECT_EQ(enc.hits(), int64_t(data.texts.size()));
+  EXPECT_EQ(enc.misses(), 0);
+}
+
 TEST(BatchBuilder, TheTransferLangBcAndRestrictedConfigsParseAndValidate) {
-  for (const char* name : {"transfer", "langbc", "restricted"}) {
+  for (const char* name : {"transfer", "langbc", "restricted", "lfp", "mcil"}) {
     SCOPED_TRACE(name);
     proto::Config c;
     ASSERT_NO_THROW(c = load_config(name));
@@ -575,6 +595,46 @@ TEST(BatchBuilder, TheTransferLangBcAndRestrictedConfigsParseAndValidate) {
   bool restricted = false;
   for (const auto& d : r.train().datasets()) restricted |= d.match_demo_frames();
   EXPECT_TRUE(restricted);
+  const proto::Config lfp = load_config("lfp");
+  ASSERT_EQ(lfp.train().datasets_size(), 1);
+  EXPECT_EQ(lfp.train().datasets(0).goal(), "state") << "LfP: goal states only";
+}
+
+// configs/mcil: every goal kind at once. the builder makes a batch of each of its four datasets
+// from the shards, the annotations and the demos, and the model from the same config has an
+// encoder for each and takes one MCIL step over all four.
+TEST(BatchBuilder, TheMcilConfigsFourContextsBuildAndTrainTogether) {
+  Data data;
+  FakeEncoder enc;
+  proto::Config cfg = load_config("mcil");
+  cfg.mutable_model()->set_control_stride(1);  // the synthetic annotations are of consecutive frames
+  cfg.mutable_replay()->set_play_dir(data.play);
+  cfg.mutable_replay()->set_demo_dir(data.demos);
+  cfg.mutable_replay()->set_annotations(data.ann);
+  cfg.mutable_lang()->set_embedding_cache("");
+  const lang::Tokenizer tok = training_tokenizer(cfg);
+  BatchBuilder bb(cfg, &tok, 3, 0, &enc);
+  ASSERT_EQ(bb.num_datasets(), 4);
+  const model::GoalKind want[4] = {model::GoalKind::kObs, model::GoalKind::kLangScratch,
+                                   model::GoalKind::kLangPretrained, model::GoalKind::kTaskId};
+  model::Model m(model::dims_from_config(cfg), 1);
+  const int B = 4;
+  model::Batch b[4];
+  const model::Batch* bs[4];
+  bb.set_step(0);
+  for (int k = 0; k < 4; ++k) {
+    SCOPED_TRACE(bb.name(k));
+    EXPECT_EQ(bb.goal(k), want[k]);
+    EXPECT_TRUE(m.dims().has_goal[int(want[k])]);
+    bb.build(k, B, b[k]);
+    EXPECT_NO_THROW(model::check_batch(b[k], m.batch_shape()));
+    bs[k] = &b[k];
+  }
+  nn::Rng rng(1);
+  model::LossTerms terms[4];
+  const double loss = m.loss_and_grad(bs, 4, rng, terms);
+  EXPECT_TRUE(std::isfinite(loss));
+  for (int k = 0; k < 4; ++k) EXPECT_GT(terms[k].frames, 0) << bb.name(k);
 }
 
 }  // namespace

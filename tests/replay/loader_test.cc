@@ -1,8 +1,10 @@
 // `mcil loader` and the learner's LoaderFeed (replay/loader.h) on a tiny collected play set:
 // a batch survives BatchBuilder -> wire -> model::Batch unchanged; the feed refuses batches the
 // model cannot take; two loader processes feed a receiver, one is SIGKILLed and restarted and
-// every batch received equals the one its (seed, loader, index) rebuilds; `mcil learn --loaders 2`
-// trains a few steps from two loader processes and finishes.
+// every batch received equals the one its (seed, loader, nonce, index) rebuilds; a loader
+// restarted with the same id and seed sends new batches (its restart nonce seeds them), not the
+// ones it sent before; `mcil learn --loaders 2` trains a few steps from two loader processes and
+// finishes.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -14,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -235,8 +238,8 @@ TEST_F(Loader, TwoLoaderProcessesOneKilledAndRestartedBatchesKeepArrivingIntact)
   pid_t a = spawn(loader_cmd(ep, 1), log1), b = spawn(loader_cmd(ep, 2), log2);
   std::this_thread::sleep_for(300ms);
   net::BatchReceiver rx(cfg, 0);
-  // every batch is rebuilt from (seed, loader, index) and compared
-  std::map<uint32_t, std::unique_ptr<replay::BatchBuilder>> rebuild;
+  // every batch is rebuilt from (seed, loader, restart nonce, index) and compared
+  std::map<std::pair<uint32_t, uint64_t>, std::unique_ptr<replay::BatchBuilder>> rebuild;
   std::map<uint32_t, int> count;
   int mismatches = 0, malformed = 0;
   model::Batch got, want;
@@ -255,8 +258,10 @@ TEST_F(Loader, TwoLoaderProcessesOneKilledAndRestartedBatchesKeepArrivingIntact)
       } catch (const std::exception&) {
         ++malformed;
       }
-      auto& r = rebuild[v->loader_id];
-      if (!r) r = std::make_unique<replay::BatchBuilder>(cfg, &tok, v->loader_seed, replay::loader_stream(v->loader_id));
+      auto& r = rebuild[{v->loader_id, v->loader_nonce}];
+      if (!r)
+        r = std::make_unique<replay::BatchBuilder>(cfg, &tok, v->loader_seed,
+                                                   replay::loader_stream(v->loader_id, v->loader_nonce));
       r->set_step(int64_t(v->batch_index));
       r->build(v->dataset == "play_goal" ? 0 : 1, v->B, want);
       mismatches += !same_batch(got, want);
@@ -286,6 +291,71 @@ TEST_F(Loader, TwoLoaderProcessesOneKilledAndRestartedBatchesKeepArrivingIntact)
   EXPECT_EQ(wait_for(a, 5000ms), 0);
   EXPECT_EQ(wait_for(b, 5000ms), 0);
   EXPECT_NE(slurp(log2).find("loader 2: sent"), std::string::npos) << slurp(log2);
+}
+
+// Slurm restarts a loader with the same --loader-id and --seed: the restarted process must not
+// send the batches its predecessor sent (they would be trained on twice). Its batch indices start
+// again at 0, so each (dataset, index) of the first process is compared with the second's.
+TEST_F(Loader, RestartedWithTheSameIdAndSeedSendsNewBatches) {
+  const std::string ep = endpoint("restart");
+  const proto::Config cfg = config(ep);
+  const std::string log = (root_ / "restart.log").string();
+  net::BatchReceiver rx(cfg, 0);
+  auto content = [](const net::BatchView& v) {
+    std::string s(reinterpret_cast<const char*>(v.states.data()), v.states.size_bytes());
+    s.append(reinterpret_cast<const char*>(v.actions.data()), v.actions.size_bytes());
+    s.append(reinterpret_cast<const char*>(v.lengths.data()), v.lengths.size_bytes());
+    return s;
+  };
+  // (dataset, batch index) -> content, and every content, of the first process
+  std::map<std::pair<std::string, uint64_t>, std::string> first;
+  std::set<std::string> first_contents;
+  std::set<uint64_t> nonces;
+  pid_t a = spawn(loader_cmd(ep, 1, "--seed 7"), log);
+  for (auto until = Clock::now() + 60s; first.size() < 8 && Clock::now() < until;) {
+    const net::BatchView* v = rx.next("", 100);
+    if (!v) continue;
+    nonces.insert(v->loader_nonce);
+    first[{std::string(v->dataset), v->batch_index}] = content(*v);
+    first_contents.insert(content(*v));
+  }
+  kill_and_reap(a);
+  ASSERT_GE(first.size(), 8u) << "the first loader process did not deliver:\n" << slurp(log);
+  // what the dead process had in flight arrives now, before its successor starts
+  for (auto until = Clock::now() + 2s; Clock::now() < until;)
+    if (const net::BatchView* v = rx.next("", 50)) first_contents.insert(content(*v));
+
+  a = spawn(loader_cmd(ep, 1, "--seed 7"), log);
+  int again = 0, same_index = 0, resent = 0, late = 0;
+  for (auto until = Clock::now() + 60s; again < 8 && Clock::now() < until;) {
+    const net::BatchView* v = rx.next("", 100);
+    if (!v) continue;
+    // one the dead process had in flight, drained only now (a loaded machine): not the successor's
+    if (nonces.count(v->loader_nonce)) {
+      ++late;
+      first_contents.insert(content(*v));
+      continue;
+    }
+    ++again;
+    EXPECT_EQ(v->loader_id, 1u);
+    resent += first_contents.count(content(*v)) > 0;
+    auto it = first.find({std::string(v->dataset), v->batch_index});
+    if (it != first.end()) {
+      ++same_index;
+      EXPECT_TRUE(it->second != content(*v)) << "batch " << v->batch_index << " of " << v->dataset << " sent again";
+    }
+  }
+  kill(a, SIGTERM);
+  EXPECT_EQ(wait_for(a, 30000ms), 0);
+  ASSERT_GE(again, 8) << "the restarted loader did not deliver (" << late
+                      << " batches came with its predecessor's nonce):\n"
+                      << slurp(log);
+  EXPECT_LE(late, cfg.net().batch_credits() * 2) << "only the dead process's batches in flight carry its nonce";
+  EXPECT_EQ(resent, 0) << "batches of the first process came again after the restart";
+  EXPECT_GT(same_index, 0) << "the restarted loader's indices should start again at 0";
+  EXPECT_EQ(rx.restarts(), 1u) << "the learner rank should see one restart of loader-1";
+  EXPECT_EQ(rx.duplicate_ids(), 0u) << "a restart is not two live loaders with one id";
+  EXPECT_EQ(rx.drops().total(), 0u);
 }
 
 TEST_F(Loader, LearnFromTwoLoadersFinishes) {

@@ -45,7 +45,11 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
     ::unlink(tmp.c_str());
     throw IoError("cannot rename " + tmp + " to " + path + ": " + why);
   }
-  // make the rename durable too.
+  sync_parent_dir(path);  // make the rename durable too
+}
+
+void sync_parent_dir(const std::string& path) {
+  const std::filesystem::path p(path);
   const std::string dir = p.has_parent_path() ? p.parent_path().string() : ".";
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dfd >= 0) {

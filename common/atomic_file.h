@@ -14,6 +14,10 @@ struct IoError : std::runtime_error {
 // creates parent directories. throws IoError naming the path.
 void write_file_atomic(const std::string& path, std::string_view bytes);
 
+// fsyncs the directory that holds `path`, so that a rename into it survives a power cut
+// (best effort: a directory that cannot be opened is left as it is).
+void sync_parent_dir(const std::string& path);
+
 // reads a whole file; throws IoError naming the path.
 std::string read_file(const std::string& path);
 

@@ -240,14 +240,7 @@ void ResultsWriter::commit() {
   }
   if (::rename(tmp_.c_str(), path_.c_str()) != 0) fail("rename the temporary file onto", errno);
   committed_ = true;
-  // make the rename durable too
-  const std::filesystem::path p(path_);
-  const std::string dir = p.has_parent_path() ? p.parent_path().string() : ".";
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
+  sync_parent_dir(path_);  // make the rename durable too
 }
 
 Interval wilson95(int k, int n) {

@@ -186,14 +186,7 @@ void ShardWriter::finish(proto::ShardHeader h) {
     throw IoError("cannot rename " + tmp_ + " to " + path_ + ": " + why);
   }
   finished_ = true;
-  // make the rename durable too.
-  const std::filesystem::path p(path_);
-  const std::string dir = p.has_parent_path() ? p.parent_path().string() : ".";
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
+  sync_parent_dir(path_);  // make the rename durable too
   states_ = {};
   actions_ = {};
 }

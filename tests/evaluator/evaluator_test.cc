@@ -420,14 +420,25 @@ TEST(Runner, FailedStageRecordsWhatWasDoneInstead) {
     EXPECT_THROW(record_from_json(head + bad, "f:1"), std::runtime_error) << bad;
 }
 
+// an untrained checkpoint, its scene and env, and one test-instruction episode per task
+struct Untrained {
+  TrainedModel tm = load_trained_model(write_untrained("untrained.ckpt"));
+  std::shared_ptr<const sim::Scene> scene = sim::Scene::load(tm.cfg.sim());
+  sim::Env env{scene, tm.cfg.sim()};
+  static std::vector<EpisodeSpec> one_episode_each(const std::vector<Task>& tasks) {
+    BenchmarkOptions bo;
+    bo.episodes_per_task = 1;
+    bo.tasks = tasks;
+    return make_work_list(bo, load_instructions("test"));
+  }
+};
+
 TEST(Runner, UntrainedPolicyRunsAndScoresLow) {
-  const TrainedModel tm = load_trained_model(write_untrained("untrained.ckpt"));
-  auto scene = sim::Scene::load(tm.cfg.sim());
-  sim::Env env(scene, tm.cfg.sim());
-  BenchmarkOptions bo;
-  bo.episodes_per_task = 1;
-  bo.tasks = {Task::kOpenDrawer, Task::kGraspLift, Task::kRotateLeft, Task::kPushBlue};
-  const auto work = make_work_list(bo, load_instructions("test"));
+  Untrained u;
+  const TrainedModel& tm = u.tm;
+  const auto& scene = u.scene;
+  sim::Env& env = u.env;
+  const auto work = Untrained::one_episode_each({Task::kOpenDrawer, Task::kGraspLift, Task::kRotateLeft, Task::kPushBlue});
   std::vector<StageResult> st;
   int ok = 0;
   for (Method m : {Method::kLang, Method::kGoalState}) {
@@ -444,13 +455,11 @@ TEST(Runner, UntrainedPolicyRunsAndScoresLow) {
 // An episode's plan and action noise come from its own seed: running another episode on the same
 // agent first changes nothing (the benchmark's split of episodes over evaluators must not matter).
 TEST(Runner, PolicyEpisodeDoesNotDependOnTheEpisodesBefore) {
-  const TrainedModel tm = load_trained_model(write_untrained("untrained.ckpt"));
-  auto scene = sim::Scene::load(tm.cfg.sim());
-  sim::Env env(scene, tm.cfg.sim());
-  BenchmarkOptions bo;
-  bo.episodes_per_task = 1;
-  bo.tasks = {Task::kOpenDrawer, Task::kGraspLift};
-  const auto work = make_work_list(bo, load_instructions("test"));
+  Untrained u;
+  const TrainedModel& tm = u.tm;
+  const auto& scene = u.scene;
+  sim::Env& env = u.env;
+  const auto work = Untrained::one_episode_each({Task::kOpenDrawer, Task::kGraspLift});
   ASSERT_EQ(work.size(), 2u);
   std::vector<StageResult> st;
   const auto final_state = [&](const std::vector<const EpisodeSpec*>& episodes) {

@@ -1,5 +1,5 @@
-// runs the built `mcil` (MCIL_BINARY_DIR/mcil) with `args`, stderr folded into stdout, and returns
-// its exit status and output. A death by a signal reads as 128 + the signal (as a shell reports
+// runs the built `mcil` (MCIL_BINARY_DIR/mcil) with `args` (or any shell line), stderr folded into
+// stdout, and returns its exit status and output. A death by a signal reads as 128 + the signal (as a shell reports
 // it), never as a clean exit.
 #pragma once
 #include <sys/wait.h>
@@ -15,10 +15,10 @@ struct CmdOut {
   std::string out;
 };
 
-inline CmdOut run_mcil(const std::string& args) {
-  const std::string cmd = std::string(MCIL_BINARY_DIR) + "/mcil " + args + " 2>&1";
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return {-1, "popen failed: " + cmd};
+// runs a shell line (pipes and redirections allowed), stderr folded into stdout.
+inline CmdOut run_shell(const std::string& shell) {
+  FILE* p = ::popen((shell + " 2>&1").c_str(), "r");
+  if (!p) return {-1, "popen failed: " + shell};
   std::string out;
   std::array<char, 4096> buf;
   size_t n;
@@ -27,5 +27,7 @@ inline CmdOut run_mcil(const std::string& args) {
   if (WIFEXITED(st)) return {WEXITSTATUS(st), out};
   return {WIFSIGNALED(st) ? 128 + WTERMSIG(st) : -1, out};
 }
+
+inline CmdOut run_mcil(const std::string& args) { return run_shell(std::string(MCIL_BINARY_DIR) + "/mcil " + args); }
 
 }  // namespace mcil::testing

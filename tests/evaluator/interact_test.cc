@@ -20,6 +20,7 @@
 #include "proto/config.h"
 #include "sim/env.h"
 #include "sim/tasks.h"
+#include "tests/common/run_mcil.h"
 
 namespace {
 
@@ -125,24 +126,9 @@ TEST(LineReader, TimesOutWithoutInput) {
   ::close(fds[0]);
 }
 
-struct CmdOut {
-  int rc;
-  std::string out;
-};
-// runs a shell line (pipes and redirections: tests/common/run_mcil.h takes only mcil's
-// arguments). A death by a signal reads as 128 + the signal, as run_mcil reports it: WEXITSTATUS
-// of a status that is not an exit is 0, which read as success.
-CmdOut run(const std::string& shell) {
-  FILE* p = ::popen((shell + " 2>&1").c_str(), "r");
-  if (!p) return {-1, "popen failed: " + shell};
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = ::pclose(p);
-  if (WIFEXITED(st)) return {WEXITSTATUS(st), out};
-  return {WIFSIGNALED(st) ? 128 + WTERMSIG(st) : -1, out};
-}
+using mcil::testing::CmdOut;
+// a shell line with pipes and redirections (run_mcil takes only mcil's arguments)
+CmdOut run(const std::string& shell) { return mcil::testing::run_shell(shell); }
 
 int count(const std::string& s, const std::string& what) {
   int n = 0;

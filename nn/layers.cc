@@ -573,6 +573,7 @@ void LstmWork<F>::resize(const LstmDims& dd) {
   grow(dxp, BT * C);
   grow(dh, size_t(dd.B) * H);
   grow(dc, size_t(dd.B) * H);
+  grow(wpack, size_t(4) * ((H + 63) / 64 * 64) * H);  // w_hh in panels, units padded to kPanel (32 or 16)
 }
 
 namespace {
@@ -589,6 +590,124 @@ void check_lstm(const LstmDims& d, const int32_t* lens) {
 inline int row_len(const int32_t* lens, int b, int T) { return lens ? lens[b] : T; }
 // the input position processed by row b at step s (s < len).
 inline int step_pos(int s, int len, bool reverse) { return reverse ? len - 1 - s : s; }
+
+// --- the recurrence on packed weights ---
+// every step multiplies the rows still running by the same w_hh. A GEMM library packs its
+// right-hand side in every call, which for [32,256] x [256,1024] costs about as much as the
+// multiply itself; so an LSTM call packs w_hh once into panels of kPanel columns (zero past H),
+// each thread owning the panels of a contiguous range of hidden units (all four gates of its
+// units), and the whole step loop runs in one parallel region with one barrier per step.
+template <class F>
+struct Vec64;
+template <>
+struct Vec64<float> {
+  typedef float type __attribute__((vector_size(64)));
+};
+template <>
+struct Vec64<double> {
+  typedef double type __attribute__((vector_size(64)));
+};
+template <class F>
+constexpr int kLanes = 64 / int(sizeof(F));
+template <class F>
+constexpr int kPanel = 2 * kLanes<F>;  // columns per packed panel
+constexpr int kPanelRows = 8;         // rows per kernel call (2 x 8 vector accumulators)
+
+template <class F>
+int panel_count(int H) {
+  return (H + kPanel<F> - 1) / kPanel<F>;
+}
+
+// acc[r][0, kPanel) = sum_k A[r * lda + k] * P[k][0, kPanel) for r < R (P: K rows of kPanel).
+template <class F, int R>
+inline void panel_kernel(F* acc, const F* A, size_t lda, const F* P, int K) {
+  using V = typename Vec64<F>::type;
+  constexpr int L = kLanes<F>;
+  V c0[R], c1[R];
+#pragma GCC unroll 8
+  for (int r = 0; r < R; ++r) c0[r] = c1[r] = V{};
+  for (int k = 0; k < K; ++k) {
+    V w0, w1;
+    std::memcpy(&w0, P + size_t(k) * 2 * L, sizeof(V));
+    std::memcpy(&w1, P + size_t(k) * 2 * L + L, sizeof(V));
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) {
+      const F a = A[size_t(r) * lda + k];
+      c0[r] += a * w0;
+      c1[r] += a * w1;
+    }
+  }
+#pragma GCC unroll 8
+  for (int r = 0; r < R; ++r) {
+    std::memcpy(acc + size_t(r) * 2 * L, &c0[r], sizeof(V));
+    std::memcpy(acc + size_t(r) * 2 * L + L, &c1[r], sizeof(V));
+  }
+}
+
+// rows i < n of A [n, K] (row stride lda) times one packed panel: store(i, acc row of kPanel).
+template <class F, int R = kPanelRows, class Store>
+void panel_rows(const F* A, size_t lda, const F* P, int K, int n, int i0, F* acc, const Store& store) {
+  int i = i0;
+  for (; i + R <= n; i += R) {
+    panel_kernel<F, R>(acc, A + size_t(i) * lda, lda, P, K);
+    for (int j = 0; j < R; ++j) store(i + j, acc + size_t(j) * kPanel<F>);
+  }
+  if constexpr (R > 1) panel_rows<F, R / 2>(A, lda, P, K, n, i, acc, store);
+}
+
+// the panels [p0, p1) of the forward layout: panel (q, p) holds w_hh rows q*H + p*kPanel + l
+// (gate q, unit p*kPanel + l) as columns, so that h [n,H] x panel = those gate pre-activations.
+template <class F>
+void pack_forward(F* P, const F* w_hh, int H, int p0, int p1) {
+  const int PW = kPanel<F>, NP = panel_count<F>(H);
+  for (int q = 0; q < 4; ++q)
+    for (int p = p0; p < p1; ++p) {
+      F* panel = P + (size_t(q) * NP + p) * H * PW;
+      for (int l = 0; l < PW; ++l) {
+        const int u = p * PW + l;
+        const F* row = w_hh + (size_t(q) * H + u) * H;
+        for (int k = 0; k < H; ++k) panel[size_t(k) * PW + l] = u < H ? row[k] : F(0);
+      }
+    }
+}
+// the panels [p0, p1) of the backward layout: panel p holds w_hh columns p*kPanel + l (unit
+// p*kPanel + l) over all 4H rows, so that dgates [n,4H] x panel = those units' dh.
+template <class F>
+void pack_backward(F* P, const F* w_hh, int H, int p0, int p1) {
+  const int PW = kPanel<F>, G4 = 4 * H;
+  for (int p = p0; p < p1; ++p) {
+    F* panel = P + size_t(p) * G4 * PW;
+    for (int k = 0; k < G4; ++k)
+      for (int l = 0; l < PW; ++l) {
+        const int u = p * PW + l;
+        panel[size_t(k) * PW + l] = u < H ? w_hh[size_t(k) * H + u] : F(0);
+      }
+  }
+}
+
+// body(t, nt, sync) on every thread of one parallel region when the work is big, else once as
+// body(0, 1, ...) on the calling thread; sync() is a barrier of that region (a no-op alone).
+template <class Body>
+void unit_parallel(bool big, const Body& body) {
+  if (go_parallel(big)) {
+#pragma omp parallel
+    body(omp_get_thread_num(), omp_get_num_threads(), [] {
+#pragma omp barrier
+    });
+  } else {
+    body(0, 1, [] {});
+  }
+}
+// hidden units [u0, u1) and panels [p0, p1) of thread t of nt.
+struct UnitRange {
+  int p0, p1, u0, u1;
+  int n() const { return u1 - u0; }
+};
+template <class F>
+UnitRange unit_range(int H, int t, int nt) {
+  const int NP = panel_count<F>(H), p0 = NP * t / nt, p1 = NP * (t + 1) / nt;
+  return {p0, p1, std::min(H, p0 * kPanel<F>), std::min(H, p1 * kPanel<F>)};
+}
 
 // rows sorted by length, longest first (stable counting sort), and the packed step layout.
 template <class F>
@@ -612,6 +731,74 @@ void lstm_plan(LstmWork<F>& wk, const int32_t* lens, const LstmDims& d) {
     wk.nact[s] = n;
     wk.off[s + 1] = wk.off[s] + n;
   }
+}
+}  // namespace
+
+namespace {
+// the gate activations, new cell and output of rows i < n, units [u0, u1), at step s; writes h to
+// out at each row's input position.
+template <class F>
+void lstm_cell(F* out, LstmWork<F>& wk, const int32_t* lens, const LstmDims& d, int s, int n, int u0, int u1) {
+  const int T = d.T, H = d.H, G4 = 4 * H, nu = u1 - u0;
+  if (nu <= 0) return;
+  const int32_t* order = wk.order.data();
+  const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
+  for (int i = 0; i < n; i++) {
+    const size_t row = size_t(wk.off[s] + i);
+    F* g = wk.gates.data() + row * G4;
+    // vectorised gate math (Eigen's packet logistic/tanh)
+    ArrMap<F> ig(g + u0, nu), fg(g + H + u0, nu), gg(g + 2 * H + u0, nu), og(g + 3 * H + u0, nu);
+    ig = ig.logistic();
+    fg = fg.logistic();
+    gg = gg.tanh();
+    og = og.logistic();
+    ArrMap<F> cc(wk.c.data() + row * H + u0, nu), tc(wk.tanh_c.data() + row * H + u0, nu),
+        hh(wk.h.data() + row * H + u0, nu);
+    cc = fg * CArrMap<F>(cp + size_t(i) * H + u0, nu) + ig * gg;
+    tc = cc.tanh();
+    hh = og * tc;
+    const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
+    std::memcpy(out + (size_t(bb) * T + t) * H + u0, hh.data(), sizeof(F) * nu);
+  }
+}
+
+// one step (T = 1, as when acting): one GEMM, no packing.
+template <class F>
+void lstm_single_step(F* out, LstmWork<F>& wk, const int32_t* lens, const F* w_hh, const LstmDims& d) {
+  const int H = d.H, G4 = 4 * H, n = wk.nact[0];
+  if (n == 0) return;
+  gemm<true>(MapM<F>(wk.gates.data(), n, G4), CMapM<F>(wk.h0s.data(), n, H), CMapM<F>(w_hh, G4, H).transpose());
+  lstm_cell(out, wk, lens, d, 0, n, 0, H);
+}
+
+// T >= 2 steps: w_hh packed once, each thread the gates and cells of its own units.
+template <class F>
+void lstm_step_loop(F* out, LstmWork<F>& wk, const int32_t* lens, const F* w_hh, const LstmDims& d) {
+  const int T = d.T, H = d.H, G4 = 4 * H, PW = kPanel<F>, NP = panel_count<F>(H);
+  g_gemm_flops.fetch_add(2 * uint64_t(wk.off[T]) * uint64_t(G4) * uint64_t(H), std::memory_order_relaxed);
+  unit_parallel(double(wk.nact[0]) * G4 * H >= kParGemm, [&](int th, int nth, auto sync) {
+    const UnitRange ur = unit_range<F>(H, th, nth);
+    F* P = wk.wpack.data();
+    pack_forward(P, w_hh, H, ur.p0, ur.p1);
+    alignas(64) F acc[kPanelRows * kPanel<F>];
+    for (int s = 0; s < T; s++) {
+      const int n = wk.nact[s];
+      if (n == 0) break;  // lengths are sorted: nothing runs from here on
+      // the rows still running are a prefix of the previous step's block
+      const F* hp = s == 0 ? wk.h0s.data() : wk.h.data() + size_t(wk.off[s - 1]) * H;
+      F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
+      for (int q = 0; q < 4; ++q)
+        for (int p = ur.p0; p < ur.p1; ++p) {
+          const int col = q * H + p * PW, w = std::min(PW, H - p * PW);
+          panel_rows<F>(hp, H, P + (size_t(q) * NP + p) * H * PW, H, n, 0, acc, [&](int i, const F* a) {
+            F* g = G + size_t(i) * G4 + col;
+            for (int l = 0; l < w; ++l) g[l] += a[l];
+          });
+        }
+      lstm_cell(out, wk, lens, d, s, n, ur.u0, ur.u1);
+      sync();  // every unit's h of step s before step s + 1 reads them
+    }
+  });
 }
 }  // namespace
 
@@ -643,30 +830,10 @@ void lstm_forward(F* out, nd<F*> hn, nd<F*> cn, LstmWork<F>& wk, const F* x, con
     else
       std::fill(cs, cs + H, F(0));
   }
-  CMapM<F> Whh(w_hh, G4, H);
-  for (int s = 0; s < T; s++) {
-    const int n = wk.nact[s];
-    if (n == 0) break;  // lengths are sorted: nothing runs from here on
-    // the rows still running are a prefix of the previous step's block
-    const F* hp = s == 0 ? wk.h0s.data() : wk.h.data() + size_t(wk.off[s - 1]) * H;
-    const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
-    F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
-    gemm<true>(MapM<F>(G, n, G4), CMapM<F>(hp, n, H), Whh.transpose());
-    parallel_for(size_t(n) * H * 4 > kParN, n, [&](int i) {
-      const size_t row = size_t(wk.off[s] + i);
-      // vectorised gate math (Eigen's packet logistic/tanh)
-      ArrMap<F> g(G + size_t(i) * G4, G4);
-      g.head(2 * H) = g.head(2 * H).logistic();  // i, f
-      g.segment(2 * H, H) = g.segment(2 * H, H).tanh();
-      g.tail(H) = g.tail(H).logistic();  // o
-      ArrMap<F> cc(wk.c.data() + row * H, H), tc(wk.tanh_c.data() + row * H, H), hh(wk.h.data() + row * H, H);
-      cc = g.segment(H, H) * CArrMap<F>(cp + size_t(i) * H, H) + g.head(H) * g.segment(2 * H, H);
-      tc = cc.tanh();
-      hh = g.tail(H) * tc;
-      const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
-      std::memcpy(out + (size_t(bb) * T + t) * H, hh.data(), sizeof(F) * H);
-    });
-  }
+  if (T == 1)
+    lstm_single_step(out, wk, lens, w_hh, d);
+  else
+    lstm_step_loop(out, wk, lens, w_hh, d);
   // zero the padding positions of the output; the final state is the one after the last step
   for (int bb = 0; bb < B; bb++)
     for (int t = row_len(lens, bb, T); t < T; t++)
@@ -706,35 +873,49 @@ void lstm_backward(nd<F*> dx, nd<F*> dh0, nd<F*> dc0, nd<F*> dw_ih, nd<F*> dw_hh
     else
       std::fill(e, e + H, F(0));
   }
-  CMapM<F> Whh(w_hh, G4, H);
-  for (int s = T - 1; s >= 0; s--) {
-    const int n = wk.nact[s];
-    if (n == 0) continue;
-    const F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
-    F* DG = wk.dgates.data() + size_t(wk.off[s]) * G4;
-    const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
-    parallel_for(size_t(n) * H * 4 > kParN, n, [&](int i) {
-      const size_t row = size_t(wk.off[s] + i);
-      CArrMap<F> g(G + size_t(i) * G4, G4);
-      const auto ig = g.head(H), fg = g.segment(H, H), gg = g.segment(2 * H, H), og = g.tail(H);
-      CArrMap<F> cprev(cp + size_t(i) * H, H);
-      CArrMap<F> tc(wk.tanh_c.data() + row * H, H);
-      ArrMap<F> dhr(dh + size_t(i) * H, H), dcr(dc + size_t(i) * H, H);
-      ArrMap<F> dgr(DG + size_t(i) * G4, G4);
-      if (dout) {
-        const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
-        dhr += CArrMap<F>(dout + (size_t(bb) * T + t) * H, H);
+  g_gemm_flops.fetch_add(2 * uint64_t(N) * uint64_t(G4) * uint64_t(H), std::memory_order_relaxed);
+  unit_parallel(double(wk.nact[0]) * G4 * H >= kParGemm, [&](int th, int nth, auto sync) {
+    const UnitRange ur = unit_range<F>(H, th, nth);
+    const int PW = kPanel<F>, u0 = ur.u0, nu = ur.n();
+    F* P = wk.wpack.data();
+    pack_backward(P, w_hh, H, ur.p0, ur.p1);
+    alignas(64) F acc[kPanelRows * kPanel<F>];
+    for (int s = T - 1; s >= 0; s--) {
+      const int n = wk.nact[s];
+      if (n == 0) continue;
+      const F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
+      F* DG = wk.dgates.data() + size_t(wk.off[s]) * G4;
+      const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
+      for (int i = 0; nu > 0 && i < n; i++) {
+        const size_t row = size_t(wk.off[s] + i);
+        const F* g = G + size_t(i) * G4;
+        CArrMap<F> ig(g + u0, nu), fg(g + H + u0, nu), gg(g + 2 * H + u0, nu), og(g + 3 * H + u0, nu);
+        CArrMap<F> cprev(cp + size_t(i) * H + u0, nu);
+        CArrMap<F> tc(wk.tanh_c.data() + row * H + u0, nu);
+        ArrMap<F> dhr(dh + size_t(i) * H + u0, nu), dcr(dc + size_t(i) * H + u0, nu);
+        F* dg = DG + size_t(i) * G4;
+        if (dout) {
+          const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
+          dhr += CArrMap<F>(dout + (size_t(bb) * T + t) * H + u0, nu);
+        }
+        dcr += dhr * og * (F(1) - tc * tc);  // dc_t
+        ArrMap<F>(dg + u0, nu) = dcr * gg * ig * (F(1) - ig);
+        ArrMap<F>(dg + H + u0, nu) = dcr * cprev * fg * (F(1) - fg);
+        ArrMap<F>(dg + 2 * H + u0, nu) = dcr * ig * (F(1) - gg * gg);
+        ArrMap<F>(dg + 3 * H + u0, nu) = dhr * tc * og * (F(1) - og);
+        dcr *= fg;  // dc_{t-1}
       }
-      dcr += dhr * og * (F(1) - tc * tc);  // dc_t
-      dgr.head(H) = dcr * gg * ig * (F(1) - ig);
-      dgr.segment(H, H) = dcr * cprev * fg * (F(1) - fg);
-      dgr.segment(2 * H, H) = dcr * ig * (F(1) - gg * gg);
-      dgr.tail(H) = dhr * tc * og * (F(1) - og);
-      dcr *= fg;  // dc_{t-1}
-    });
-    // dh_{s-1} of the running rows; the others keep their pending final-state gradient
-    gemm<false>(MapM<F>(dh, n, H), CMapM<F>(DG, n, G4), Whh);
-  }
+      sync();  // every unit's dgates of step s before the product reads them
+      // dh_{s-1} of the running rows, this thread's units; the others keep their pending
+      // final-state gradient
+      for (int p = ur.p0; p < ur.p1; ++p) {
+        const int col = p * PW, w = std::min(PW, H - col);
+        panel_rows<F>(DG, G4, P + size_t(p) * G4 * PW, G4, n, 0, acc, [&](int i, const F* a) {
+          std::memcpy(dh + size_t(i) * H + col, a, sizeof(F) * w);
+        });
+      }
+    }
+  });
   for (int i = 0; i < B; i++) {
     if (dh0) MapV<F>(dh0 + size_t(order[i]) * H, H) += CMapV<F>(dh + size_t(i) * H, H);
     if (dc0) MapV<F>(dc0 + size_t(order[i]) * H, H) += CMapV<F>(dc + size_t(i) * H, H);

@@ -168,8 +168,9 @@ void embedding_mean_backward(F* dtable, const F* dout, const int32_t* tokens, co
 // out [B,T,H]: h at each valid position (aligned to the input position), 0 at padding.
 // h0, c0 [B,H]: initial state (nullptr: zeros). hn, cn [B,H] (nullable): state after each row's
 // last valid step (= h0/c0 when lens[b] == 0).
-// the input projection of all valid positions is one GEMM; each step is one GEMM over the rows
-// still running ([n,H]x[H,4H]); backward's dW_ih and dW_hh are one GEMM each over all steps.
+// the input projection of all valid positions is one GEMM; each step multiplies the rows still
+// running by w_hh ([n,H]x[H,4H]), packed once per call, in one parallel region over the hidden
+// units; backward's dW_ih and dW_hh are one GEMM each over all steps.
 struct LstmDims {
   int B = 0, T = 0, C = 0, H = 0;
   bool reverse = false;
@@ -194,6 +195,7 @@ struct LstmWork {
   std::vector<F> hprev;         // [N,H] backward scratch: the state each step started from
   std::vector<F> dxp;           // [N,C] backward scratch
   std::vector<F> dh, dc;        // [B,H] backward scratch, sorted order
+  std::vector<F> wpack;         // w_hh packed in column panels for the step loop (layers.cc)
   void resize(const LstmDims& d);
 };
 template <class F>

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <numeric>
 
+#include "nn/threads.h"
 #include "tests/nn/gradcheck.h"
 
 namespace mcil::nn {
@@ -373,6 +374,76 @@ TEST(Lstm, FloatMatchesDouble) {
   lstm_forward<float>(outf.data(), nullptr, nullptr, wf, xf.data(), lens.data(), nullptr, nullptr, wihf.data(),
                       whhf.data(), bf.data(), d);
   for (size_t i = 0; i < out.size(); i++) EXPECT_NEAR(outf[i], out[i], 1e-5);
+}
+
+// more rows than one kernel call (8 + 2 + 1) and units past one packed panel, partly padded
+TEST(Lstm, GradientsAcrossPanelsAndRowBlocks) {
+  check_lstm({{.B = 11, .T = 4, .C = 2, .H = 20}, {4, 3, 4, 1, 2, 4, 4, 3, 0, 4, 2}, true}, 161);
+}
+
+// the step loop on packed weights (T >= 2) against one-step calls chained through h0/c0 (the
+// acting path: one GEMM per call)
+TEST(Lstm, StepLoopMatchesChainedSingleSteps) {
+  const int B = 5, T = 4, C = 3, H = 40;
+  V x = randn(B * T * C, 171), wih = randn(4 * H * C, 172, 0.3), whh = randn(4 * H * H, 173, 0.3),
+    b = randn(4 * H, 174, 0.3);
+  V out(B * T * H);
+  LstmWork<double> wk;
+  lstm_forward<double>(out.data(), nullptr, nullptr, wk, x.data(), nullptr, nullptr, nullptr, wih.data(), whh.data(),
+                       b.data(), {.B = B, .T = T, .C = C, .H = H});
+  V h(B * H, 0.0), c(B * H, 0.0), xs(B * C), o(B * H), hn(B * H), cn(B * H);
+  LstmWork<double> w1;
+  for (int t = 0; t < T; t++) {
+    for (int bb = 0; bb < B; bb++)
+      for (int k = 0; k < C; k++) xs[bb * C + k] = x[(bb * T + t) * C + k];
+    lstm_forward<double>(o.data(), hn.data(), cn.data(), w1, xs.data(), nullptr, h.data(), c.data(), wih.data(),
+                         whh.data(), b.data(), {.B = B, .T = 1, .C = C, .H = H});
+    h = hn, c = cn;
+    for (int bb = 0; bb < B; bb++)
+      for (int j = 0; j < H; j++) EXPECT_NEAR(out[(bb * T + t) * H + j], o[bb * H + j], 1e-12);
+  }
+}
+
+// the step loop split over 2 threads by hidden units agrees with one thread (up to the rounding of
+// the GEMMs around it, which split by threads too)
+TEST(Lstm, TwoThreadsAgreeWithOne) {
+  const int B = 11, T = 6, C = 5, H = 72;  // 11 x 288 x 72 multiply-adds a step: the parallel path
+  std::vector<int32_t> lens = {6, 2, 6, 5, 0, 6, 1, 3, 6, 4, 6};
+  auto f = [](const V& v) { return std::vector<float>(v.begin(), v.end()); };
+  const auto x = f(randn(B * T * C, 181)), wih = f(randn(4 * H * C, 182, 0.2)), whh = f(randn(4 * H * H, 183, 0.2)),
+             b = f(randn(4 * H, 184, 0.2)), r = f(randn(B * T * H, 185)), rh = f(randn(B * H, 186));
+  struct Out {
+    std::vector<float> out, hn, dx, dwih, dwhh, db;
+  };
+  auto run = [&](int threads) {
+    set_threads(threads);
+    Out o{std::vector<float>(B * T * H), std::vector<float>(B * H), std::vector<float>(x.size()),
+          std::vector<float>(wih.size()), std::vector<float>(whh.size()), std::vector<float>(b.size())};
+    LstmWork<float> wk;
+    const LstmDims d{.B = B, .T = T, .C = C, .H = H, .reverse = true};
+    lstm_forward<float>(o.out.data(), o.hn.data(), nullptr, wk, x.data(), lens.data(), nullptr, nullptr, wih.data(),
+                        whh.data(), b.data(), d);
+    lstm_backward<float>(o.dx.data(), nullptr, nullptr, o.dwih.data(), o.dwhh.data(), o.db.data(), wk, r.data(),
+                         rh.data(), nullptr, x.data(), lens.data(), wih.data(), whh.data(), d);
+    set_threads(0);
+    return o;
+  };
+  const Out one = run(1), two = run(2);
+  auto expect_close = [](const char* what, const std::vector<float>& a, const std::vector<float>& b) {
+    float scale = 0, err = 0;
+    for (size_t i = 0; i < a.size(); i++) {
+      scale = std::max(scale, std::abs(a[i]));
+      err = std::max(err, std::abs(a[i] - b[i]));
+    }
+    EXPECT_GT(scale, 0.0f) << what;
+    EXPECT_LE(err, 1e-5f * scale) << what << ": 1 thread vs 2 differ by " << err << " at scale " << scale;
+  };
+  expect_close("out", one.out, two.out);
+  expect_close("hn", one.hn, two.hn);
+  expect_close("dx", one.dx, two.dx);
+  expect_close("dw_ih", one.dwih, two.dwih);
+  expect_close("dw_hh", one.dwhh, two.dwhh);
+  expect_close("db", one.db, two.db);
 }
 
 // ------------------------------------------------------------------ gaussian

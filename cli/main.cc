@@ -44,7 +44,7 @@ const Command kCommands[] = {
     {"config", cmd_config, "print the resolved config"},
     {"batch-sink", cmd_batch_sink, "stand-in learner rank: receive, validate and count batches"},
     {"batch-source", cmd_batch_source, "stand-in loader: send synthetic batches"},
-    {"net-keygen", cmd_net_keygen, "write CURVE key pairs for net.curve_key_dir"},
+    {"net-keygen", cmd_net_keygen, "write a CURVE key pair per role (learner, dashboard, loader, evaluator) for net.curve_key_dir"},
     {"run", cmd_run, "the main job on one machine: collect, annotate, learn, evaluate (embedded defaults)"},
     {"learn", cmd_learn, "train the model on play shards + annotations (data parallel with mpirun -np R)"},
     {"train-synthetic", cmd_train_synthetic, "train the model on in-memory synthetic play; print the loss curve"},

@@ -14,6 +14,11 @@
 // all of them are stopped (SIGTERM) when training ends. If the run itself dies, even by SIGKILL,
 // every child gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and stops as on a scheduler's stop:
 // the learner with a final checkpoint; nothing of the run is left running.
+// Authenticated by default: unless the config names net.curve_key_dir, the run writes a fresh key
+// pair per role into <dir>/keys (mode 0700, files 0600; `mcil net-keygen`) and gives every child
+// `--set net.curve_key_dir=<dir>/keys`, so every socket of the run is CURVE with its role's
+// allow-list (net/README.md "CURVE"): no other user of the machine can feed the learner batches,
+// read or fake its parameters, or write into the dashboard, even on the loopback tcp ports.
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -32,6 +37,7 @@
 #include "common/log.h"
 #include "learner/checkpoints.h"
 #include "lang/annotator.h"
+#include "net/curve.h"
 #include "replay/annotations.h"
 #include "replay/batch_builder.h"
 #include "replay/shard.h"
@@ -151,9 +157,11 @@ int cmd_run(int argc, char** argv) {
           "train a LangLfP policy, evaluate it on the standard benchmark and print its table. Reruns reuse data\n"
           "of the same collect/sim settings (other settings are refused) and resume training.\n"
           "Ctrl-C (or SIGINT to this process) ends training with a final checkpoint, then evaluates it;\n"
-          "SIGTERM ends training with a final checkpoint and stops everything without evaluating (exit 143).");
+          "SIGTERM ends training with a final checkpoint and stops everything without evaluating (exit 143).\n"
+          "Every socket of the run is authenticated and encrypted (CURVE): fresh keys, one pair per role, in\n"
+          "<dir>/keys (mode 0700), given to every process; a config naming net.curve_key_dir uses those instead.");
   f.add_config_flags();
-  f.add("dir", "runs/default", "run directory (checkpoints, metrics, results)");
+  f.add("dir", "runs/default", "run directory (checkpoints, metrics, results, CURVE keys)");
   f.add("minutes", "45", "training wall time in minutes");
   f.add("ranks", "1", "learner ranks (mpirun -np N when N > 1)");
   f.add("episodes-per-task", "",
@@ -181,6 +189,17 @@ int cmd_run(int argc, char** argv) {
   if (f.f64("minutes") <= 0) throw FlagError("run: --minutes must be positive");
   std::vector<std::string> common = {"--config", f.str("config")};
   for (const auto& s : f.overrides()) common.insert(common.end(), {"--set", s});
+  // every socket of the run authenticated (CURVE, a key per role): fresh keys for this run in a
+  // directory only this user can enter, unless the config already names a key directory.
+  if (cfg.net().curve_key_dir().empty()) {
+    const std::string keys = fs::absolute(fs::path(dir) / "keys").string();
+    net::curve_keygen(keys);
+    common.insert(common.end(), {"--set", "net.curve_key_dir=" + keys});
+    MCIL_LOG(info) << "run: fresh CURVE keys for the learner, loaders, evaluators and dashboard in " << keys
+                   << " (every process of the run gets net.curve_key_dir)";
+  } else {
+    MCIL_LOG(info) << "run: CURVE keys from net.curve_key_dir=" << cfg.net().curve_key_dir();
+  }
   auto with_common = [&](std::vector<std::string> v) {
     v.insert(v.begin() + 2, common.begin(), common.end());
     return v;

@@ -68,7 +68,7 @@ BatchSender::BatchSender(const proto::Config& cfg, uint32_t loader_id, SenderOpt
     // queue only on live connections, so a vanished rank fails the send and loses its credits.
     r.sock.set(zmq::sockopt::immediate, 1);
     r.sock.set(zmq::sockopt::sndhwm, credits * datasets + 16);
-    curve_client(r.sock, cfg.net());
+    curve_client(r.sock, cfg.net(), Channel::kBatch);  // a loader key; admitted by the rank's allow-list
     connect_or_throw(r.sock, ep, "batch sender");
     ranks_.push_back(std::move(r));
   }
@@ -237,7 +237,7 @@ BatchReceiver::BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions
       datasets_(opt.datasets.empty() ? dataset_names(cfg) : opt.datasets),
       limits_(batch_limits(cfg)),
       hash_(config_hash(cfg)),
-      curve_(ctx_, cfg.net()),
+      curve_(ctx_, cfg.net(), {Channel::kBatch}),
       router_(ctx_, zmq::socket_type::router),
       drops_("learner rank " + std::to_string(rank) + " batches"),
       health_(cfg.net().peer_timeout_ms()),
@@ -252,7 +252,7 @@ BatchReceiver::BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions
   // per connection: what the credits allow plus room for hellos/heartbeats; a sender that ignores
   // credits is held back by TCP, not by our memory.
   router_.set(zmq::sockopt::rcvhwm, cfg.net().batch_credits() * static_cast<int>(datasets_.size()) + 64);
-  curve_.apply(router_);
+  curve_.apply(router_, Channel::kBatch);  // admits loader keys only
   bind_or_throw(router_, endpoint_, "batch receiver");
   endpoint_ = router_.get(zmq::sockopt::last_endpoint);  // the real port when bound to tcp://host:*
   stash_.resize(datasets_.size());

@@ -118,7 +118,8 @@ class BatchReceiver {
   std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }  // loaders as last heard
   int alive_loaders() const { return health_.alive_count(); }
   size_t stashed() const;  // received, not yet taken (bounded by loaders x datasets x credits)
-  uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with unknown keys
+  uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t auth_refused_keys() const { return curve_.refused_keys(); }  // distinct such keys
   // a known sender name heard with a new restart nonce (a restarted loader; logged at info).
   uint64_t restarts() const { return nonces_.restarts(); }
   // pairs of processes found alive together under one sender name (two loaders with one id;

@@ -127,13 +127,17 @@ int cmd_batch_sink(int argc, char** argv) {
 
 int cmd_net_keygen(int argc, char** argv) {
   Flags f("net-keygen",
-          "Write fresh CURVE key pairs (server.pub/.secret, client.pub/.secret) into --dir; point net.curve_key_dir "
-          "at it on every host to authenticate and encrypt all mcil sockets.");
-  f.add("dir", "", "directory to write the keys into (created if missing)");
+          "Write a fresh CURVE key pair for every role (learner, dashboard, loader, evaluator: <role>.pub and "
+          "<role>.secret) into --dir, made private (mode 0700, files 0600); point net.curve_key_dir at it on every "
+          "process to authenticate and encrypt all mcil sockets. Each socket admits one role's keys only "
+          "(net/README.md \"CURVE\"); a process needs its own <role>.secret and the other roles' .pub files.");
+  f.add("dir", "", "directory to write the keys into (created if missing; existing keys there are replaced)");
   if (!f.parse(argc, argv)) return 0;
   if (f.str("dir").empty()) throw FlagError("--dir is required");
   net::curve_keygen(f.str("dir"));
-  std::printf("wrote server and client CURVE key pairs to %s\n", f.str("dir").c_str());
+  std::string roles;
+  for (const char* r : net::kKeyRoles) roles += std::string(roles.empty() ? "" : ", ") + r;
+  std::printf("wrote CURVE key pairs for %s to %s\n", roles.c_str(), f.str("dir").c_str());
   return 0;
 }
 

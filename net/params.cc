@@ -17,7 +17,7 @@ using pb::io::CodedOutputStream;
 
 ParamsPublisher::ParamsPublisher(const proto::Config& cfg, std::string sender, std::string endpoint)
     : endpoint_(endpoint.empty() ? cfg.net().params_endpoint() : std::move(endpoint)),
-      curve_(ctx_, cfg.net()),
+      curve_(ctx_, cfg.net(), {Channel::kParams}),
       xpub_(ctx_, zmq::socket_type::xpub) {
   header_.config_hash = config_hash(cfg);
   header_.sender = std::move(sender);
@@ -26,7 +26,7 @@ ParamsPublisher::ParamsPublisher(const proto::Config& cfg, std::string sender, s
   xpub_.set(zmq::sockopt::xpub_verbose, 1);
   // a slow evaluator drops publications instead of growing our memory (they are latest-wins).
   xpub_.set(zmq::sockopt::sndhwm, 2);
-  curve_.apply(xpub_);
+  curve_.apply(xpub_, Channel::kParams);  // admits evaluator keys only
   bind_or_throw(xpub_, endpoint_, "params publisher");
   kick_rx_ = zmq::socket_t(ctx_, zmq::socket_type::pair);
   kick_tx_ = zmq::socket_t(ctx_, zmq::socket_type::pair);
@@ -102,7 +102,7 @@ ParamsSubscriber::ParamsSubscriber(const proto::Config& cfg, uint64_t layout_has
   set_common_options(sub_, cfg.net());
   sub_.set(zmq::sockopt::conflate, 1);  // keep only the newest publication
   sub_.set(zmq::sockopt::subscribe, "");
-  curve_client(sub_, cfg.net());
+  curve_client(sub_, cfg.net(), Channel::kParams);  // an evaluator key
   connect_or_throw(sub_, endpoint.empty() ? cfg.net().params_endpoint() : endpoint, "params subscriber");
 }
 

@@ -33,6 +33,8 @@ class ParamsPublisher {
   void publish(int64_t step, uint64_t layout_hash, std::span<const float> params);
   uint64_t sent() const { return sent_.load(); }    // publications put on the wire
   uint64_t joins() const { return joins_.load(); }  // subscriptions seen (late joiners)
+  uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t auth_refused_keys() const { return curve_.refused_keys(); }  // distinct such keys
   const std::string& endpoint() const { return endpoint_; }
 
  private:

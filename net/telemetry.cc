@@ -25,7 +25,8 @@ TelemetryPublisher::TelemetryPublisher(const proto::Config& cfg, Stream stream, 
   header_.sender = name_;
   set_common_options(pub_, cfg.net());
   pub_.set(zmq::sockopt::sndhwm, 1000);
-  curve_client(pub_, cfg.net());
+  // the learner's key on the metrics socket, an evaluator's on the results socket
+  curve_client(pub_, cfg.net(), stream == Stream::kMetrics ? Channel::kMetrics : Channel::kResults);
   connect_or_throw(pub_, endpoint_, "telemetry publisher");
   beat_ = std::thread([this] { beat_loop(); });
 }
@@ -92,69 +93,92 @@ void TelemetryPublisher::beat_loop() {
 TelemetryCollector::TelemetryCollector(const proto::Config& cfg, std::string metrics_endpoint,
                                        std::string results_endpoint)
     : hash_(config_hash(cfg)),
-      curve_(ctx_, cfg.net()),
-      sub_(ctx_, zmq::socket_type::sub),
+      curve_(ctx_, cfg.net(), {Channel::kMetrics, Channel::kResults}),
+      metrics_(ctx_, zmq::socket_type::sub),
+      results_(ctx_, zmq::socket_type::sub),
       drops_("telemetry collector"),
       health_(cfg.net().peer_timeout_ms()) {
-  set_common_options(sub_, cfg.net());
-  sub_.set(zmq::sockopt::subscribe, "");
-  curve_.apply(sub_);
-  bind_or_throw(sub_, metrics_endpoint.empty() ? cfg.net().metrics_endpoint() : metrics_endpoint,
-                "telemetry collector");
-  bind_or_throw(sub_, results_endpoint.empty() ? cfg.net().results_endpoint() : results_endpoint,
-                "telemetry collector");
+  // one socket per stream, so that each admits its own client role (the learner's key for
+  // metrics, evaluator keys for results) and takes only its own kind.
+  for (auto* s : {&metrics_, &results_}) {
+    set_common_options(*s, cfg.net());
+    s->set(zmq::sockopt::subscribe, "");
+  }
+  curve_.apply(metrics_, Channel::kMetrics);
+  curve_.apply(results_, Channel::kResults);
+  bind_or_throw(metrics_, metrics_endpoint.empty() ? cfg.net().metrics_endpoint() : metrics_endpoint,
+                "telemetry collector (metrics)");
+  bind_or_throw(results_, results_endpoint.empty() ? cfg.net().results_endpoint() : results_endpoint,
+                "telemetry collector (results)");
 }
 
 TelemetryCollector::~TelemetryCollector() = default;
 
+bool TelemetryCollector::accept(const zmq::message_t& m, Stream stream) {
+  EnvelopeView env;
+  std::string what;
+  Drop d = read_envelope(bytes_of(m), hash_, proto::KIND_UNKNOWN, &env, &what);
+  if (d != Drop::kNone) {
+    drops_.add(d, what);
+    return false;
+  }
+  t_.kind = static_cast<proto::MessageKind>(env.kind);
+  t_.sender.assign(env.sender.substr(0, 128));
+  const void* p = env.payload.data();
+  const int n = static_cast<int>(env.payload.size());
+  const char* where = stream == Stream::kMetrics ? "metrics" : "results";
+  bool ok = false;
+  switch (t_.kind) {
+    case proto::METRICS:
+    case proto::EVAL_RESULT:
+      if ((t_.kind == proto::METRICS) != (stream == Stream::kMetrics)) {
+        // metrics only from the learner's socket, results only from the evaluators'
+        drops_.add(Drop::kKind, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " on the " + where +
+                                    " socket");
+        return false;
+      }
+      ok = t_.kind == proto::METRICS ? t_.metrics.ParseFromArray(p, n) : t_.result.ParseFromArray(p, n);
+      break;
+    case proto::HEARTBEAT:
+      ok = t_.heartbeat.ParseFromArray(p, n);
+      break;
+    case proto::HELLO:
+      ok = t_.hello.ParseFromArray(p, n);
+      break;
+    default:
+      drops_.add(Drop::kKind, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " on the " + where +
+                                  " socket");
+      return false;
+  }
+  if (!ok) {
+    drops_.add(Drop::kPayload, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " does not parse");
+    return false;
+  }
+  health_.heard(t_.sender);
+  if (t_.kind == proto::HEARTBEAT) health_.describe(t_.sender, t_.heartbeat.role(), t_.heartbeat.id());
+  if (t_.kind == proto::HELLO) health_.describe(t_.sender, t_.hello.role(), t_.hello.id());
+  return true;
+}
+
 const Telemetry* TelemetryCollector::next(int timeout_ms) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(std::max(0, timeout_ms));
-  zmq::pollitem_t item{sub_.handle(), 0, ZMQ_POLLIN, 0};
+  zmq::pollitem_t items[2] = {{metrics_.handle(), 0, ZMQ_POLLIN, 0}, {results_.handle(), 0, ZMQ_POLLIN, 0}};
   while (true) {
-    zmq::message_t m;
-    while (sub_.recv(m, zmq::recv_flags::dontwait)) {
-      EnvelopeView env;
-      std::string what;
-      Drop d = read_envelope(bytes_of(m), hash_, proto::KIND_UNKNOWN, &env, &what);
-      if (d != Drop::kNone) {
-        drops_.add(d, what);
-        continue;
+    for (int k = 0; k < 2; ++k) {
+      const int which = (next_socket_ + k) % 2;
+      zmq::socket_t& s = which == 0 ? metrics_ : results_;
+      zmq::message_t m;
+      while (s.recv(m, zmq::recv_flags::dontwait)) {
+        if (accept(m, which == 0 ? Stream::kMetrics : Stream::kResults)) {
+          next_socket_ = (which + 1) % 2;
+          return &t_;
+        }
       }
-      t_.kind = static_cast<proto::MessageKind>(env.kind);
-      t_.sender.assign(env.sender.substr(0, 128));
-      const void* p = env.payload.data();
-      const int n = static_cast<int>(env.payload.size());
-      bool ok = false;
-      switch (t_.kind) {
-        case proto::METRICS:
-          ok = t_.metrics.ParseFromArray(p, n);
-          break;
-        case proto::EVAL_RESULT:
-          ok = t_.result.ParseFromArray(p, n);
-          break;
-        case proto::HEARTBEAT:
-          ok = t_.heartbeat.ParseFromArray(p, n);
-          break;
-        case proto::HELLO:
-          ok = t_.hello.ParseFromArray(p, n);
-          break;
-        default:
-          drops_.add(Drop::kKind, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " on the telemetry socket");
-          continue;
-      }
-      if (!ok) {
-        drops_.add(Drop::kPayload, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " does not parse");
-        continue;
-      }
-      health_.heard(t_.sender);
-      if (t_.kind == proto::HEARTBEAT) health_.describe(t_.sender, t_.heartbeat.role(), t_.heartbeat.id());
-      if (t_.kind == proto::HELLO) health_.describe(t_.sender, t_.hello.role(), t_.hello.id());
-      return &t_;
     }
     const auto now = std::chrono::steady_clock::now();
     if (timeout_ms >= 0 && now >= deadline) return nullptr;
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - now).count();
-    poll_items(&item, 1, timeout_ms < 0 ? 100 : std::max<int64_t>(1, std::min<int64_t>(100, left)));
+    poll_items(items, 2, timeout_ms < 0 ? 100 : std::max<int64_t>(1, std::min<int64_t>(100, left)));
   }
 }
 

@@ -1,7 +1,9 @@
 // metrics, eval results and heartbeats to the dashboard (net/README.md "Telemetry").
 //
-// The dashboard binds one SUB on net.metrics_endpoint and net.results_endpoint; the learner
-// (metrics) and evaluators (results) connect a PUB to it. Either side may start first; a
+// The dashboard binds a SUB on net.metrics_endpoint and another on net.results_endpoint; the
+// learner (metrics) and evaluators (results) connect a PUB to them. With CURVE the metrics socket
+// admits the learner's key only and the results socket evaluator keys only (net/curve.h), and
+// each socket takes only its own kind (besides hello/heartbeat). Either side may start first; a
 // dashboard that joins late sees everything from then on, and every publisher's heartbeat thread
 // says "alive" every net.heartbeat_ms, so health shows up within a heartbeat.
 #pragma once
@@ -23,7 +25,8 @@ enum class Stream { kMetrics, kResults };
 
 class TelemetryPublisher {
  public:
-  // sender name is "<role>-<id>". `endpoint` empty: the stream's net.* endpoint.
+  // sender name is "<role>-<id>". `endpoint` empty: the stream's net.* endpoint. With CURVE it
+  // connects with the stream's client key: the learner's for metrics, an evaluator's for results.
   TelemetryPublisher(const proto::Config& cfg, Stream stream, std::string role, uint32_t id, std::string endpoint = "");
   ~TelemetryPublisher();
   TelemetryPublisher(const TelemetryPublisher&) = delete;
@@ -74,12 +77,18 @@ class TelemetryCollector {
   std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }
   int alive() const { return health_.alive_count(); }
   const DropCounter& drops() const { return drops_; }
+  uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t auth_refused_keys() const { return curve_.refused_keys(); }  // distinct such keys
 
  private:
+  // parses `m`, received on `stream`'s socket, into t_; false (counted in drops_) if refused.
+  bool accept(const zmq::message_t& m, Stream stream);
+
   uint64_t hash_;
   zmq::context_t ctx_{1};
-  CurveServer curve_;
-  zmq::socket_t sub_;
+  CurveServer curve_;            // before the sockets: its ZAP handler must outlive them
+  zmq::socket_t metrics_, results_;
+  int next_socket_ = 0;          // which socket is read first next time (neither starves the other)
   Telemetry t_;
   DropCounter drops_;
   PeerTable health_;

@@ -210,8 +210,8 @@ PY
 then :; else bad "kubernetes manifests (above)"; fi
 
 # ---- 3. dry run of the Slurm scripts with the stubs
-shared="$tmp/shared"; mkdir -p "$shared/keys" "$shared/data/play" "$shared/data/lang"
-for f in server.pub server.secret client.pub client.secret; do echo "fake-key" > "$shared/keys/$f"; done
+shared="$tmp/shared"; keys="$shared/runs/paper/keys"; mkdir -p "$keys" "$shared/data/play" "$shared/data/lang"
+for f in learner dashboard loader evaluator; do echo "fake-key" > "$keys/$f.pub"; echo "fake-key" > "$keys/$f.secret"; done
 touch "$shared/data/play/.mcil-collect-done"; echo x > "$shared/data/lang/annotations.bin"
 run_env=(env PATH="$bin:$PATH" MCIL_SHARED="$shared" MCIL_CLUSTER_DIR="$slurm" MCIL_BIN="$bin/mcil" MCIL_POLL_S=1
          FAKE_LEARNER_ALIVE="$tmp/learner-alive" SLURM_CPUS_ON_NODE=32)
@@ -238,7 +238,7 @@ for r in 0 1 2 3; do
   expect_line "$FAKE_LOG" "learner rank $r on node0$((r + 1)) binds 10.0.0.$((r + 1)) (port 5570 + $r)" \
     "mcil[node0$((r + 1)):$r]"$'\t'"learn" $'\t'"net.batch_endpoint=tcp://10.0.0.$((r + 1)):5570"$'\t' \
     $'\t'"net.learner_ranks=4"$'\t' $'\t'"net.params_endpoint=tcp://10.0.0.1:5571"$'\t' \
-    $'\t'"net.metrics_endpoint=tcp://10.0.0.1:5572" $'\t'"net.curve_key_dir=$shared/keys"$'\t' \
+    $'\t'"net.metrics_endpoint=tcp://10.0.0.1:5572" $'\t'"net.curve_key_dir=$keys"$'\t' \
     $'\t'"--resume"$'\t' $'\t'"--threads"$'\t'"32"$'\t' $'\t'"--loaders"$'\t'"6"$'\t' $'\t'"--checkpoint-dir"$'\t'"$shared/runs/paper/ckpt"$'\t'
 done
 expect_line "$FAKE_LOG" "dashboard on node01 binds the metrics and results ports" \
@@ -263,8 +263,21 @@ expect_line "$FAKE_LOG" "rank 2 on node02 (binds 10.0.0.2:5572)" "mcil[node02:2]
 # errors say what is wrong
 if out="$(env -u MCIL_SHARED PATH="$bin:$PATH" MCIL_CLUSTER_DIR="$slurm" bash "$slurm/learner.sbatch" 2>&1)"; then bad "no MCIL_SHARED accepted"
 elif [[ "$out" == *"set MCIL_SHARED"* ]]; then ok "no MCIL_SHARED: clear error"; else bad "no MCIL_SHARED: $out"; fi
+# no keys yet: learner.sbatch makes them (the stub writes none, so the check after it stops the
+# job, naming the keygen command) in a private directory, before any rank starts
+cat "$FAKE_LOG" >> "$all_calls" 2>/dev/null || true; : > "$FAKE_LOG"
 if out="$("${lenv[@]}" MCIL_KEYS="$tmp/nokeys" bash "$slurm/learner.sbatch" 2>&1)"; then bad "missing CURVE keys accepted"
 elif [[ "$out" == *"net-keygen --dir $tmp/nokeys"* ]]; then ok "missing CURVE keys: clear error"; else bad "missing keys: $out"; fi
+expect_line "$FAKE_LOG" "learner: keys made before the ranks start" $'\t'"net-keygen"$'\t'"--dir"$'\t'"$tmp/nokeys"
+if grep -q '^srun' "$FAKE_LOG"; then bad "learner started ranks without keys"; else ok "learner: no rank starts without keys"; fi
+if [ "$(stat -c %a "$tmp/nokeys" 2>/dev/null)" = 700 ]; then ok "key directory is private (0700)"
+else bad "key directory $tmp/nokeys: mode $(stat -c %a "$tmp/nokeys" 2>&1)"; fi
+# a loader's or evaluator's job checks for its own role's secret
+rm -f "$keys/loader.secret"
+if out="$("${run_env[@]}" SLURM_JOB_ID=1004 SLURM_NTASKS=1 MCIL_WAIT_ENDPOINTS_S=5 bash "$slurm/loaders.sbatch" 2>&1)"; then
+  bad "loaders ran without loader.secret"
+elif [[ "$out" == *"$keys/loader.secret is missing"* ]]; then ok "loaders: missing loader.secret named"; else bad "loaders without loader.secret: $out"; fi
+echo "fake-key" > "$keys/loader.secret"
 cat "$FAKE_LOG" >> "$all_calls" 2>/dev/null || true; : > "$FAKE_LOG"
 if "${lenv[@]}" MCIL_CURVE=0 bash "$slurm/learner.sbatch" >/dev/null 2>&1 && ! grep -q curve_key_dir "$FAKE_LOG"; then
   ok "MCIL_CURVE=0: no net.curve_key_dir"; else bad "MCIL_CURVE=0 still sets keys or failed"; fi
@@ -278,7 +291,7 @@ for k in 0 1 2 3 4 5; do
   r=$((k % 4))
   expect_line "$FAKE_LOG" "loader $k -> rank $r (tcp://10.0.0.$((r + 1)):$((5570 + r)))" \
     $'\t'"loader"$'\t'"--loader-id"$'\t'"$k"$'\t' "net.learner_ranks=1"$'\t' \
-    "net.batch_endpoint=tcp://10.0.0.$((r + 1)):$((5570 + r))" "net.curve_key_dir=$shared/keys" "replay.play_dir=$shared/data/play"
+    "net.batch_endpoint=tcp://10.0.0.$((r + 1)):$((5570 + r))" "net.curve_key_dir=$keys" "replay.play_dir=$shared/data/play"
 done
 # a failing loader is restarted, then given up with a message
 if out="$("${denv[@]}" SLURM_NTASKS=1 FAKE_MCIL_RC=1 MCIL_MAX_RESTARTS=2 MCIL_RESTART_DELAY_S=0 bash "$slurm/loaders.sbatch" 2>&1)"; then
@@ -311,14 +324,10 @@ expect_line "$FAKE_LOG" "evaluator: eval --live, params from rank 0, results to 
 rm -f "$tmp/learner-alive"
 
 # collect.sbatch and annotate.sbatch
-rm -rf "$shared/keys" "$shared/data"; mkdir -p "$shared/keys"; cat "$FAKE_LOG" >> "$all_calls" 2>/dev/null || true; : > "$FAKE_LOG"
+rm -rf "$shared/data"; cat "$FAKE_LOG" >> "$all_calls" 2>/dev/null || true; : > "$FAKE_LOG"
 cenv=("${run_env[@]}" SLURM_JOB_ID=1001 SLURM_JOB_NODELIST=node01 SLURM_NTASKS=1 FAKE_HOSTS=node01)
-# the stub keygen writes nothing, so collect must stop at the key check with the keygen command
-if out="$("${cenv[@]}" bash "$slurm/collect.sbatch" 2>&1)"; then bad "collect went on without keys"
-else expect_line "$FAKE_LOG" "collect: keys made first" $'\t'"net-keygen"$'\t'"--dir"$'\t'"$shared/keys"; fi
-for f in server.pub server.secret client.pub client.secret; do echo "fake-key" > "$shared/keys/$f"; done
-cat "$FAKE_LOG" >> "$all_calls" 2>/dev/null || true; : > "$FAKE_LOG"
 if out="$("${cenv[@]}" bash "$slurm/collect.sbatch" 2>&1)"; then ok "collect.sbatch ran"; else bad "collect.sbatch failed: $out"; fi
+if grep -q "net-keygen" "$FAKE_LOG"; then bad "collect made keys (learner.sbatch does)"; else ok "collect needs no keys"; fi
 expect_line "$FAKE_LOG" "collect: paper config, 32 actors" $'\t'"collect"$'\t'"--config"$'\t'"paper"$'\t' "--out"$'\t'"$shared/data/play"$'\t'"--actors"$'\t'"32"
 if out="$("${cenv[@]}" bash "$slurm/annotate.sbatch" 2>&1)"; then ok "annotate.sbatch ran"; else bad "annotate.sbatch failed: $out"; fi
 expect_line "$FAKE_LOG" "annotate: play -> annotations" $'\t'"annotate"$'\t' "--play"$'\t'"$shared/data/play" "--out"$'\t'"$shared/data/lang/annotations.bin"

@@ -80,6 +80,34 @@ TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
   for (std::string l; std::getline(in, l);) lines += !l.empty();
   EXPECT_EQ(lines, 18);
   ASSERT_TRUE(fs::exists(d + "/ann.bin"));
+  // authenticated by default: the run made a key pair per role in a directory only this user can
+  // enter, and gave every child it started that directory (the learner then trained on the loaders'
+  // batches, over CURVE: its checkpoints below are of steps > 0)
+  const std::string keys = d + "/run/keys";
+  EXPECT_EQ(fs::status(keys).permissions() & fs::perms::all, fs::perms::owner_all) << keys << " is not mode 0700";
+  for (const char* role : {"learner", "dashboard", "loader", "evaluator"})
+    for (const char* ext : {".pub", ".secret"}) {
+      const std::string f = keys + "/" + role + ext;
+      EXPECT_TRUE(fs::exists(f)) << f;
+      EXPECT_EQ(fs::status(f).permissions() & (fs::perms::group_all | fs::perms::others_all), fs::perms::none) << f;
+    }
+  {
+    // "run: <mcil binary> <command> ..." for every child (deploy/run.cc spawn_logged)
+    const std::string exe = fs::canonical(MCIL_BINARY_DIR "/mcil").string() + " ";
+    std::ifstream first_log(d + "/log.txt");
+    int children = 0;
+    bool learn = false, loader = false, live = false;
+    for (std::string line; std::getline(first_log, line);) {
+      if (line.find("run: ") == std::string::npos || line.find(exe) == std::string::npos) continue;
+      ++children;
+      learn |= line.find(exe + "learn ") != std::string::npos;
+      loader |= line.find(exe + "loader ") != std::string::npos;
+      live |= line.find(exe + "eval ") != std::string::npos && line.find(" --live ") != std::string::npos;
+      EXPECT_NE(line.find("--set net.curve_key_dir=" + keys), std::string::npos) << "a child without the keys: " << line;
+    }
+    EXPECT_GE(children, 6) << "collect, annotate, the loaders, the live evaluator, learn and eval";
+    EXPECT_TRUE(learn && loader && live) << "learn " << learn << ", loader " << loader << ", eval --live " << live;
+  }
   // what the first run's learner left: its checkpoints (the newest is the one a rerun resumes
   // from) and its metrics file (<checkpoint dir>/metrics.tsv)
   const std::string ckdir = d + "/run/ckpt", metrics = ckdir + "/metrics.tsv";

@@ -6,9 +6,13 @@
 #include <chrono>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
 #include <set>
 #include <thread>
 #include <tuple>
+#include <utility>
 #include <vector>
 
 #include "net/batch_channel.h"
@@ -358,57 +362,389 @@ TEST(Telemetry, LateDashboardGetsMetricsResultsAndHealth) {
   EXPECT_EQ(dash.drops().total(), 0u);
 }
 
-// with net.curve_key_dir, only holders of the client key get through; strangers are refused.
-TEST(Curve, OnlyAuthorizedClientsDeliver) {
-  const std::string dir = "/tmp/mcil-net-" + std::to_string(getpid()) + "-keys";
-  const std::string stranger = dir + "-stranger";
-  curve_keygen(dir);
-  curve_keygen(stranger);
-  // the stranger knows the server's public key but has its own client pair.
-  std::filesystem::copy_file(dir + "/server.pub", stranger + "/server.pub",
-                             std::filesystem::copy_options::overwrite_existing);
-  EXPECT_EQ(std::filesystem::status(dir + "/client.secret").permissions() & std::filesystem::perms::others_read,
-            std::filesystem::perms::none);
-  const auto cfg = test_config("curve", {"net.curve_key_dir=" + dir});
-  auto bad_cfg = cfg;
-  bad_cfg.mutable_net()->set_curve_key_dir(stranger);
-  auto plain_cfg = cfg;
-  plain_cfg.mutable_net()->set_curve_key_dir("");
-  BatchReceiver rx(cfg, 0);
-  std::atomic<int> bad_sent{0}, plain_sent{0};
-  std::atomic<bool> stop{false};
-  auto intruder = [&](proto::Config c, std::atomic<int>* n) {
-    BatchSender tx(c, 66);
-    SyntheticBatch g(c, "play_goal", proto::GOAL_STATE, proto::OBS_STATE, 4);
-    while (!stop)
-      if (tx.send(g.view(), 50) >= 0) ++*n;
+// ---------------------------------------------------------------------------------------------
+// CURVE (net/README.md "CURVE"): each binding socket admits one role's keys. For each socket a
+// client with a stranger's key (a valid CURVE key on no allow-list), with another role's key,
+// expecting a fake server key, or without CURVE gets nothing delivered; the role's own key works;
+// and a server with a key of its own (an impostor) gets nothing from a genuine client.
+
+// a key set (`mcil net-keygen`) in a private directory for one test, an unrelated key set
+// (strangers and impostors), and copies of the first that differ from it in chosen files.
+class TestKeys {
+ public:
+  explicit TestKeys(const std::string& tag)
+      : dir_("/tmp/mcil-net-" + std::to_string(getpid()) + "-" + tag + "-keys"), other_(dir_ + "-other") {
+    curve_keygen(dir_);
+    curve_keygen(other_);
+  }
+  ~TestKeys() {
+    std::error_code ec;
+    for (const auto& d : made_) std::filesystem::remove_all(d, ec);
+    std::filesystem::remove_all(dir_, ec);
+    std::filesystem::remove_all(other_, ec);
+  }
+  const std::string& dir() const { return dir_; }
+  const std::string& other() const { return other_; }
+
+  // a copy of the key set (only the files in `keep`, when given) with each (file, source) of
+  // `replace` copied over it.
+  std::string variant(const std::string& name, const std::vector<std::pair<std::string, std::string>>& replace,
+                      const std::vector<std::string>& keep = {}) {
+    namespace fs = std::filesystem;
+    const std::string d = dir_ + "-" + name;
+    fs::remove_all(d);
+    fs::create_directories(d);
+    for (const auto& e : fs::directory_iterator(dir_)) {
+      const std::string f = e.path().filename().string();
+      if (keep.empty() || std::find(keep.begin(), keep.end(), f) != keep.end()) fs::copy_file(e.path(), d + "/" + f);
+    }
+    for (const auto& [file, from] : replace) {
+      fs::remove(d + "/" + file);
+      fs::copy_file(from, d + "/" + file);
+    }
+    made_.push_back(d);
+    return d;
+  }
+  // `role`'s pair is the unrelated set's: a valid CURVE key that no socket admits.
+  std::string stranger(const std::string& role) { return swapped("stranger-" + role, role, other_, role); }
+  // `role`'s pair is this set's pair of `as`: the valid key of another role.
+  std::string as(const std::string& role, const std::string& other_role) {
+    return swapped(role + "-as-" + other_role, role, dir_, other_role);
+  }
+  // `server`'s public key is another one: its clients expect a fake server.
+  std::string fake_server(const std::string& server) {
+    return variant("fake-" + server, {{server + ".pub", other_ + "/" + server + ".pub"}});
+  }
+  // `server`'s pair is another one: a server that no client expects (the other roles' keys as they are).
+  std::string impostor(const std::string& server) { return swapped("impostor-" + server, server, other_, server); }
+  // just `files` of the set: what one role's process needs.
+  std::string only(const std::string& name, const std::vector<std::string>& files) {
+    return variant("only-" + name, {}, files);
+  }
+
+ private:
+  std::string swapped(const std::string& name, const std::string& role, const std::string& from_dir,
+                      const std::string& from_role) {
+    return variant(name, {{role + ".pub", from_dir + "/" + from_role + ".pub"},
+                          {role + ".secret", from_dir + "/" + from_role + ".secret"}});
+  }
+  std::string dir_, other_;
+  std::vector<std::string> made_;
+};
+
+proto::Config with_keys(proto::Config c, const std::string& dir) {
+  c.mutable_net()->set_curve_key_dir(dir);
+  return c;
+}
+
+// waits up to `limit` for `done()`.
+template <class F>
+bool eventually(F done, std::chrono::milliseconds limit) {
+  const auto until = std::chrono::steady_clock::now() + limit;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() >= until) return false;
+    std::this_thread::sleep_for(10ms);
+  }
+  return true;
+}
+
+// a loader of config `c` sending play_goal batches until `stop`; `sent` counts those a rank took.
+void send_until(const proto::Config& c, uint32_t id, std::atomic<bool>* stop, std::atomic<int>* sent) {
+  BatchSender tx(c, id);
+  SyntheticBatch g(c, "play_goal", proto::GOAL_STATE, proto::OBS_STATE, 4);
+  while (!*stop)
+    if (tx.send(g.view(), 50) >= 0) ++*sent;
+}
+
+TEST(Curve, KeygenWritesAPrivatePairPerRoleAndMissingKeysAreNamed) {
+  namespace fs = std::filesystem;
+  TestKeys keys("curve-keygen");
+  EXPECT_EQ(fs::status(keys.dir()).permissions() & fs::perms::all, fs::perms::owner_all) << "the directory is 0700";
+  std::set<std::string> seen;
+  for (const char* role : kKeyRoles)
+    for (const char* ext : {".pub", ".secret"}) {
+      const std::string f = keys.dir() + "/" + role + ext;
+      ASSERT_TRUE(fs::exists(f)) << f;
+      EXPECT_EQ(fs::status(f).permissions() & fs::perms::all, fs::perms::owner_read | fs::perms::owner_write) << f;
+      std::ifstream in(f);
+      std::string k;
+      in >> k;
+      EXPECT_EQ(k.size(), 40u) << f;
+      EXPECT_TRUE(seen.insert(k).second) << "the same key twice: " << f;
+    }
+  EXPECT_EQ(seen.size(), 8u);
+
+  const auto cfg = test_config("curve-keygen");
+  auto expect_error = [](auto make, const std::string& want) {
+    try {
+      make();
+      ADD_FAILURE() << "no error; wanted one naming " << want;
+    } catch (const NetError& e) {
+      EXPECT_NE(std::string(e.what()).find(want), std::string::npos) << e.what();
+    }
   };
-  std::thread t1(intruder, bad_cfg, &bad_sent), t2(intruder, plain_cfg, &plain_sent);
-  std::thread good(send_batches, cfg, 7, 10, nullptr, "");
-  for (int i = 0; i < 10; ++i) {
+  // each side names the file it lacks: a learner rank its secret, a loader the learner's public
+  // key, the params publisher the evaluators' key, the dashboard its secret
+  expect_error([&] { BatchReceiver r(with_keys(cfg, keys.only("no-learner-secret", {"loader.pub"})), 0); },
+               "learner.secret");
+  expect_error([&] { BatchSender s(with_keys(cfg, keys.only("no-learner-pub", {"loader.secret"})), 1); },
+               "learner.pub");
+  expect_error([&] { ParamsPublisher p(with_keys(cfg, keys.only("no-evaluator-pub", {"learner.secret"}))); },
+               "evaluator.pub");
+  expect_error(
+      [&] { TelemetryCollector c(with_keys(cfg, keys.only("no-dashboard-secret", {"learner.pub", "evaluator.pub"}))); },
+      "dashboard.secret");
+  // a damaged key is named
+  const std::string damaged = keys.variant("damaged", {});
+  {
+    std::ofstream out(damaged + "/loader.pub", std::ios::trunc);
+    out << "not a key\n";
+  }
+  expect_error([&] { BatchReceiver r(with_keys(cfg, damaged), 0); }, "loader.pub is not a 40-character z85 key");
+  // a directory of the old layout (one client pair for every role) says to make per-role keys
+  const std::string old = keys.dir() + "-old";
+  fs::create_directories(old);
+  for (const char* f : {"server.pub", "server.secret", "client.pub", "client.secret"})
+    fs::copy_file(keys.dir() + "/loader" + (std::string(f).find(".pub") != std::string::npos ? ".pub" : ".secret"),
+                  old + "/" + f, fs::copy_options::overwrite_existing);
+  expect_error([&] { BatchReceiver r(with_keys(cfg, old), 0); }, "old layout");
+  fs::remove_all(old);
+}
+
+// the batch socket (learner rank): loader keys only.
+TEST(Curve, BatchSocketTakesLoaderKeysOnly) {
+  TestKeys keys("curve-batch");
+  const auto cfg = test_config("curve-batch", {"net.curve_key_dir=" + keys.dir()});
+  BatchReceiver rx(cfg, 0);
+  struct Intruder {
+    std::string what;
+    proto::Config cfg;
+    std::atomic<int> sent{0};
+  };
+  std::vector<std::unique_ptr<Intruder>> intruders;
+  auto add = [&](const std::string& what, const std::string& dir) {
+    auto i = std::make_unique<Intruder>();
+    i->what = what;
+    i->cfg = with_keys(cfg, dir);
+    intruders.push_back(std::move(i));
+  };
+  add("a stranger's loader key", keys.stranger("loader"));
+  add("an evaluator's key", keys.as("loader", "evaluator"));
+  add("the dashboard's key", keys.as("loader", "dashboard"));
+  add("a fake learner key (it expects another server)", keys.fake_server("learner"));
+  add("no CURVE", "");
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> threads;
+  for (size_t k = 0; k < intruders.size(); ++k)
+    threads.emplace_back(send_until, intruders[k]->cfg, uint32_t(60 + k), &stop, &intruders[k]->sent);
+  // the loader holds its own secret and the learner's public key, nothing else
+  const auto loader_cfg = with_keys(cfg, keys.only("loader", {"loader.secret", "learner.pub"}));
+  std::thread good(send_batches, loader_cfg, 7, 10, nullptr, "");
+  int delivered = 0;  // (no ASSERT while threads run: they must be joined)
+  for (; delivered < 10; ++delivered) {
     const BatchView* v = rx.next("", 5000);
-    ASSERT_NE(v, nullptr);
+    if (!v) break;
     EXPECT_EQ(v->loader_id, 7u);
   }
+  EXPECT_EQ(delivered, 10) << "the loader's batches did not all arrive";
   good.join();
-  EXPECT_EQ(rx.next("", 500), nullptr);
+  // the three keys of no loader were refused by the rank's ZAP handler, each retrying
+  EXPECT_TRUE(eventually([&] { return rx.auth_refused_keys() >= 3; }, 5000ms)) << rx.auth_refused_keys();
+  EXPECT_EQ(rx.next("", 300), nullptr) << "a batch from an intruder";
   stop = true;
-  t1.join();
-  t2.join();
-  EXPECT_EQ(bad_sent.load(), 0);
-  EXPECT_EQ(plain_sent.load(), 0);
-  EXPECT_GE(rx.auth_refused(), 1u);
-  // a missing key file is named.
-  auto missing = cfg;
-  missing.mutable_net()->set_curve_key_dir(dir + "-nowhere");
-  try {
-    BatchReceiver r2(missing, 3);
-    FAIL() << "no exception";
-  } catch (const NetError& e) {
-    EXPECT_NE(std::string(e.what()).find("server.secret"), std::string::npos) << e.what();
+  for (auto& t : threads) t.join();
+  for (const auto& i : intruders) EXPECT_EQ(i->sent.load(), 0) << i->what << " got credit";
+  EXPECT_EQ(rx.batches(), 10u);
+  // the fake-server client and the plain one never got as far as the key check
+  EXPECT_EQ(rx.auth_refused_keys(), 3u);
+  for (const auto& p : rx.peers()) EXPECT_EQ(p.sender(), "loader-7") << "an intruder was heard";
+
+  // an impostor rank (a learner key pair of its own) gets nothing from a genuine loader
+  BatchReceiver fake(with_keys(cfg, keys.impostor("learner")), 0,
+                     ReceiverOptions{cfg.net().batch_endpoint() + "-impostor", {}});
+  auto to_fake_cfg = with_keys(cfg, keys.dir());
+  to_fake_cfg.mutable_net()->set_batch_endpoint(fake.endpoint());
+  std::atomic<bool> stop_fake{false};
+  std::atomic<int> to_fake{0};
+  std::thread victim(send_until, to_fake_cfg, uint32_t(8), &stop_fake, &to_fake);
+  int got = 0;
+  const auto until = std::chrono::steady_clock::now() + 500ms;
+  while (std::chrono::steady_clock::now() < until) got += fake.next("", 20) != nullptr;
+  stop_fake = true;
+  victim.join();
+  EXPECT_EQ(got, 0) << "an impostor rank received batches";
+  EXPECT_EQ(to_fake.load(), 0) << "a genuine loader took credit from an impostor";
+  EXPECT_TRUE(fake.peers().empty()) << "the impostor heard the loader";
+}
+
+// the params publisher (learner rank 0): evaluator keys only; a loader key cannot subscribe.
+TEST(Curve, ParamsGoToEvaluatorKeysOnly) {
+  TestKeys keys("curve-params");
+  const auto cfg = test_config("curve-params", {"net.curve_key_dir=" + keys.dir()});
+  // the publisher needs only the learner's secret and the evaluators' public key
+  ParamsPublisher pub(with_keys(cfg, keys.only("learner", {"learner.secret", "evaluator.pub"})));
+  std::vector<std::pair<std::string, std::unique_ptr<ParamsSubscriber>>> intruders;
+  auto add = [&](const std::string& what, const std::string& dir) {
+    intruders.emplace_back(what, std::make_unique<ParamsSubscriber>(with_keys(cfg, dir)));
+  };
+  add("a stranger's evaluator key", keys.stranger("evaluator"));
+  add("a loader's key", keys.as("evaluator", "loader"));
+  add("the dashboard's key", keys.as("evaluator", "dashboard"));
+  add("a fake learner key (it expects another server)", keys.fake_server("learner"));
+  add("no CURVE", "");
+  ParamsSubscriber sub(with_keys(cfg, keys.only("evaluator", {"evaluator.secret", "learner.pub"})));
+  const std::vector<float> p(64, 0.25f);
+  pub.publish(1, 7, p);
+  const ParamsView* v = sub.next(5000);
+  ASSERT_NE(v, nullptr) << "an evaluator key got no parameters";
+  EXPECT_EQ(v->step, 1);
+  EXPECT_TRUE(eventually([&] { return pub.auth_refused_keys() >= 3; }, 5000ms)) << pub.auth_refused_keys();
+  // a second publication; a subscriber that had got in would also have been re-sent the first
+  pub.publish(2, 7, p);
+  v = sub.next(5000);
+  ASSERT_NE(v, nullptr);
+  EXPECT_EQ(v->step, 2);
+  std::vector<int> got(intruders.size(), 0);
+  const auto until = std::chrono::steady_clock::now() + 300ms;
+  while (std::chrono::steady_clock::now() < until)
+    for (size_t i = 0; i < intruders.size(); ++i) got[i] += intruders[i].second->next(10) != nullptr;
+  for (size_t i = 0; i < intruders.size(); ++i) EXPECT_EQ(got[i], 0) << intruders[i].first << " got parameters";
+  EXPECT_EQ(pub.auth_refused_keys(), 3u);
+
+  // an impostor publisher (a learner key pair of its own) gets no evaluator to take its parameters
+  const std::string fake_ep = cfg.net().params_endpoint() + "-impostor";
+  ParamsPublisher fake(with_keys(cfg, keys.impostor("learner")), "learner-0", fake_ep);
+  ParamsSubscriber victim(cfg, 0, fake_ep);
+  fake.publish(3, 7, p);
+  EXPECT_EQ(victim.next(500), nullptr) << "an evaluator took parameters from an impostor";
+  EXPECT_EQ(fake.joins(), 0u) << "an evaluator subscribed to an impostor";
+}
+
+// the dashboard's socket of `stream` admits `role`'s key only: publishers with a stranger's key,
+// with each of `wrong_roles`' keys, expecting a fake dashboard key or without CURVE deliver
+// nothing, not even a hello; the right key may not send the other stream's kind; an impostor
+// dashboard hears nothing from a genuine publisher.
+void expect_dashboard_takes_only(const std::string& tag, Stream stream, const std::string& role,
+                                 const std::vector<std::string>& wrong_roles) {
+  TestKeys keys(tag);
+  const auto cfg = test_config(tag, {"net.curve_key_dir=" + keys.dir()});
+  TelemetryCollector dash(with_keys(cfg, keys.only("dashboard", {"dashboard.secret", "learner.pub", "evaluator.pub"})));
+  std::vector<std::pair<std::string, std::unique_ptr<TelemetryPublisher>>> intruders;
+  uint32_t id = 60;
+  auto add = [&](const std::string& what, const std::string& dir) {
+    intruders.emplace_back(what, std::make_unique<TelemetryPublisher>(with_keys(cfg, dir), stream, "intruder", id++));
+  };
+  add("a stranger's " + role + " key", keys.stranger(role));
+  for (const auto& w : wrong_roles) add("the " + w + "'s key", keys.as(role, w));
+  add("a fake dashboard key (it expects another server)", keys.fake_server("dashboard"));
+  add("no CURVE", "");
+  TelemetryPublisher good(with_keys(cfg, keys.only(role, {role + ".secret", "dashboard.pub"})), stream, role, 0);
+  const proto::MessageKind own = stream == Stream::kMetrics ? proto::METRICS : proto::EVAL_RESULT;
+  auto publish = [&](TelemetryPublisher& to, int64_t i, bool own_kind) {
+    if ((stream == Stream::kMetrics) == own_kind) {
+      proto::Metrics m;
+      m.set_step(i);
+      to.send(m);
+    } else {
+      proto::EvalResult r;
+      r.set_param_step(i);
+      r.set_task("open_drawer");
+      to.send(r);
+    }
+  };
+  std::map<std::string, int> heard;  // messages (hello, heartbeats, own kind) by sender
+  auto count = [&](const std::string& who) {
+    auto it = heard.find(who);
+    return it == heard.end() ? 0 : it->second;
+  };
+  const uint64_t refused_want = 1 + wrong_roles.size();  // the stranger and each wrong role
+  auto deadline = std::chrono::steady_clock::now() + 10s;
+  bool settled = false;
+  for (int64_t i = 1; std::chrono::steady_clock::now() < deadline; ++i) {
+    publish(good, i, true);
+    for (auto& in : intruders) publish(*in.second, i, true);
+    while (const Telemetry* t = dash.next(20)) {
+      ++heard[t->sender];
+      EXPECT_TRUE(t->kind == own || t->kind == proto::HELLO || t->kind == proto::HEARTBEAT) << t->kind;
+    }
+    if (!settled && count(good.name()) > 0 && dash.auth_refused_keys() >= refused_want) {
+      settled = true;
+      deadline = std::chrono::steady_clock::now() + 300ms;  // then a while longer: nothing else comes
+    }
   }
-  std::filesystem::remove_all(dir);
-  std::filesystem::remove_all(stranger);
+  EXPECT_TRUE(settled) << "heard the " << role << " " << count(good.name()) << " times, refused "
+                       << dash.auth_refused_keys() << " keys";
+  EXPECT_GT(count(good.name()), 0) << "the " << role << "'s key delivered nothing";
+  for (const auto& in : intruders) EXPECT_EQ(count(in.second->name()), 0) << in.first << " delivered";
+  EXPECT_EQ(heard.size(), 1u) << "someone besides the " << role << " was heard";
+  EXPECT_EQ(dash.auth_refused_keys(), refused_want);
+  EXPECT_EQ(dash.drops().total(), 0u);
+  // the right key, the other stream's kind: dropped by name
+  publish(good, 1, false);
+  const auto kinds_until = std::chrono::steady_clock::now() + 3s;
+  while (dash.drops().count(Drop::kKind) == 0 && std::chrono::steady_clock::now() < kinds_until)
+    if (const Telemetry* t = dash.next(20)) EXPECT_TRUE(t->kind == proto::HELLO || t->kind == proto::HEARTBEAT) << t->kind;
+  EXPECT_EQ(dash.drops().count(Drop::kKind), 1u) << "the other stream's kind was not refused";
+
+  // an impostor dashboard (a dashboard key pair of its own) hears nothing from a genuine publisher
+  const std::string fake_metrics = cfg.net().metrics_endpoint() + "-impostor",
+                    fake_results = cfg.net().results_endpoint() + "-impostor";
+  TelemetryCollector fake(with_keys(cfg, keys.impostor("dashboard")), fake_metrics, fake_results);
+  TelemetryPublisher victim(cfg, stream, role, 1, stream == Stream::kMetrics ? fake_metrics : fake_results);
+  int to_fake = 0;
+  const auto until = std::chrono::steady_clock::now() + 500ms;
+  for (int64_t i = 1; std::chrono::steady_clock::now() < until; ++i) {
+    publish(victim, i, true);
+    to_fake += fake.next(20) != nullptr;
+  }
+  EXPECT_EQ(to_fake, 0) << "a genuine " << role << " talked to an impostor dashboard";
+  EXPECT_TRUE(fake.peers().empty());
+}
+
+// the dashboard's metrics socket: the learner's key only.
+TEST(Curve, MetricsSocketTakesTheLearnerKeyOnly) {
+  expect_dashboard_takes_only("curve-metrics", Stream::kMetrics, "learner", {"evaluator", "loader"});
+}
+
+// the dashboard's results socket: evaluator keys only.
+TEST(Curve, ResultsSocketTakesEvaluatorKeysOnly) {
+  expect_dashboard_takes_only("curve-results", Stream::kResults, "evaluator", {"learner", "loader"});
+}
+
+// further keys (<role>.<name>.pub beside the role's own) are admitted as that role, and only there.
+TEST(Curve, FurtherKeysAreAdmittedForTheirRoleOnly) {
+  TestKeys keys("curve-extra");
+  const std::string node7_pub = keys.other() + "/loader.pub";  // a loader's own pair, from elsewhere
+  const auto cfg = test_config("curve-extra");
+  BatchReceiver admits(with_keys(cfg, keys.variant("as-loader", {{"loader.node7.pub", node7_pub}})), 0,
+                       ReceiverOptions{cfg.net().batch_endpoint() + "-a", {}});
+  BatchReceiver refuses(with_keys(cfg, keys.variant("as-evaluator", {{"evaluator.node7.pub", node7_pub}})), 0,
+                        ReceiverOptions{cfg.net().batch_endpoint() + "-b", {}});
+  const std::string node7 = keys.variant("node7", {{"loader.secret", keys.other() + "/loader.secret"}});
+  auto to = [&](const std::string& endpoint) {
+    auto c = with_keys(cfg, node7);
+    c.mutable_net()->set_batch_endpoint(endpoint);
+    return c;
+  };
+  std::atomic<bool> stop{false};
+  std::atomic<int> to_a{0}, to_b{0};
+  std::thread ta(send_until, to(admits.endpoint()), uint32_t(71), &stop, &to_a);
+  std::thread tb(send_until, to(refuses.endpoint()), uint32_t(72), &stop, &to_b);
+  int got_a = 0, got_b = 0;
+  auto until = std::chrono::steady_clock::now() + 5s;
+  while (std::chrono::steady_clock::now() < until && (got_a < 3 || refuses.auth_refused_keys() == 0)) {
+    got_a += admits.next("", 10) != nullptr;
+    got_b += refuses.next("", 10) != nullptr;
+  }
+  until = std::chrono::steady_clock::now() + 200ms;
+  while (std::chrono::steady_clock::now() < until) got_b += refuses.next("", 10) != nullptr;
+  stop = true;
+  ta.join();
+  tb.join();
+  EXPECT_GE(got_a, 3) << "loader.node7.pub did not admit its loader";
+  EXPECT_EQ(got_b, 0) << "evaluator.node7.pub admitted a loader to the batch socket";
+  EXPECT_EQ(to_b.load(), 0);
+  EXPECT_EQ(refuses.auth_refused_keys(), 1u);
 }
 
 // a loader restarted under its id (new nonce, the old one silent) is a restart; two processes

@@ -41,4 +41,4 @@ spec:
         - name: config
           configMap: {name: mcil-config}
         - name: keys
-          secret: {secretName: mcil-curve, defaultMode: 0400}
+          secret: {secretName: mcil-keys-evaluator, defaultMode: 0400}

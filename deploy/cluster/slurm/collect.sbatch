@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# step 1 of a cluster run: CURVE keys (once) and the play shards of the paper config.
+# step 1 of a cluster run: the play shards of the paper config (the CURVE keys are made by
+# learner.sbatch, the first job that talks over the network).
 #SBATCH --job-name=mcil-collect
 #SBATCH --nodes=1
 #SBATCH --ntasks=1
@@ -18,10 +19,6 @@ export MCIL_CLUSTER_DIR
 source "$MCIL_CLUSTER_DIR/common.sh"
 
 mkdir -p "$MCIL_RUN" "$(dirname "$MCIL_PLAY")"
-if [ "$MCIL_CURVE" = 1 ] && [ ! -s "$MCIL_KEYS/client.secret" ]; then
-  "$MCIL_BIN" net-keygen --dir "$MCIL_KEYS"
-fi
-mcil_check_keys
 
 # a finished collection is kept: the marker is written only after collect succeeded.
 if [ -f "$MCIL_PLAY/.mcil-collect-done" ]; then

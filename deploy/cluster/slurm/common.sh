@@ -9,8 +9,10 @@
 #   MCIL_PLAY          play shards          (default: $MCIL_SHARED/data/play)
 #   MCIL_ANNOTATIONS   annotation file      (default: $MCIL_SHARED/data/lang/annotations.bin)
 #   MCIL_RUN           checkpoints, logs, endpoints, results (default: $MCIL_SHARED/runs/paper)
-#   MCIL_CURVE         1: CURVE authentication and encryption on every socket (default: 1)
-#   MCIL_KEYS          CURVE key directory  (default: $MCIL_SHARED/keys)
+#   MCIL_CURVE         1: CURVE authentication and encryption on every socket, a key pair per
+#                      role with an allow-list per socket (net/README.md "CURVE") (default: 1)
+#   MCIL_KEYS          CURVE key directory, mode 0700; learner.sbatch makes the keys there before
+#                      its ranks start, once (delete it for new keys) (default: $MCIL_RUN/keys)
 #   MCIL_BATCH_PORT    learner rank r binds this + r (default: 5570)
 #   MCIL_PARAMS_PORT / MCIL_METRICS_PORT / MCIL_RESULTS_PORT   (defaults: 5571 / 5572 / 5573)
 #   MCIL_RANKS_PER_NODE  learner ranks per node (default: 1; the learner is CPU C++ today)
@@ -28,7 +30,7 @@ MCIL_PLAY="${MCIL_PLAY:-$MCIL_SHARED/data/play}"
 MCIL_ANNOTATIONS="${MCIL_ANNOTATIONS:-$MCIL_SHARED/data/lang/annotations.bin}"
 MCIL_RUN="${MCIL_RUN:-$MCIL_SHARED/runs/paper}"
 MCIL_CURVE="${MCIL_CURVE:-1}"
-MCIL_KEYS="${MCIL_KEYS:-$MCIL_SHARED/keys}"
+MCIL_KEYS="${MCIL_KEYS:-$MCIL_RUN/keys}"
 MCIL_BATCH_PORT="${MCIL_BATCH_PORT:-5570}"
 MCIL_PARAMS_PORT="${MCIL_PARAMS_PORT:-5571}"
 MCIL_METRICS_PORT="${MCIL_METRICS_PORT:-5572}"
@@ -74,12 +76,33 @@ mcil_check_ports() {
   done
 }
 
-# CURVE keys must exist before anything binds or connects.
+# the key roles of `mcil net-keygen`: one pair each (net/curve.h).
+MCIL_KEY_ROLES=(learner dashboard loader evaluator)
+
+# the run's CURVE keys, made once (learner.sbatch, before its ranks start) in a directory only
+# the run's user can enter; a requeued learner keeps them.
+mcil_make_keys() {
+  [ "$MCIL_CURVE" = 1 ] || return 0
+  local role missing=0
+  for role in "${MCIL_KEY_ROLES[@]}"; do
+    if [ ! -s "$MCIL_KEYS/$role.pub" ] || [ ! -s "$MCIL_KEYS/$role.secret" ]; then missing=1; fi
+  done
+  [ "$missing" = 1 ] || return 0
+  (umask 077 && mkdir -p "$MCIL_KEYS") || mcil_die "cannot create the CURVE key directory $MCIL_KEYS"
+  chmod 700 "$MCIL_KEYS" || mcil_die "cannot make $MCIL_KEYS private (chmod 700)"
+  mcil_log "making CURVE keys (a pair per role) in $MCIL_KEYS"
+  "$MCIL_BIN" net-keygen --dir "$MCIL_KEYS"
+}
+
+# CURVE keys must exist before anything binds or connects: every role's public key and the
+# secret of each role given (learner, dashboard, loader, evaluator).
 mcil_check_keys() {
   [ "$MCIL_CURVE" = 1 ] || return 0
-  local f
-  for f in server.pub server.secret client.pub client.secret; do
-    [ -s "$MCIL_KEYS/$f" ] || mcil_die "CURVE is on but $MCIL_KEYS/$f is missing: run '$MCIL_BIN net-keygen --dir $MCIL_KEYS' (collect.sbatch does) or set MCIL_CURVE=0"
+  local f need=()
+  for f in "${MCIL_KEY_ROLES[@]}"; do need+=("$f.pub"); done
+  for f in "$@"; do need+=("$f.secret"); done
+  for f in "${need[@]}"; do
+    [ -s "$MCIL_KEYS/$f" ] || mcil_die "CURVE is on but $MCIL_KEYS/$f is missing: run '$MCIL_BIN net-keygen --dir $MCIL_KEYS' (learner.sbatch does) or set MCIL_CURVE=0"
   done
 }
 

@@ -21,5 +21,7 @@ export MCIL_CLUSTER_DIR
 source "$MCIL_CLUSTER_DIR/common.sh"
 
 : "${SLURM_NTASKS:?run inside an allocation (sbatch evaluators.sbatch)}"
-mcil_check_keys
+# the learner job makes the keys before it writes its endpoints: wait for those, then check
+mcil_load_endpoints
+mcil_check_keys evaluator
 mcil_follow_learner srun --ntasks="$SLURM_NTASKS" --kill-on-bad-exit=0 "$MCIL_CLUSTER_DIR/eval-task.sh"

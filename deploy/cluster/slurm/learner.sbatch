@@ -34,7 +34,10 @@ mapfile -t hosts < <(mcil_job_hosts)
 [ $(( (ranks + rpn - 1) / rpn )) -le "${#hosts[@]}" ] ||
   mcil_die "$ranks ranks at $rpn per node need $(( (ranks + rpn - 1) / rpn )) nodes, the job has ${#hosts[@]}"
 mcil_check_ports "$ranks"
-mcil_check_keys
+# the run's keys (a pair per role), before any rank starts and before the endpoints file that
+# loaders and evaluators wait for
+mcil_make_keys
+if [ "${MCIL_DASHBOARD:-0}" = 1 ]; then mcil_check_keys learner dashboard; else mcil_check_keys learner; fi
 
 # block distribution: rank r runs on node r / rpn (srun --distribution=block below).
 rank_hosts=() rank_addrs=() batch_endpoints=()

@@ -21,9 +21,11 @@ export MCIL_CLUSTER_DIR
 source "$MCIL_CLUSTER_DIR/common.sh"
 
 : "${SLURM_NTASKS:?run inside an allocation (sbatch loaders.sbatch)}"
-mcil_check_keys
 [ -d "$MCIL_PLAY" ] || mcil_die "no play shards at $MCIL_PLAY"
 [ -s "$MCIL_ANNOTATIONS" ] || mcil_die "no annotations at $MCIL_ANNOTATIONS (run annotate.sbatch)"
+# the learner job makes the keys before it writes its endpoints: wait for those, then check
+mcil_load_endpoints
+mcil_check_keys loader
 # the loaders' ids: MCIL_LOADER_BASE + task id, so that a second loaders job takes other ids.
 export MCIL_LOADER_BASE="${MCIL_LOADER_BASE:-0}"
 mcil_follow_learner srun --ntasks="$SLURM_NTASKS" --kill-on-bad-exit=0 "$MCIL_CLUSTER_DIR/loader-task.sh"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # submits a whole cluster run of the paper config as dependent Slurm jobs:
-#   collect (CURVE keys + play) -> annotate -> learner (R MPI ranks) -> loaders + evaluators
+#   collect (play) -> annotate -> learner (CURVE keys, then R MPI ranks) -> loaders + evaluators
 # loaders and evaluators start once the learner job runs (they wait for its endpoints file) and
 # end with it. settings: see common.sh (MCIL_SHARED is required) and below; any extra arguments
 # are passed to every sbatch call (e.g. --account=X --partition=Y).

@@ -1,7 +1,11 @@
-// `mcil run`: the main job on one machine. collects play (or finishes and checks the play that
-// replay.play_dir holds), annotates it, trains
-// (`mcil learn`, MPI ranks when --ranks > 1), then evaluates the final checkpoint on the standard
-// benchmark (evaluator/benchmark.h; Multi-18 alone with --episodes-per-task) and prints its table.
+// `mcil run`: the main job on one machine, for any method config (configs/*.pbtxt). It collects
+// what the config's train.datasets train on (replay::data_needs): play into replay.play_dir,
+// demonstrations into replay.demo_dir (`mcil collect --mode play` / `--mode demos`; each finishes
+// and checks what its directory already holds), annotates the play when a dataset has language
+// windows, trains (`mcil learn`, MPI ranks when --ranks > 1), then evaluates the final checkpoint
+// on the standard benchmark (evaluator/benchmark.h; Multi-18 alone with --episodes-per-task) with
+// the method the model was trained for (`mcil eval --method auto`: lang when it has a scratch
+// language encoder, pretrained, else goal_state) and prints its table.
 // Each stage is a child `mcil` process, so a stage's failure is
 // reported with its exit status and the stages already done are kept (a rerun resumes).
 // Ctrl-C reaches the learner (same process group), which writes a final checkpoint; the run then
@@ -14,8 +18,9 @@
 // all of them are stopped (SIGTERM) when training ends. If the run itself dies, even by SIGKILL,
 // every child gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and stops as on a scheduler's stop:
 // the learner with a final checkpoint; nothing of the run is left running.
-// Authenticated by default: unless the config names net.curve_key_dir, the run writes a fresh key
-// pair per role into <dir>/keys (mode 0700, files 0600; `mcil net-keygen`) and gives every child
+// Authenticated by default: unless the config names net.curve_key_dir, the run writes a key pair
+// per role into <dir>/keys (mode 0700, files 0600; `mcil net-keygen`; a rerun of the same --dir
+// keeps them) and gives every child
 // `--set net.curve_key_dir=<dir>/keys`, so every socket of the run is CURVE with its role's
 // allow-list (net/README.md "CURVE"): no other user of the machine can feed the learner batches,
 // read or fake its parameters, or write into the dashboard, even on the loopback tcp ports.
@@ -141,6 +146,11 @@ void stop_children(const std::vector<pid_t>& pids) {
   }
 }
 
+// the same directory, however spelled (no symlinks resolved: neither need exist yet).
+bool same_dir(const std::string& a, const std::string& b) {
+  return fs::absolute(a).lexically_normal() == fs::absolute(b).lexically_normal();
+}
+
 bool has_shards(const std::string& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) return false;
@@ -149,16 +159,81 @@ bool has_shards(const std::string& dir) {
   return false;
 }
 
+// an annotation file that this run cannot train on is moved aside (the caller then annotates
+// anew): one written for another window range, over other or fewer shards than `play` holds now,
+// or by another annotator version. An unreadable one is an error.
+void set_aside_stale_annotations(const proto::Config& cfg, const std::string& play, const std::string& ann) {
+  if (!fs::exists(ann)) return;
+  // an annotation file written for another window range (train.window_min/max or
+  // model.control_stride changed) would be refused by the learner: set it aside, write anew.
+  const int stride = std::max(1, cfg.model().control_stride());
+  const int want_min = cfg.train().window_min() * stride, want_max = cfg.train().window_max() * stride;
+  int have_min = -1, have_max = -1;
+  std::string have_annotator;
+  std::map<std::string, uint32_t> annotated;  // shard name -> states crc32 when annotated
+  try {
+    const proto::AnnotationSet a = replay::read_annotations(ann);
+    have_min = a.window_min(), have_max = a.window_max();
+    have_annotator = a.annotator();
+    for (const auto& s : a.shards()) annotated[s.name()] = s.states_crc32();
+  } catch (const std::exception& e) {
+    throw std::runtime_error("run: " + std::string(e.what()) + " (move it away to annotate the play anew)");
+  }
+  // ... and one written while the collection was incomplete (or over other shards) would leave
+  // the play it lacks without language, silently: it must cover exactly the shards collect
+  // has just found whole.
+  std::string coverage;
+  {
+    const replay::ShardSet shards = replay::ShardSet::open_dir(play, {replay::Verify::kHeader, false});
+    size_t covered = 0;
+    std::string differ;
+    for (size_t i = 0; i < shards.num_shards(); ++i) {
+      auto it = annotated.find(shards.shard_name(i));
+      if (it == annotated.end()) continue;
+      if (it->second == shards.shard(i).header().states().crc32())
+        ++covered;
+      else if (differ.empty())
+        differ = shards.shard_name(i);
+    }
+    if (!differ.empty() || covered != annotated.size())
+      coverage = "points into shards that are not in " + play + " as they are now" +
+                 (differ.empty() ? "" : " (" + differ + " has changed since)");
+    else if (covered != shards.num_shards())
+      coverage = "covers " + std::to_string(covered) + " of the " + std::to_string(shards.num_shards()) +
+                 " shards in " + play + " (annotated while the collection was incomplete?)";
+  }
+  // ... and one typed by another annotator version would train on other text than this one writes.
+  const std::string want_annotator = std::string(lang::annotator_version()) + " ";
+  if (have_annotator.compare(0, want_annotator.size(), want_annotator) != 0) {
+    const std::string aside = ann + ".old-annotator";
+    MCIL_LOG(warn) << "run: " << ann << " was written by '" << have_annotator << "', this build's annotator is "
+                   << lang::annotator_version() << "; moved it to " << aside << " and annotating anew";
+    fs::rename(ann, aside);
+  } else if (!coverage.empty()) {
+    const std::string aside = ann + ".partial-play";
+    MCIL_LOG(warn) << "run: " << ann << " " << coverage << "; moved it to " << aside << " and annotating anew";
+    fs::rename(ann, aside);
+  } else if (have_min != want_min || have_max != want_max) {
+    const std::string aside = ann + ".frames" + std::to_string(have_min) + "-" + std::to_string(have_max);
+    MCIL_LOG(warn) << "run: " << ann << " holds windows of " << have_min << ".." << have_max << " frames, this config needs "
+                   << want_min << ".." << want_max << " (train.window_min/max x model.control_stride); moved it to "
+                   << aside << " and annotating anew";
+    fs::rename(ann, aside);
+  }
+}
+
 }  // namespace
 
 int cmd_run(int argc, char** argv) {
   Flags f("run",
-          "The main job on one machine: collect play (or finish and check the play already there), annotate it,\n"
-          "train a LangLfP policy, evaluate it on the standard benchmark and print its table. Reruns reuse data\n"
-          "of the same collect/sim settings (other settings are refused) and resume training.\n"
+          "The main job on one machine, for any method config: collect what its train.datasets need (play into\n"
+          "replay.play_dir, demonstrations into replay.demo_dir; or finish and check what is already there),\n"
+          "annotate the play if a dataset trains on language windows, train the policy, evaluate it on the\n"
+          "standard benchmark with the method it was trained for and print its table. Reruns reuse data of the\n"
+          "same collect/sim settings (other settings are refused) and resume training.\n"
           "Ctrl-C (or SIGINT to this process) ends training with a final checkpoint, then evaluates it;\n"
           "SIGTERM ends training with a final checkpoint and stops everything without evaluating (exit 143).\n"
-          "Every socket of the run is authenticated and encrypted (CURVE): fresh keys, one pair per role, in\n"
+          "Every socket of the run is authenticated and encrypted (CURVE): keys, one pair per role, in\n"
           "<dir>/keys (mode 0700), given to every process; a config naming net.curve_key_dir uses those instead.");
   f.add_config_flags();
   f.add("dir", "runs/default", "run directory (checkpoints, metrics, results, CURVE keys)");
@@ -183,20 +258,46 @@ int cmd_run(int argc, char** argv) {
   if (!f.parse(argc, argv)) return 0;
   const proto::Config cfg = load_config(f.str("config"), f.overrides());
   const std::string exe = self_exe(), dir = f.str("dir");
-  const std::string play = cfg.replay().play_dir(), ann = cfg.replay().annotations(), ckpt = dir + "/ckpt";
+  const std::string play = cfg.replay().play_dir(), ann = cfg.replay().annotations(), demos = cfg.replay().demo_dir();
+  const std::string ckpt = dir + "/ckpt";
   const int ranks = static_cast<int>(f.i64("ranks"));
   if (ranks < 1 || ranks > 64) throw FlagError("run: --ranks must be in 1..64");
   if (f.f64("minutes") <= 0) throw FlagError("run: --minutes must be positive");
+  if (cfg.train().datasets_size() == 0) throw ConfigError("run: train.datasets is empty: nothing to train on");
+  // what the datasets train on decides what is collected and annotated below (not collect.mode:
+  // LangBC's config says "demos" for a plain `mcil collect`, Restricted LangLfP needs both kinds).
+  const replay::DataNeeds needs = replay::data_needs(cfg);
+  if (needs.play && needs.demos && same_dir(play, demos))
+    throw ConfigError("run: config " + cfg.name() + " trains on play and on demonstrations, but replay.play_dir and "
+                      "replay.demo_dir are the same directory (" + play + "); give each its own");
+  {
+    std::string what;
+    auto add = [&](const std::string& s) { what += (what.empty() ? "" : ", ") + s; };
+    if (needs.play) add("play (replay.play_dir " + play + ")");
+    if (needs.annotations) add("its annotations (replay.annotations " + ann + ")");
+    if (needs.demos) add("demonstrations (replay.demo_dir " + demos + ")");
+    MCIL_LOG(info) << "run: config " << cfg.name() << " trains on "
+                   << (what.empty() ? "its datasets' own sources only" : what);
+  }
   std::vector<std::string> common = {"--config", f.str("config")};
   for (const auto& s : f.overrides()) common.insert(common.end(), {"--set", s});
-  // every socket of the run authenticated (CURVE, a key per role): fresh keys for this run in a
+  // every socket of the run authenticated (CURVE, a key per role): the run's own keys in a
   // directory only this user can enter, unless the config already names a key directory.
   if (cfg.net().curve_key_dir().empty()) {
     const std::string keys = fs::absolute(fs::path(dir) / "keys").string();
-    net::curve_keygen(keys);
+    // a rerun keeps the run's keys, so that a dashboard started by hand with them still hears it
+    bool whole = fs::is_directory(keys);
+    for (const char* role : net::kKeyRoles)
+      whole = whole && fs::is_regular_file(fs::path(keys) / (std::string(role) + ".secret")) &&
+              fs::is_regular_file(fs::path(keys) / (std::string(role) + ".pub"));
+    if (whole) {
+      MCIL_LOG(info) << "run: the run's CURVE keys in " << keys << " (every process of the run gets net.curve_key_dir)";
+    } else {
+      net::curve_keygen(keys);
+      MCIL_LOG(info) << "run: fresh CURVE keys for the learner, loaders, evaluators and dashboard in " << keys
+                     << " (every process of the run gets net.curve_key_dir)";
+    }
     common.insert(common.end(), {"--set", "net.curve_key_dir=" + keys});
-    MCIL_LOG(info) << "run: fresh CURVE keys for the learner, loaders, evaluators and dashboard in " << keys
-                   << " (every process of the run gets net.curve_key_dir)";
   } else {
     MCIL_LOG(info) << "run: CURVE keys from net.curve_key_dir=" << cfg.net().curve_key_dir();
   }
@@ -211,80 +312,35 @@ int cmd_run(int argc, char** argv) {
   ::sigaction(SIGINT, &sa, nullptr);   // the children handle Ctrl-C; we carry on to the next stage
   ::sigaction(SIGTERM, &sa, nullptr);  // passed on to the stage; then everything stops
 
-  // collect always runs: it finishes an interrupted collection, collects damaged shards again,
-  // skips whole ones, and refuses shards collected with other settings (collect.*, sim.*).
-  if (has_shards(play)) MCIL_LOG(info) << "run: using the play shards in " << play << " (collect checks them)";
-  if (cfg.collect().mode() != "play")
-    throw ConfigError("run: trains from play (collect.mode \"play\"), this config collects \"" + cfg.collect().mode() +
-                    "\"; collect demonstrations with `mcil collect --mode demos --out <replay.demo_dir>`");
-  const int rc = run_child(with_common({exe, "collect", "--out", play}));
-  if (g_interrupted) return g_terminated ? 143 : 130;
-  if (rc != 0)
-    throw std::runtime_error("collect failed (exit " + std::to_string(rc) + ", its reason above); shards so far are kept in " +
-                             play);
-  if (fs::exists(ann)) {
-    // an annotation file written for another window range (train.window_min/max or
-    // model.control_stride changed) would be refused by the learner: set it aside, write anew.
-    const int stride = std::max(1, cfg.model().control_stride());
-    const int want_min = cfg.train().window_min() * stride, want_max = cfg.train().window_max() * stride;
-    int have_min = -1, have_max = -1;
-    std::string have_annotator;
-    std::map<std::string, uint32_t> annotated;  // shard name -> states crc32 when annotated
-    try {
-      const proto::AnnotationSet a = replay::read_annotations(ann);
-      have_min = a.window_min(), have_max = a.window_max();
-      have_annotator = a.annotator();
-      for (const auto& s : a.shards()) annotated[s.name()] = s.states_crc32();
-    } catch (const std::exception& e) {
-      throw std::runtime_error("run: " + std::string(e.what()) + " (move it away to annotate the play anew)");
-    }
-    // ... and one written while the collection was incomplete (or over other shards) would leave
-    // the play it lacks without language, silently: it must cover exactly the shards collect
-    // has just found whole.
-    std::string coverage;
-    {
-      const replay::ShardSet shards = replay::ShardSet::open_dir(play, {replay::Verify::kHeader, false});
-      size_t covered = 0;
-      std::string differ;
-      for (size_t i = 0; i < shards.num_shards(); ++i) {
-        auto it = annotated.find(shards.shard_name(i));
-        if (it == annotated.end()) continue;
-        if (it->second == shards.shard(i).header().states().crc32())
-          ++covered;
-        else if (differ.empty())
-          differ = shards.shard_name(i);
-      }
-      if (!differ.empty() || covered != annotated.size())
-        coverage = "points into shards that are not in " + play + " as they are now" +
-                   (differ.empty() ? "" : " (" + differ + " has changed since)");
-      else if (covered != shards.num_shards())
-        coverage = "covers " + std::to_string(covered) + " of the " + std::to_string(shards.num_shards()) +
-                   " shards in " + play + " (annotated while the collection was incomplete?)";
-    }
-    // ... and one typed by another annotator version would train on other text than this one writes.
-    const std::string want_annotator = std::string(lang::annotator_version()) + " ";
-    if (have_annotator.compare(0, want_annotator.size(), want_annotator) != 0) {
-      const std::string aside = ann + ".old-annotator";
-      MCIL_LOG(warn) << "run: " << ann << " was written by '" << have_annotator << "', this build's annotator is "
-                     << lang::annotator_version() << "; moved it to " << aside << " and annotating anew";
-      fs::rename(ann, aside);
-    } else if (!coverage.empty()) {
-      const std::string aside = ann + ".partial-play";
-      MCIL_LOG(warn) << "run: " << ann << " " << coverage << "; moved it to " << aside << " and annotating anew";
-      fs::rename(ann, aside);
-    } else if (have_min != want_min || have_max != want_max) {
-      const std::string aside = ann + ".frames" + std::to_string(have_min) + "-" + std::to_string(have_max);
-      MCIL_LOG(warn) << "run: " << ann << " holds windows of " << have_min << ".." << have_max << " frames, this config needs "
-                     << want_min << ".." << want_max << " (train.window_min/max x model.control_stride); moved it to "
-                     << aside << " and annotating anew";
-      fs::rename(ann, aside);
-    }
+  // collect always runs for the data the datasets need: it finishes an interrupted collection,
+  // collects damaged shards again, skips whole ones, and refuses shards collected with other
+  // settings (collect.*, sim.*). The mode is given (--mode wins over the config's collect.mode),
+  // so each directory gets its own kind whatever collect.mode says.
+  auto collect_into = [&](const std::string& mode, const std::string& out, const char* field) {
+    if (has_shards(out))
+      MCIL_LOG(info) << "run: using the " << (mode == "play" ? "play shards" : "demonstrations") << " in " << out
+                     << " (collect checks them)";
+    const int rc = run_child(with_common({exe, "collect", "--out", out, "--mode", mode}));
+    if (g_interrupted) return g_terminated ? 143 : 130;
+    if (rc != 0)
+      throw std::runtime_error("collect --mode " + mode + " failed (exit " + std::to_string(rc) +
+                               ", its reason above); shards so far are kept in " + out + " (" + field + ")");
+    return 0;
+  };
+  if (needs.play) {
+    if (const int rc = collect_into("play", play, "replay.play_dir"); rc != 0) return rc;
   }
-  if (!fs::exists(ann)) {
-    const int rc = run_child(with_common({exe, "annotate", "--play", play, "--out", ann}));
-    if (rc != 0) throw std::runtime_error("annotate failed (exit " + std::to_string(rc) + ")");
-  } else {
-    MCIL_LOG(info) << "run: using the annotations in " << ann;
+  if (needs.demos) {
+    if (const int rc = collect_into("demos", demos, "replay.demo_dir"); rc != 0) return rc;
+  }
+  if (needs.annotations) {
+    set_aside_stale_annotations(cfg, play, ann);
+    if (!fs::exists(ann)) {
+      const int rc = run_child(with_common({exe, "annotate", "--play", play, "--out", ann}));
+      if (rc != 0) throw std::runtime_error("annotate failed (exit " + std::to_string(rc) + ")");
+    } else {
+      MCIL_LOG(info) << "run: using the annotations in " << ann;
+    }
   }
   if (g_interrupted) return g_terminated ? 143 : 130;
   // TransferLangLfP: embed the instructions here, once, rather than in the learner and in every
@@ -293,8 +349,13 @@ int cmd_run(int argc, char** argv) {
     MCIL_LOG(info) << "run: the instructions' embeddings are in " << cfg.lang().embedding_cache();
   if (g_interrupted) return g_terminated ? 143 : 130;
 
-  std::vector<std::string> learn = with_common({exe, "learn", "--play", play, "--annotations", ann, "--checkpoint-dir",
-                                                ckpt, "--minutes", f.str("minutes")});
+  // the data paths for the learner and the loaders, only those the datasets read (they are the
+  // config's replay.* anyway: the flags make each child's command line say what it trains on).
+  std::vector<std::string> data_flags;
+  if (needs.play) data_flags.insert(data_flags.end(), {"--play", play});
+  if (needs.annotations) data_flags.insert(data_flags.end(), {"--annotations", ann});
+  std::vector<std::string> learn = with_common({exe, "learn", "--checkpoint-dir", ckpt, "--minutes", f.str("minutes")});
+  learn.insert(learn.end(), data_flags.begin(), data_flags.end());
   if (!learner::list_checkpoints(ckpt).empty()) learn.push_back("--resume");
   if (ranks > 1) {
     learn.insert(learn.begin(), {"mpirun", "--oversubscribe", "-np", std::to_string(ranks)});
@@ -318,11 +379,11 @@ int cmd_run(int argc, char** argv) {
     if (n < 1) throw FlagError("run: replay.loaders must be >= 1 (or pass --in-process)");
     const std::string ranks_set = "net.learner_ranks=" + std::to_string(ranks);
     learn.insert(learn.end(), {"--loaders", std::to_string(n), "--set", ranks_set});
-    for (int k = 0; k < n; ++k)
-      loader_pids.push_back(spawn_logged(
-          with_common({exe, "loader", "--loader-id", std::to_string(k), "--play", play, "--annotations", ann, "--set",
-                       ranks_set}),
-          logs.empty() ? "" : logs + "loader-" + std::to_string(k) + ".log"));
+    for (int k = 0; k < n; ++k) {
+      std::vector<std::string> loader = with_common({exe, "loader", "--loader-id", std::to_string(k), "--set", ranks_set});
+      loader.insert(loader.end(), data_flags.begin(), data_flags.end());
+      loader_pids.push_back(spawn_logged(loader, logs.empty() ? "" : logs + "loader-" + std::to_string(k) + ".log"));
+    }
   }
   std::vector<pid_t> side_pids;  // live evaluators, then the dashboard
   for (int e = 0; e < live_evaluators; ++e) {
@@ -352,6 +413,9 @@ int cmd_run(int argc, char** argv) {
   const auto ckpts = learner::list_checkpoints(ckpt);
   if (ckpts.empty()) throw std::runtime_error("no checkpoint in " + ckpt + " to evaluate");
   g_interrupted = 0;
+  // --method auto (eval's default): the method the checkpoint's model was trained for
+  // (eval::default_method): lang for cpu, langbc, restricted and mcil (a scratch language encoder),
+  // pretrained for transfer, goal_state for lfp (no language encoder at all).
   std::vector<std::string> eval = with_common({exe, "eval", "--checkpoint", ckpts.front(), "--results", dir + "/results.jsonl"});
   if (!f.str("episodes-per-task").empty())
     eval.insert(eval.end(), {"--episodes-per-task", f.str("episodes-per-task")});

@@ -65,6 +65,8 @@ std::unique_ptr<Publisher> make_publisher(const proto::Config& cfg, const nn::Pa
     MCIL_LOG(info) << "publishing parameters every " << cfg.train().publish_every() << " steps on "
                    << pub->params_endpoint() << ", metrics to " << cfg.net().metrics_endpoint();
     return pub;
+  } catch (const net::KeyError&) {
+    throw;  // a key set up wrong stops the learner, naming the file
   } catch (const std::exception& e) {
     MCIL_LOG(warn) << "not publishing parameters or metrics: " << e.what()
                    << " (another learner on that endpoint? set net.params_endpoint, or train.publish_every=0)";

@@ -47,13 +47,13 @@ std::string read_key(const fs::path& p) {
       hint = " (this key directory has the old layout, one client key for every role: server.* and client.*; "
              "write per-role keys with `mcil net-keygen --dir " +
              p.parent_path().string() + "` and give them to every process)";
-    throw NetError("CURVE key " + p.string() + ": " + e.what() + hint);
+    throw KeyError("CURVE key " + p.string() + ": " + e.what() + hint);
   }
   while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.pop_back();
   while (!s.empty() && std::isspace(static_cast<unsigned char>(s.front()))) s.erase(s.begin());
   uint8_t raw[32];
   if (s.size() != 40 || !zmq_z85_decode(raw, s.c_str()))
-    throw NetError("CURVE key " + p.string() + " is not a 40-character z85 key (made by `mcil net-keygen`)");
+    throw KeyError("CURVE key " + p.string() + " is not a 40-character z85 key (made by `mcil net-keygen`)");
   return s;
 }
 
@@ -61,7 +61,7 @@ std::string read_key(const fs::path& p) {
 std::string public_of(const std::string& secret, const fs::path& from) {
   char pub[41] = {0};
   if (zmq_curve_public(pub, secret.c_str()) != 0)
-    throw NetError("CURVE: cannot derive the public key of " + from.string() + ": " + zmq_strerror(zmq_errno()) +
+    throw KeyError("CURVE: cannot derive the public key of " + from.string() + ": " + zmq_strerror(zmq_errno()) +
                    " (libzmq built without CURVE?)");
   return pub;
 }

@@ -23,6 +23,7 @@
 #include <thread>
 #include <zmq.hpp>
 
+#include "net/wire.h"
 #include "proto/config.pb.h"
 
 namespace mcil::net {
@@ -30,6 +31,12 @@ namespace mcil::net {
 // the four sockets that bind.
 enum class Channel { kBatch = 0, kParams = 1, kMetrics = 2, kResults = 3 };
 inline constexpr int kChannelCount = 4;
+
+// a key file missing, damaged or not this process's to use: a setup error that stops the process
+// (never a reason to go on without the socket).
+struct KeyError : NetError {
+  using NetError::NetError;
+};
 
 struct ChannelRoles {
   const char* name;    // "batch", "params", "metrics", "results"

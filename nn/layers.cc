@@ -663,10 +663,13 @@ void pack_forward(F* P, const F* w_hh, int H, int p0, int p1) {
   for (int q = 0; q < 4; ++q)
     for (int p = p0; p < p1; ++p) {
       F* panel = P + (size_t(q) * NP + p) * H * PW;
-      for (int l = 0; l < PW; ++l) {
-        const int u = p * PW + l;
-        const F* row = w_hh + (size_t(q) * H + u) * H;
-        for (int k = 0; k < H; ++k) panel[size_t(k) * PW + l] = u < H ? row[k] : F(0);
+      const F* rows = w_hh + (size_t(q) * H + size_t(p) * PW) * H;
+      const int w = std::min(PW, H - p * PW);
+      // k outer: the panel is written in order while the w rows it reads stay in L1
+      for (int k = 0; k < H; ++k) {
+        F* dst = panel + size_t(k) * PW;
+        for (int l = 0; l < w; ++l) dst[l] = rows[size_t(l) * H + k];
+        for (int l = w; l < PW; ++l) dst[l] = F(0);
       }
     }
 }
@@ -686,11 +689,12 @@ void pack_backward(F* P, const F* w_hh, int H, int p0, int p1) {
 }
 
 // body(t, nt, sync) on every thread of one parallel region when the work is big, else once as
-// body(0, 1, ...) on the calling thread; sync() is a barrier of that region (a no-op alone).
+// body(0, 1, ...) on the calling thread; sync() is a barrier of that region (a no-op alone),
+// at most `parts` threads (a thread without a panel would only wait at the barriers).
 template <class Body>
-void unit_parallel(bool big, const Body& body) {
-  if (go_parallel(big)) {
-#pragma omp parallel
+void unit_parallel(bool big, int parts, const Body& body) {
+  if (parts > 1 && go_parallel(big)) {
+#pragma omp parallel num_threads(std::min(parts, omp_get_max_threads()))
     body(omp_get_thread_num(), omp_get_num_threads(), [] {
 #pragma omp barrier
     });
@@ -776,7 +780,7 @@ template <class F>
 void lstm_step_loop(F* out, LstmWork<F>& wk, const int32_t* lens, const F* w_hh, const LstmDims& d) {
   const int T = d.T, H = d.H, G4 = 4 * H, PW = kPanel<F>, NP = panel_count<F>(H);
   g_gemm_flops.fetch_add(2 * uint64_t(wk.off[T]) * uint64_t(G4) * uint64_t(H), std::memory_order_relaxed);
-  unit_parallel(double(wk.nact[0]) * G4 * H >= kParGemm, [&](int th, int nth, auto sync) {
+  unit_parallel(double(wk.nact[0]) * G4 * H >= kParGemm, NP, [&](int th, int nth, auto sync) {
     const UnitRange ur = unit_range<F>(H, th, nth);
     F* P = wk.wpack.data();
     pack_forward(P, w_hh, H, ur.p0, ur.p1);
@@ -830,9 +834,9 @@ void lstm_forward(F* out, nd<F*> hn, nd<F*> cn, LstmWork<F>& wk, const F* x, con
     else
       std::fill(cs, cs + H, F(0));
   }
-  if (T == 1)
+  if (N > 0 && T == 1)
     lstm_single_step(out, wk, lens, w_hh, d);
-  else
+  else if (N > 0)
     lstm_step_loop(out, wk, lens, w_hh, d);
   // zero the padding positions of the output; the final state is the one after the last step
   for (int bb = 0; bb < B; bb++)
@@ -873,49 +877,52 @@ void lstm_backward(nd<F*> dx, nd<F*> dh0, nd<F*> dc0, nd<F*> dw_ih, nd<F*> dw_hh
     else
       std::fill(e, e + H, F(0));
   }
-  g_gemm_flops.fetch_add(2 * uint64_t(N) * uint64_t(G4) * uint64_t(H), std::memory_order_relaxed);
-  unit_parallel(double(wk.nact[0]) * G4 * H >= kParGemm, [&](int th, int nth, auto sync) {
-    const UnitRange ur = unit_range<F>(H, th, nth);
-    const int PW = kPanel<F>, u0 = ur.u0, nu = ur.n();
-    F* P = wk.wpack.data();
-    pack_backward(P, w_hh, H, ur.p0, ur.p1);
-    alignas(64) F acc[kPanelRows * kPanel<F>];
-    for (int s = T - 1; s >= 0; s--) {
-      const int n = wk.nact[s];
-      if (n == 0) continue;
-      const F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
-      F* DG = wk.dgates.data() + size_t(wk.off[s]) * G4;
-      const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
-      for (int i = 0; nu > 0 && i < n; i++) {
-        const size_t row = size_t(wk.off[s] + i);
-        const F* g = G + size_t(i) * G4;
-        CArrMap<F> ig(g + u0, nu), fg(g + H + u0, nu), gg(g + 2 * H + u0, nu), og(g + 3 * H + u0, nu);
-        CArrMap<F> cprev(cp + size_t(i) * H + u0, nu);
-        CArrMap<F> tc(wk.tanh_c.data() + row * H + u0, nu);
-        ArrMap<F> dhr(dh + size_t(i) * H + u0, nu), dcr(dc + size_t(i) * H + u0, nu);
-        F* dg = DG + size_t(i) * G4;
-        if (dout) {
-          const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
-          dhr += CArrMap<F>(dout + (size_t(bb) * T + t) * H + u0, nu);
+  if (N > 0) {  // (rows of length 0 only pass their final-state gradient on, below)
+    const int NP = panel_count<F>(H);
+    g_gemm_flops.fetch_add(2 * uint64_t(N) * uint64_t(G4) * uint64_t(H), std::memory_order_relaxed);
+    unit_parallel(double(wk.nact[0]) * G4 * H >= kParGemm, NP, [&](int th, int nth, auto sync) {
+      const UnitRange ur = unit_range<F>(H, th, nth);
+      const int PW = kPanel<F>, u0 = ur.u0, nu = ur.n();
+      F* P = wk.wpack.data();
+      pack_backward(P, w_hh, H, ur.p0, ur.p1);
+      alignas(64) F acc[kPanelRows * kPanel<F>];
+      for (int s = T - 1; s >= 0; s--) {
+        const int n = wk.nact[s];
+        if (n == 0) continue;
+        const F* G = wk.gates.data() + size_t(wk.off[s]) * G4;
+        F* DG = wk.dgates.data() + size_t(wk.off[s]) * G4;
+        const F* cp = s == 0 ? wk.c0s.data() : wk.c.data() + size_t(wk.off[s - 1]) * H;
+        for (int i = 0; nu > 0 && i < n; i++) {
+          const size_t row = size_t(wk.off[s] + i);
+          const F* g = G + size_t(i) * G4;
+          CArrMap<F> ig(g + u0, nu), fg(g + H + u0, nu), gg(g + 2 * H + u0, nu), og(g + 3 * H + u0, nu);
+          CArrMap<F> cprev(cp + size_t(i) * H + u0, nu);
+          CArrMap<F> tc(wk.tanh_c.data() + row * H + u0, nu);
+          ArrMap<F> dhr(dh + size_t(i) * H + u0, nu), dcr(dc + size_t(i) * H + u0, nu);
+          F* dg = DG + size_t(i) * G4;
+          if (dout) {
+            const int bb = order[i], t = step_pos(s, row_len(lens, bb, T), d.reverse);
+            dhr += CArrMap<F>(dout + (size_t(bb) * T + t) * H + u0, nu);
+          }
+          dcr += dhr * og * (F(1) - tc * tc);  // dc_t
+          ArrMap<F>(dg + u0, nu) = dcr * gg * ig * (F(1) - ig);
+          ArrMap<F>(dg + H + u0, nu) = dcr * cprev * fg * (F(1) - fg);
+          ArrMap<F>(dg + 2 * H + u0, nu) = dcr * ig * (F(1) - gg * gg);
+          ArrMap<F>(dg + 3 * H + u0, nu) = dhr * tc * og * (F(1) - og);
+          dcr *= fg;  // dc_{t-1}
         }
-        dcr += dhr * og * (F(1) - tc * tc);  // dc_t
-        ArrMap<F>(dg + u0, nu) = dcr * gg * ig * (F(1) - ig);
-        ArrMap<F>(dg + H + u0, nu) = dcr * cprev * fg * (F(1) - fg);
-        ArrMap<F>(dg + 2 * H + u0, nu) = dcr * ig * (F(1) - gg * gg);
-        ArrMap<F>(dg + 3 * H + u0, nu) = dhr * tc * og * (F(1) - og);
-        dcr *= fg;  // dc_{t-1}
+        sync();  // every unit's dgates of step s before the product reads them
+        // dh_{s-1} of the running rows, this thread's units; the others keep their pending
+        // final-state gradient
+        for (int p = ur.p0; p < ur.p1; ++p) {
+          const int col = p * PW, w = std::min(PW, H - col);
+          panel_rows<F>(DG, G4, P + size_t(p) * G4 * PW, G4, n, 0, acc, [&](int i, const F* a) {
+            std::memcpy(dh + size_t(i) * H + col, a, sizeof(F) * w);
+          });
+        }
       }
-      sync();  // every unit's dgates of step s before the product reads them
-      // dh_{s-1} of the running rows, this thread's units; the others keep their pending
-      // final-state gradient
-      for (int p = ur.p0; p < ur.p1; ++p) {
-        const int col = p * PW, w = std::min(PW, H - col);
-        panel_rows<F>(DG, G4, P + size_t(p) * G4 * PW, G4, n, 0, acc, [&](int i, const F* a) {
-          std::memcpy(dh + size_t(i) * H + col, a, sizeof(F) * w);
-        });
-      }
-    }
-  });
+    });
+  }
   for (int i = 0; i < B; i++) {
     if (dh0) MapV<F>(dh0 + size_t(order[i]) * H, H) += CMapV<F>(dh + size_t(i) * H, H);
     if (dc0) MapV<F>(dc0 + size_t(order[i]) * H, H) += CMapV<F>(dc + size_t(i) * H, H);

@@ -41,6 +41,28 @@ void state_normalization(const replay::ShardSet& play, float* mean, float* sd) {
   }
 }
 
+std::string dataset_windows(const proto::DatasetConfig& dc) {
+  if (!dc.windows().empty()) return dc.windows();
+  if (dc.goal() == "lang_scratch" || dc.goal() == "lang_pretrained") return "annotations";
+  return dc.goal() == "task_id" ? "demos" : "play";
+}
+
+DataNeeds data_needs(const proto::Config& cfg) {
+  DataNeeds n;
+  for (const auto& dc : cfg.train().datasets()) {
+    const std::string windows = dataset_windows(dc);
+    const bool own = dc.source().empty();  // reads the run's replay.* path
+    if (windows == "play") n.play |= own;
+    if (windows == "annotations") {
+      n.play = true;  // annotations point into replay.play_dir's shards, with or without a source
+      n.annotations |= own;
+    }
+    if (windows == "demos") n.demos |= own;
+    if (dc.match_demo_frames()) n.demos = true;
+  }
+  return n;
+}
+
 struct BatchBuilder::Dataset {
   std::string name;
   model::GoalKind goal = model::GoalKind::kObs;
@@ -159,8 +181,7 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
     d->name = dc.name();
     d->goal = model::goal_kind_from_string(dc.goal());
     const bool lang_goal = dc.goal() == "lang_scratch" || dc.goal() == "lang_pretrained";
-    std::string windows = dc.windows();
-    if (windows.empty()) windows = lang_goal ? "annotations" : dc.goal() == "task_id" ? "demos" : "play";
+    const std::string windows = dataset_windows(dc);
     if (windows != "play" && windows != "annotations" && windows != "demos")
       throw std::invalid_argument("dataset '" + dc.name() + "': windows \"" + windows +
                                   "\" must be play, annotations or demos");

@@ -54,6 +54,22 @@ namespace mcil::replay {
 // training phrasings (lang::Tokenizer::from_phrasebook(lang.vocab_size)).
 lang::Tokenizer training_tokenizer(const proto::Config& cfg);
 
+// the window source of a dataset: its `windows`, or where that is "" the default for its goal
+// (annotations for lang_scratch / lang_pretrained, demos for task_id, play otherwise). Not
+// checked here (the BatchBuilder refuses a bad one).
+std::string dataset_windows(const proto::DatasetConfig& dc);
+
+// the data of the run's own paths (replay.*) that cfg.train.datasets train on, i.e. what
+// `mcil run` must collect and annotate before training. A dataset with a `source` reads its
+// own shard directory or annotation file there instead, except that annotation windows always
+// lie in replay.play_dir and restricted play's match_demo_frames always counts replay.demo_dir.
+struct DataNeeds {
+  bool play = false;         // replay.play_dir: windows "play" (no source) or "annotations"
+  bool annotations = false;  // replay.annotations: windows "annotations" without a source
+  bool demos = false;        // replay.demo_dir: windows "demos" without a source, or match_demo_frames
+};
+DataNeeds data_needs(const proto::Config& cfg);
+
 // mean and std of the 19 state floats over every frame of `play` (std floored at 1e-3, as
 // model::normalization_from_batches). throws std::invalid_argument on an empty set.
 void state_normalization(const replay::ShardSet& play, float* mean19, float* std19);

@@ -43,7 +43,8 @@ std::string pad(int64_t v, int width) {
 constexpr uint64_t kPlayTag = 0x706c6179, kDemoTag = 0x64656d6f;
 // how to go on when the directory holds another collection's shards.
 constexpr const char* kOtherOut =
-    "use another --out (mcil run: replay.play_dir, with replay.annotations beside it) or the same settings";
+    "use another --out (mcil run: replay.play_dir, with replay.annotations beside it, for play; replay.demo_dir "
+    "for demonstrations) or the same settings";
 
 }  // namespace
 

@@ -410,6 +410,113 @@ TEST(Run, AnnotationsOfAnIncompleteCollectionAreRedone) {
   fs::remove_all(dir);
 }
 
+// the lines of `log` where `mcil run` started a child `mcil <command>` ("run: <mcil binary>
+// <command> ...", deploy/run.cc spawn_logged).
+std::vector<std::string> child_lines(const std::string& log, const std::string& command) {
+  const std::string exe = fs::canonical(MCIL_BINARY_DIR "/mcil").string() + " ";
+  std::vector<std::string> v;
+  std::istringstream in(log);
+  for (std::string line; std::getline(in, line);)
+    if (line.find("run: " + exe + command + " ") != std::string::npos) v.push_back(line);
+  return v;
+}
+
+int shard_files(const std::string& dir) {
+  int n = 0;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) n += e.path().extension() == ".shard";
+  return n;
+}
+
+// `mcil run --config C` of a method config on a tiny budget in a temp directory (2 demos per
+// task, 0.01 h of play, 6 s of training, one Multi-18 episode per task); its log in <d>/log.txt.
+int run_method_config(const std::string& config, const std::string& d) {
+  const std::string cmd = std::string(MCIL_BINARY_DIR "/mcil run --config ") + config +
+                          " --minutes 0.1 --episodes-per-task 1 --live-evaluators 0 --dashboard off"
+                          " --set collect.hours=0.01 --set collect.demos_per_task=2 --set replay.play_dir=" +
+                          d + "/play --set replay.annotations=" + d + "/ann.bin --set replay.demo_dir=" + d +
+                          "/demos --dir " + d + "/run" + joined(endpoint_sets(d)) + " > " + d + "/log.txt 2>&1";
+  return std::system(cmd.c_str());
+}
+
+// the final evaluation's results: one line per Multi-18 episode, each of `method`.
+void expect_results_of_method(const std::string& d, const std::string& method) {
+  std::ifstream in(d + "/run/results.jsonl");
+  int lines = 0, of_method = 0;
+  for (std::string l; std::getline(in, l);) {
+    if (l.empty()) continue;
+    ++lines;
+    of_method += l.find("\"method\":\"" + method + "\"") != std::string::npos;
+  }
+  EXPECT_EQ(lines, 18) << d << "/run/results.jsonl";
+  EXPECT_EQ(of_method, lines) << "every episode evaluated with --method " << method;
+}
+
+// LangBC (configs/langbc.pbtxt) trains on demonstrations alone: the run collects them into
+// replay.demo_dir (collect --mode demos, whatever the play settings), collects no play and
+// annotates nothing, trains on them (the learner and loaders get no --play/--annotations) and
+// evaluates with instructions (method lang). It used to refuse the config (collect.mode demos).
+TEST(Run, LangBcCollectsDemonstrationsOnlyTrainsAndEvaluatesWithLanguage) {
+  const fs::path dir = fs::temp_directory_path() / ("mcil_run_langbc_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string d = dir.string();
+  ASSERT_EQ(run_method_config("langbc", d), 0) << "see " << d << "/log.txt";
+  const std::string text = slurp(d + "/log.txt");
+  EXPECT_EQ(shard_files(d + "/demos"), 18) << "a shard of demonstrations per task";
+  EXPECT_FALSE(fs::exists(d + "/play")) << "no play collected";
+  EXPECT_FALSE(fs::exists(d + "/ann.bin")) << "nothing annotated";
+  const auto collects = child_lines(text, "collect");
+  ASSERT_EQ(collects.size(), 1u) << text;
+  EXPECT_NE(collects[0].find("--out " + d + "/demos --mode demos"), std::string::npos) << collects[0];
+  EXPECT_TRUE(child_lines(text, "annotate").empty()) << text;
+  const auto learns = child_lines(text, "learn"), loaders = child_lines(text, "loader");
+  ASSERT_EQ(learns.size(), 1u) << text;
+  EXPECT_FALSE(loaders.empty()) << text;
+  for (const auto& line : learns)
+    EXPECT_TRUE(line.find(" --play ") == std::string::npos && line.find(" --annotations ") == std::string::npos) << line;
+  for (const auto& line : loaders)
+    EXPECT_TRUE(line.find(" --play ") == std::string::npos && line.find(" --annotations ") == std::string::npos) << line;
+  EXPECT_NE(text.find("demo_lang (lang_scratch, "), std::string::npos) << "the learner's datasets line:\n" << text;
+  const std::vector<int64_t> steps = checkpoint_steps(d + "/run/ckpt");
+  ASSERT_FALSE(steps.empty()) << "no checkpoint in " << d << "/run/ckpt";
+  EXPECT_GT(steps.back(), 0);
+  expect_results_of_method(d, "lang");
+  fs::remove_all(dir);
+}
+
+// Restricted LangLfP (configs/restricted.pbtxt): relabeled play subsampled to as many frames as
+// the demonstrations hold, plus the play's language windows. The run collects play and
+// demonstrations each into its own directory, annotates the play, trains (the restricted
+// subsample sized by the demos) and evaluates with instructions.
+TEST(Run, RestrictedCollectsPlayAndDemonstrationsAnnotatesTrainsAndEvaluates) {
+  const fs::path dir = fs::temp_directory_path() / ("mcil_run_restricted_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string d = dir.string();
+  ASSERT_EQ(run_method_config("restricted", d), 0) << "see " << d << "/log.txt";
+  const std::string text = slurp(d + "/log.txt");
+  EXPECT_GT(shard_files(d + "/play"), 0);
+  EXPECT_EQ(shard_files(d + "/demos"), 18) << "a shard of demonstrations per task";
+  EXPECT_TRUE(fs::exists(d + "/ann.bin"));
+  const auto collects = child_lines(text, "collect");
+  ASSERT_EQ(collects.size(), 2u) << text;
+  EXPECT_NE(collects[0].find("--out " + d + "/play --mode play"), std::string::npos) << collects[0];
+  EXPECT_NE(collects[1].find("--out " + d + "/demos --mode demos"), std::string::npos) << collects[1];
+  EXPECT_EQ(child_lines(text, "annotate").size(), 1u) << text;
+  const auto learns = child_lines(text, "learn");
+  ASSERT_EQ(learns.size(), 1u) << text;
+  EXPECT_NE(learns[0].find(" --play " + d + "/play"), std::string::npos) << learns[0];
+  EXPECT_NE(learns[0].find(" --annotations " + d + "/ann.bin"), std::string::npos) << learns[0];
+  EXPECT_NE(text.find("dataset restricted_play: restricted play, "), std::string::npos)
+      << "the play subsample sized by the demos:\n" << text;
+  const std::vector<int64_t> steps = checkpoint_steps(d + "/run/ckpt");
+  ASSERT_FALSE(steps.empty()) << "no checkpoint in " << d << "/run/ckpt";
+  EXPECT_GT(steps.back(), 0);
+  expect_results_of_method(d, "lang");
+  fs::remove_all(dir);
+}
+
 TEST(Run, BadFlagsAreRefused) {
   EXPECT_NE(std::system(MCIL_BINARY_DIR "/mcil run --minutes -1 > /dev/null 2>&1"), 0);
   EXPECT_NE(std::system(MCIL_BINARY_DIR "/mcil run --ranks 0 > /dev/null 2>&1"), 0);

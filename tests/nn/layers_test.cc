@@ -381,6 +381,31 @@ TEST(Lstm, GradientsAcrossPanelsAndRowBlocks) {
   check_lstm({{.B = 11, .T = 4, .C = 2, .H = 20}, {4, 3, 4, 1, 2, 4, 4, 3, 0, 4, 2}, true}, 161);
 }
 
+// no step to run (T = 0, or every row of length 0): the final state is the initial one and its
+// gradient passes straight to h0/c0
+TEST(Lstm, NoStepsPassTheStateThrough) {
+  const int B = 2, C = 3, H = 5;
+  V wih = randn(4 * H * C, 191), whh = randn(4 * H * H, 192), b = randn(4 * H, 193), h0 = randn(B * H, 194),
+    c0 = randn(B * H, 195), rh = randn(B * H, 196), rc = randn(B * H, 197);
+  for (int T : {0, 3}) {
+    std::vector<int32_t> lens(B, 0);
+    V x(size_t(B) * T * C, 1.0), out(size_t(B) * T * H, 7.0), hn(B * H), cn(B * H);
+    LstmWork<double> wk;
+    const LstmDims d{.B = B, .T = T, .C = C, .H = H};
+    lstm_forward(out.data(), hn.data(), cn.data(), wk, x.data(), lens.data(), h0.data(), c0.data(), wih.data(),
+                 whh.data(), b.data(), d);
+    EXPECT_EQ(hn, h0) << "T=" << T;
+    EXPECT_EQ(cn, c0) << "T=" << T;
+    for (double v : out) EXPECT_EQ(v, 0.0);
+    V dh0(B * H), dc0(B * H), dwhh(whh.size());
+    lstm_backward(nullptr, dh0.data(), dc0.data(), nullptr, dwhh.data(), nullptr, wk, nullptr, rh.data(), rc.data(),
+                  x.data(), lens.data(), wih.data(), whh.data(), d);
+    EXPECT_EQ(dh0, rh) << "T=" << T;
+    EXPECT_EQ(dc0, rc) << "T=" << T;
+    for (double v : dwhh) EXPECT_EQ(v, 0.0);
+  }
+}
+
 // the step loop on packed weights (T >= 2) against one-step calls chained through h0/c0 (the
 // acting path: one GEMM per call)
 TEST(Lstm, StepLoopMatchesChainedSingleSteps) {

@@ -600,6 +600,59 @@ TEST(BatchBuilder, TheTransferLangBcAndRestrictedConfigsParseAndValidate) {
   EXPECT_EQ(lfp.train().datasets(0).goal(), "state") << "LfP: goal states only";
 }
 
+// what `mcil run` collects and annotates for each method config (deploy/run.cc): the datasets'
+// windows decide, "" resolved by goal as the builder resolves it.
+TEST(BatchBuilder, DataNeedsOfEveryMethodConfigFollowItsDatasetsWindows) {
+  struct Want {
+    const char* config;
+    bool play, annotations, demos;
+  };
+  for (const Want& w : {Want{"cpu", true, true, false}, Want{"transfer", true, true, false}, Want{"lfp", true, false, false},
+                        Want{"langbc", false, false, true}, Want{"restricted", true, true, true},
+                        Want{"mcil", true, true, true}, Want{"paper", true, true, false}}) {
+    SCOPED_TRACE(w.config);
+    const DataNeeds n = data_needs(load_config(w.config));
+    EXPECT_EQ(n.play, w.play);
+    EXPECT_EQ(n.annotations, w.annotations);
+    EXPECT_EQ(n.demos, w.demos);
+  }
+  proto::DatasetConfig dc;
+  dc.set_goal("state");
+  EXPECT_EQ(dataset_windows(dc), "play");
+  dc.set_goal("image");
+  EXPECT_EQ(dataset_windows(dc), "play");
+  dc.set_goal("lang_scratch");
+  EXPECT_EQ(dataset_windows(dc), "annotations");
+  dc.set_goal("lang_pretrained");
+  EXPECT_EQ(dataset_windows(dc), "annotations");
+  dc.set_goal("task_id");
+  EXPECT_EQ(dataset_windows(dc), "demos");
+  dc.set_windows("demos");
+  dc.set_goal("state");
+  EXPECT_EQ(dataset_windows(dc), "demos");
+  // a dataset with its own source reads no replay.* path, except that annotation windows lie in
+  // replay.play_dir's shards whatever file holds them
+  auto needs_of = [](const char* goal, const char* windows, const char* source) {
+    proto::Config c;
+    proto::DatasetConfig* d = c.mutable_train()->add_datasets();
+    d->set_name("d");
+    d->set_goal(goal);
+    d->set_windows(windows);
+    d->set_source(source);
+    return data_needs(c);
+  };
+  DataNeeds n = needs_of("state", "play", "elsewhere/play");
+  EXPECT_FALSE(n.play || n.annotations || n.demos);
+  n = needs_of("task_id", "demos", "elsewhere/demos");
+  EXPECT_FALSE(n.play || n.annotations || n.demos);
+  n = needs_of("lang_scratch", "", "elsewhere/ann.bin");
+  EXPECT_TRUE(n.play);
+  EXPECT_FALSE(n.annotations || n.demos);
+  n = needs_of("lang_scratch", "demos", "");
+  EXPECT_FALSE(n.play || n.annotations);
+  EXPECT_TRUE(n.demos);
+}
+
 // configs/mcil: every goal kind at once. the builder makes a batch of each of its four datasets
 // from the shards, the annotations and the demos, and the model from the same config has an
 // encoder for each and takes one MCIL step over all four.

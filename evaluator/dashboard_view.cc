@@ -82,9 +82,21 @@ DashboardModel::DashboardModel(int peer_timeout_ms, int64_t forget_ms, Clock::ti
       forget_(std::chrono::milliseconds(std::max<int64_t>(forget_ms, peer_timeout_ms))),
       start_(start) {}
 
-DashboardModel::Peer& DashboardModel::heard(std::string_view sender, Clock::time_point now) {
+DashboardModel::Peer* DashboardModel::heard(std::string_view sender, Clock::time_point now) {
   auto it = peers_.find(sender);
   if (it == peers_.end()) {
+    if (peers_.size() >= kMaxPeers) {
+      // full: the peer silent longest makes room if it is dead, else the new one is refused
+      auto oldest = peers_.begin();
+      for (auto p = peers_.begin(); p != peers_.end(); ++p)
+        if (p->second.last < oldest->second.last) oldest = p;
+      if (now - oldest->second.last < timeout_) {
+        ++peers_refused_;
+        return nullptr;
+      }
+      reported_.erase(oldest->first);
+      peers_.erase(oldest);
+    }
     it = peers_.emplace(std::string(sender), Peer{}).first;
     // "role-id" senders say who they are before their first heartbeat does.
     const size_t dash = sender.rfind('-');
@@ -103,29 +115,35 @@ DashboardModel::Peer& DashboardModel::heard(std::string_view sender, Clock::time
   }
   if (it->second.messages == 0 || now > it->second.last) it->second.last = now;
   ++it->second.messages;
-  return it->second;
+  return &it->second;
 }
 
 void DashboardModel::on_metrics(std::string_view sender, const proto::Metrics& m, Clock::time_point now) {
-  heard(sender, now);
+  if (!heard(sender, now)) return;
   ++metrics_messages_;
   const int64_t step = m.step();
   step_ = std::max(step_, step);
   for (const auto& v : m.values()) {
     if (v.name().empty()) continue;
     auto it = metrics_.find(v.name());
-    if (it == metrics_.end()) it = metrics_.emplace(v.name(), Series()).first;
+    if (it == metrics_.end()) {
+      if (metrics_.size() >= kMaxMetrics) {
+        ++metrics_refused_;
+        continue;
+      }
+      it = metrics_.emplace(v.name(), Series()).first;
+    }
     it->second.add(step, v.value());
   }
   auto [it, fresh] = reported_.try_emplace(std::string(sender));
   Reported& r = it->second;
   if (!fresh) r.interval = now - r.at;
-  r.peers.assign(m.peers().begin(), m.peers().end());
+  r.peers.assign(m.peers().begin(), m.peers().begin() + std::min(m.peers_size(), static_cast<int>(kMaxPeers)));
   r.at = now;
 }
 
 void DashboardModel::on_result(std::string_view sender, const proto::EvalResult& r, Clock::time_point now) {
-  heard(sender, now);
+  if (!heard(sender, now)) return;
   const std::string& suite = r.suite();
   int chain = 0;
   std::optional<sim::Task> task;
@@ -159,16 +177,18 @@ void DashboardModel::on_result(std::string_view sender, const proto::EvalResult&
 }
 
 void DashboardModel::on_hello(std::string_view sender, const proto::Hello& h, Clock::time_point now) {
-  Peer& p = heard(sender, now);
-  if (!h.role().empty()) p.role = h.role();
-  p.id = h.id();
+  Peer* p = heard(sender, now);
+  if (!p) return;
+  if (!h.role().empty()) p->role = h.role();
+  p->id = h.id();
 }
 
 void DashboardModel::on_heartbeat(std::string_view sender, const proto::Heartbeat& hb, Clock::time_point now) {
-  Peer& p = heard(sender, now);
-  if (!hb.role().empty()) p.role = hb.role();
-  p.id = hb.id();
-  p.status = hb.status();
+  Peer* p = heard(sender, now);
+  if (!p) return;
+  if (!hb.role().empty()) p->role = hb.role();
+  p->id = hb.id();
+  p->status = hb.status();
 }
 
 const Series* DashboardModel::metric(std::string_view name) const {

@@ -101,6 +101,14 @@ class DashboardModel {
   double uptime_s(Clock::time_point now) const;
 
   static constexpr int kKeptVersions = 8;
+  // bounded tables (net/README.md "Limits"): at most kMaxMetrics metric names (a new name past it
+  // is ignored, counted in metrics_refused()) and kMaxPeers senders heard directly (a new one when
+  // full replaces the one silent longest if that one is dead, else its message is ignored, counted
+  // in peers_refused()); at most kMaxPeers loaders kept per learner report.
+  static constexpr size_t kMaxMetrics = 256;
+  static constexpr size_t kMaxPeers = 256;
+  uint64_t metrics_refused() const { return metrics_refused_; }
+  uint64_t peers_refused() const { return peers_refused_; }
 
  private:
   struct Peer {
@@ -109,13 +117,15 @@ class DashboardModel {
     Clock::time_point last;
     uint64_t messages = 0;
   };
-  Peer& heard(std::string_view sender, Clock::time_point now);
+  // the sender's entry, made if new; nullptr when the table is full of live peers (refused).
+  Peer* heard(std::string_view sender, Clock::time_point now);
 
   Clock::duration timeout_, forget_;
   Clock::time_point start_;
   std::map<std::string, Series, std::less<>> metrics_;
   int64_t step_ = -1;
   uint64_t metrics_messages_ = 0, results_ = 0, refused_ = 0, drops_ = 0;
+  uint64_t metrics_refused_ = 0, peers_refused_ = 0;
   std::map<int64_t, VersionResults> versions_;
   std::map<std::string, Peer, std::less<>> peers_;
   // what each learner last said about its loaders, and when.

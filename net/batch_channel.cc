@@ -68,6 +68,8 @@ BatchSender::BatchSender(const proto::Config& cfg, uint32_t loader_id, SenderOpt
     // queue only on live connections, so a vanished rank fails the send and loses its credits.
     r.sock.set(zmq::sockopt::immediate, 1);
     r.sock.set(zmq::sockopt::sndhwm, credits * datasets + 16);
+    // a rank sends only CREDIT here (net/README.md "Limits")
+    r.sock.set(zmq::sockopt::maxmsgsize, zmq_max_message(kMaxControlBytes));
     curve_client(r.sock, cfg.net(), Channel::kBatch);  // a loader key; admitted by the rank's allow-list
     connect_or_throw(r.sock, ep, "batch sender");
     ranks_.push_back(std::move(r));
@@ -97,6 +99,12 @@ void BatchSender::handle(Rank& r, int rank_index) {
       drops_.add(Drop::kMalformed, "multi-frame message from " + r.endpoint);
       continue;
     }
+    // the only kind a rank sends here is CREDIT: its size is checked before anything is read
+    if (m.size() > kMaxControlBytes) {
+      drops_.add(Drop::kTooLarge, "a message of " + std::to_string(m.size()) + " bytes from " + r.endpoint +
+                                      " (a CREDIT is at most " + std::to_string(kMaxControlBytes) + " bytes)");
+      continue;
+    }
     EnvelopeView env;
     std::string what;
     Drop d = read_envelope(bytes_of(m), header_.config_hash, proto::CREDIT, &env, &what);
@@ -104,13 +112,22 @@ void BatchSender::handle(Rank& r, int rank_index) {
       d = Drop::kPayload;
       what = "CREDIT from " + r.endpoint + " does not parse";
     }
+    if (d == Drop::kNone && credit_.grants_size() > kMaxRepeated) {
+      d = Drop::kShape;
+      what = "CREDIT from " + r.endpoint + " with " + std::to_string(credit_.grants_size()) + " grants (at most " +
+             std::to_string(kMaxRepeated) + ")";
+    }
     if (d != Drop::kNone) {
       drops_.add(d, what);
       continue;
     }
     for (const auto& g : credit_.grants()) {
-      if (g.n() < 1 || g.n() > (1 << 20) || g.dataset().empty()) {
-        drops_.add(Drop::kShape, "credit grant of " + std::to_string(g.n()) + " for '" + g.dataset() + "'");
+      // dataset names as check_batch takes them (1..64 bytes); at most kMaxRepeated of them per rank
+      const bool known = r.credits.find(g.dataset()) != r.credits.end();
+      if (g.n() < 1 || g.n() > (1 << 20) || g.dataset().empty() || g.dataset().size() > 64 ||
+          (!known && r.credits.size() >= static_cast<size_t>(kMaxRepeated))) {
+        drops_.add(Drop::kShape, "credit grant of " + std::to_string(g.n()) + " for '" +
+                                     cut_text(g.dataset(), kMaxNameBytes) + "'");
         continue;
       }
       auto it = r.credits.find(g.dataset());
@@ -244,7 +261,8 @@ BatchReceiver::BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions
       // a restart's last in-flight messages are drained right after the new process's first;
       // two processes alive together keep being heard, once a heartbeat.
       nonces_(std::chrono::milliseconds(std::max(1000, 2 * cfg.net().heartbeat_ms())),
-              10 * std::chrono::milliseconds(cfg.net().peer_timeout_ms())) {
+              10 * std::chrono::milliseconds(cfg.net().peer_timeout_ms())),
+      max_batch_(max_batch_bytes(cfg)) {
   if (datasets_.empty()) throw NetError("batch receiver: no datasets to receive (train.datasets is empty)");
   header_.config_hash = hash_;
   header_.sender = "learner-" + std::to_string(rank);
@@ -252,6 +270,8 @@ BatchReceiver::BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions
   // per connection: what the credits allow plus room for hellos/heartbeats; a sender that ignores
   // credits is held back by TCP, not by our memory.
   router_.set(zmq::sockopt::rcvhwm, cfg.net().batch_credits() * static_cast<int>(datasets_.size()) + 64);
+  // nothing legitimate here is larger than a batch: ZeroMQ refuses (and disconnects) well past it
+  router_.set(zmq::sockopt::maxmsgsize, zmq_max_message(max_batch_));
   curve_.apply(router_, Channel::kBatch);  // admits loader keys only
   bind_or_throw(router_, endpoint_, "batch receiver");
   endpoint_ = router_.get(zmq::sockopt::last_endpoint);  // the real port when bound to tcp://host:*
@@ -268,13 +288,15 @@ size_t BatchReceiver::stashed() const {
 }
 
 void BatchReceiver::grant(const std::string& routing_id, const std::string* dataset) {
+  auto route = routes_.find(routing_id);
   credit_.clear_grants();
   const int n = dataset ? 1 : cfg_.net().batch_credits();
-  for (const auto& d : datasets_) {
-    if (dataset && d != *dataset) continue;
+  for (size_t i = 0; i < datasets_.size(); ++i) {
+    if (dataset && datasets_[i] != *dataset) continue;
     auto* g = credit_.add_grants();
-    g->set_dataset(d);
+    g->set_dataset(datasets_[i]);
     g->set_n(n);
+    if (route != routes_.end()) route->second.credit[i] += n;  // what its batches may spend
   }
   zmq::message_t id(routing_id.data(), routing_id.size());
   zmq::message_t m = make_message(header_, proto::CREDIT, credit_);
@@ -298,40 +320,76 @@ bool BatchReceiver::recv_one() {
     drops_.add(Drop::kMalformed, "more than one frame from a peer (an mcil envelope is one frame)");
     return true;
   }
+  // sizes before parsing (net/README.md "Limits"): no message here is larger than a batch, checked
+  // before the envelope is read; then the kind's own limit, before its payload is parsed.
+  if (body.size() > max_batch_) {
+    drops_.add(Drop::kTooLarge, "a message of " + std::to_string(body.size()) +
+                                    " bytes, larger than the largest batch of this config (" +
+                                    std::to_string(max_batch_) + " bytes)");
+    return true;
+  }
   EnvelopeView env;
   std::string what;
   Drop d = read_envelope(bytes_of(body), hash_, proto::KIND_UNKNOWN, &env, &what);
+  if (d == Drop::kNone)
+    d = check_size(body.size(), env.kind == static_cast<uint32_t>(proto::BATCH) ? max_batch_ : kMaxControlBytes,
+                   env.kind, env.sender, &what);
   if (d != Drop::kNone) {
     drops_.add(d, what);
     return true;
   }
   const auto now = Clock::now();
-  const std::string sender(env.sender.substr(0, 128));
-  const bool new_name = health_.heard(sender, now);
+  const std::string sender = cut_text(env.sender, kMaxNameBytes);
+  // bounded tables: a new name past PeerTable::kMaxPeers live ones, or a new connection past
+  // kMaxConnections live ones, is refused before it is given anything.
+  if (!health_.admit(sender, now)) {
+    drops_.add(Drop::kPeers, "a message from a new sender '" + sender + "': " +
+                                 std::to_string(PeerTable::kMaxPeers) + " senders, all alive, are known already");
+    return true;
+  }
   std::string rid(static_cast<const char*>(id.data()), id.size());
   auto route = routes_.find(rid);
+  if (route == routes_.end()) {
+    // forget connections silent for long (dead loaders), so restarts do not grow the table; when
+    // it is full, also those silent for a peer timeout (dead by PeerTable's measure).
+    const auto timeout = std::chrono::milliseconds(cfg_.net().peer_timeout_ms());
+    for (auto it = routes_.begin(); it != routes_.end();)
+      it = now - it->second.last > 10 * timeout ? routes_.erase(it) : ++it;
+    if (routes_.size() >= kMaxConnections)
+      for (auto it = routes_.begin(); it != routes_.end();)
+        it = now - it->second.last > timeout ? routes_.erase(it) : ++it;
+    if (routes_.size() >= kMaxConnections) {
+      drops_.add(Drop::kPeers, "a new connection from '" + sender + "': " + std::to_string(kMaxConnections) +
+                                   " connections, all alive, hold credit already");
+      return true;
+    }
+  }
+  const bool new_name = health_.heard(sender, now);
   if (route == routes_.end()) {
     // a loader we have not granted yet (new, restarted, or we restarted): full credit.
     MCIL_LOG(info) << "learner rank " << rank_ << ": " << sender << (new_name ? " connected" : " reconnected")
                    << ", granting " << cfg_.net().batch_credits() << " credits per dataset";
-    route = routes_.emplace(rid, now).first;
+    Route r;
+    r.last = now;
+    r.credit.assign(datasets_.size(), 0);
+    route = routes_.emplace(rid, std::move(r)).first;
     grant(rid, nullptr);
-    // forget connections silent for long (dead loaders), so restarts do not grow the table.
-    for (auto it = routes_.begin(); it != routes_.end();)
-      it = now - it->second > 10 * std::chrono::milliseconds(cfg_.net().peer_timeout_ms()) ? routes_.erase(it) : ++it;
   } else {
-    route->second = now;
+    route->second.last = now;
   }
   const void* p = env.payload.data();
   const int n = static_cast<int>(env.payload.size());
   switch (env.kind) {
     case proto::HELLO: {
       proto::Hello h;
-      if (h.ParseFromArray(p, n)) {
+      if (!h.ParseFromArray(p, n)) {
+        drops_.add(Drop::kPayload, "HELLO from " + sender + " does not parse");
+      } else if (h.datasets_size() > kMaxRepeated) {
+        drops_.add(Drop::kShape, "HELLO from " + sender + " names " + std::to_string(h.datasets_size()) +
+                                     " datasets (at most " + std::to_string(kMaxRepeated) + ")");
+      } else {
         health_.describe(sender, h.role(), h.id());
         note_nonce(sender, h.nonce(), h.pid(), h.host(), now);
-      } else {
-        drops_.add(Drop::kPayload, "HELLO from " + sender + " does not parse");
       }
       return true;
     }
@@ -346,6 +404,14 @@ bool BatchReceiver::recv_one() {
       return true;
     }
     case proto::BATCH: {
+      // credit is enforced on receipt: a connection holding no credit at all is dropped before its
+      // batch is parsed, one holding none for the batch's dataset once the dataset is known.
+      int held = 0;
+      for (int c : route->second.credit) held += c;
+      if (held <= 0) {
+        drops_.add(Drop::kCredit, "BATCH from " + sender + ", which holds no credit (it sent past what it was granted)");
+        return true;
+      }
       Item it;
       if (!free_.empty()) {
         it.batch = std::move(free_.back());
@@ -361,22 +427,29 @@ bool BatchReceiver::recv_one() {
         note_nonce(sender, it.batch->loader_nonce(), 0, "", now);
         d = batch_from_proto(*it.batch, limits_, &it.view, &what);
       }
-      size_t di = datasets_.size();
-      if (d == Drop::kNone) {
-        di = std::find(datasets_.begin(), datasets_.end(), it.view.dataset) - datasets_.begin();
-        if (di == datasets_.size()) {
-          d = Drop::kDataset;
-          what = "batch of dataset '" + std::string(it.view.dataset.substr(0, 64)) + "' from " + sender +
-                 "; this rank takes only the train.datasets of its config";
+      // the dataset it names (also when it is bad otherwise: the loader spent a credit of it)
+      const size_t di = std::find(datasets_.begin(), datasets_.end(), it.batch->dataset()) - datasets_.begin();
+      if (d == Drop::kNone && di == datasets_.size()) {
+        d = Drop::kDataset;
+        what = "batch of dataset '" + cut_text(it.batch->dataset(), 64) + "' from " + sender +
+               "; this rank takes only the train.datasets of its config";
+      }
+      bool spent = false;
+      if (di < datasets_.size()) {
+        int& c = route->second.credit[di];
+        if (c <= 0) {
+          d = Drop::kCredit;
+          what = "BATCH of '" + datasets_[di] + "' from " + sender + ", which holds no credit for it";
+        } else {
+          --c;
+          spent = true;
         }
       }
       if (d != Drop::kNone) {
         drops_.add(d, what);
-        // the loader spent a credit on it; give it back for a dataset we do take, so a
-        // misbehaving loader is logged (here) rather than silently starved.
-        if (d != Drop::kDataset)
-          for (const auto& x : datasets_)
-            if (x == it.batch->dataset()) grant(rid, &x);
+        // a bad batch spent a credit of a dataset we take; give it back, so a misbehaving loader
+        // is logged (here) rather than silently starved.
+        if (spent) grant(rid, &datasets_[di]);
         free_.push_back(std::move(it.batch));
         return true;
       }

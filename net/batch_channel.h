@@ -97,8 +97,15 @@ struct ReceiverOptions {
   std::vector<std::string> datasets;  // empty: dataset_names(cfg); batches of others are dropped
 };
 
+// Bounded memory (net/README.md "Limits"): a frame larger than max_batch_bytes(cfg) is refused
+// before it is read (ZeroMQ cuts one larger than zmq_max_message of that), hellos and heartbeats
+// larger than kMaxControlBytes before they are parsed; a batch of a dataset its connection holds
+// no credit for is dropped (Drop::kCredit), not stashed, so at most kMaxConnections x datasets x
+// net.batch_credits batches are stashed; at most PeerTable::kMaxPeers sender names and
+// kMaxConnections connections are tracked (Drop::kPeers past either).
 class BatchReceiver {
  public:
+  static constexpr size_t kMaxConnections = 4 * PeerTable::kMaxPeers;  // connections holding credit
   BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions opt = {});
   ~BatchReceiver();
   BatchReceiver(const BatchReceiver&) = delete;
@@ -127,8 +134,16 @@ class BatchReceiver {
   uint64_t duplicate_ids() const { return nonces_.duplicates(); }
   const std::string& endpoint() const { return endpoint_; }  // as bound (tcp://host:* resolved)
   const std::vector<std::string>& datasets() const { return datasets_; }
+  size_t max_batch() const { return max_batch_; }  // max_batch_bytes(cfg): larger frames are refused
+  size_t connections() const { return routes_.size(); }  // connections tracked (each granted credit)
 
  private:
+  // a loader connection (ROUTER routing id): when last heard, and the credit it holds per dataset
+  // (granted and not yet spent by a batch received), by datasets_ index.
+  struct Route {
+    std::chrono::steady_clock::time_point last;
+    std::vector<int> credit;
+  };
   struct Item {
     std::unique_ptr<proto::Batch> batch;
     BatchView view;
@@ -157,7 +172,8 @@ class BatchReceiver {
   DropCounter drops_;
   PeerTable health_;
   NonceTable nonces_;
-  std::map<std::string, std::chrono::steady_clock::time_point, std::less<>> routes_;  // routing ids that got credit
+  size_t max_batch_ = 0;                                                               // max_batch_bytes(cfg_)
+  std::map<std::string, Route, std::less<>> routes_;                                  // routing ids that got credit
   std::vector<std::deque<Item>> stash_;                                               // per dataset, in arrival order
   std::map<std::string, Item, std::less<>> slots_;                                    // handed out, per next() argument
   std::vector<std::unique_ptr<proto::Batch>> free_;

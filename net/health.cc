@@ -4,12 +4,31 @@
 #include <cstddef>
 #include <iterator>
 
+#include "net/wire.h"
+
 namespace mcil::net {
+
+bool PeerTable::admit(std::string_view sender, Clock::time_point now) {
+  if (peers_.size() < kMaxPeers || peers_.find(sender) != peers_.end()) return true;
+  // full: forget the peer silent longest, if it is dead
+  auto oldest = peers_.begin();
+  for (auto it = peers_.begin(); it != peers_.end(); ++it)
+    if (it->second.last < oldest->second.last) oldest = it;
+  if (oldest != peers_.end() && now - oldest->second.last >= timeout_) {
+    peers_.erase(oldest);
+    return true;
+  }
+  ++refused_;
+  return false;
+}
 
 bool PeerTable::heard(std::string_view sender, Clock::time_point now) {
   auto it = peers_.find(sender);
   const bool fresh = it == peers_.end();
-  if (fresh) it = peers_.emplace(std::string(sender), Peer{}).first;
+  if (fresh) {
+    if (!admit(sender, now)) return false;
+    it = peers_.emplace(std::string(sender), Peer{}).first;
+  }
   it->second.last = now;
   ++it->second.messages;
   return fresh;
@@ -18,7 +37,7 @@ bool PeerTable::heard(std::string_view sender, Clock::time_point now) {
 void PeerTable::describe(std::string_view sender, std::string_view role, uint32_t id) {
   auto it = peers_.find(sender);
   if (it == peers_.end()) return;
-  it->second.role = role;
+  it->second.role = cut_text(role, kMaxNameBytes);
   it->second.id = id;
 }
 
@@ -114,7 +133,7 @@ NonceTable::Event NonceTable::heard(std::string_view sender, uint64_t nonce, int
   }
   me->last = now;
   if (pid != 0) me->pid = pid;
-  if (!host.empty()) me->host = std::string(host.substr(0, 128));
+  if (!host.empty()) me->host = cut_text(host, kMaxNameBytes);
   if (self) *self = *me;
   if (ev != Event::kNone) return ev;
   // both heard `grace` after the later of the two first appeared: two live processes.

@@ -12,20 +12,29 @@
 
 namespace mcil::net {
 
+// Bounded: at most kMaxPeers names. A new name when the table is full takes the place of the peer
+// silent longest if that one is dead (silent for the timeout); if every peer is alive it is
+// refused (admit() false, counted in refused()), so a flood of made-up names cannot grow it.
 class PeerTable {
  public:
   using Clock = std::chrono::steady_clock;
+  static constexpr size_t kMaxPeers = 256;
   explicit PeerTable(int timeout_ms) : timeout_(std::chrono::milliseconds(timeout_ms)) {}
 
+  // whether a message from `sender` may be taken: a known sender, or room for a new one (made by
+  // forgetting a dead peer when full). false: refused, counted in refused().
+  bool admit(std::string_view sender, Clock::time_point now = Clock::now());
   // any message from `sender`; returns true if the sender was not known (a new or restarted peer).
+  // A new sender that admit() refuses is not added (returns false).
   bool heard(std::string_view sender, Clock::time_point now = Clock::now());
-  // role and id from a Hello/Heartbeat.
+  // role and id from a Hello/Heartbeat (the role cut to kMaxNameBytes).
   void describe(std::string_view sender, std::string_view role, uint32_t id);
   bool alive(std::string_view sender, Clock::time_point now = Clock::now()) const;
   int alive_count(Clock::time_point now = Clock::now()) const;
   // every peer, dead ones too until they have been silent for 10 timeouts (then forgotten).
   std::vector<proto::PeerStatus> snapshot(Clock::time_point now = Clock::now());
   size_t size() const { return peers_.size(); }
+  uint64_t refused() const { return refused_; }  // new names refused while the table was full
 
  private:
   struct Peer {
@@ -36,6 +45,7 @@ class PeerTable {
   };
   Clock::duration timeout_;
   std::map<std::string, Peer, std::less<>> peers_;
+  uint64_t refused_ = 0;
 };
 
 // which process speaks under each sender name, told apart by the restart nonce every process

@@ -119,7 +119,7 @@ const ParamsView* ParamsSubscriber::next(int timeout_ms) {
       Drop d = read_envelope(bytes_of(m), hash_, proto::PARAMS, &env, &what);
       if (d == Drop::kNone && !scratch_.ParseFromArray(env.payload.data(), static_cast<int>(env.payload.size()))) {
         d = Drop::kPayload;
-        what = "PARAMS from '" + std::string(env.sender) + "' does not parse";
+        what = "PARAMS from '" + cut_text(env.sender, kMaxNameBytes) + "' does not parse";
       }
       if (d == Drop::kNone &&
           (scratch_.count() < 0 || scratch_.data().size() != static_cast<size_t>(scratch_.count()) * 4)) {

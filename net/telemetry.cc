@@ -2,6 +2,8 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+
 #include "net/socket_util.h"
 #include "proto/config.h"
 
@@ -102,6 +104,8 @@ TelemetryCollector::TelemetryCollector(const proto::Config& cfg, std::string met
   // metrics, evaluator keys for results) and takes only its own kind.
   for (auto* s : {&metrics_, &results_}) {
     set_common_options(*s, cfg.net());
+    // only control messages come here (net/README.md "Limits")
+    s->set(zmq::sockopt::maxmsgsize, zmq_max_message(kMaxControlBytes));
     s->set(zmq::sockopt::subscribe, "");
   }
   curve_.apply(metrics_, Channel::kMetrics);
@@ -114,7 +118,21 @@ TelemetryCollector::TelemetryCollector(const proto::Config& cfg, std::string met
 
 TelemetryCollector::~TelemetryCollector() = default;
 
+namespace {
+// cuts a string field taken from the wire to `max` bytes ("..." included).
+void cut(std::string* s, size_t max) {
+  if (s->size() > max) *s = cut_text(*s, max);
+}
+}  // namespace
+
 bool TelemetryCollector::accept(const zmq::message_t& m, Stream stream) {
+  const char* where = stream == Stream::kMetrics ? "metrics" : "results";
+  // every kind these sockets take is a control message: its size is checked before anything is read
+  if (m.size() > kMaxControlBytes) {
+    drops_.add(Drop::kTooLarge, "a message of " + std::to_string(m.size()) + " bytes on the " + where +
+                                    " socket (at most " + std::to_string(kMaxControlBytes) + " bytes)");
+    return false;
+  }
   EnvelopeView env;
   std::string what;
   Drop d = read_envelope(bytes_of(m), hash_, proto::KIND_UNKNOWN, &env, &what);
@@ -123,10 +141,14 @@ bool TelemetryCollector::accept(const zmq::message_t& m, Stream stream) {
     return false;
   }
   t_.kind = static_cast<proto::MessageKind>(env.kind);
-  t_.sender.assign(env.sender.substr(0, 128));
+  t_.sender = cut_text(env.sender, kMaxNameBytes);
+  if (!health_.admit(t_.sender)) {
+    drops_.add(Drop::kPeers, "a message from a new sender '" + t_.sender + "' on the " + where + " socket: " +
+                                 std::to_string(PeerTable::kMaxPeers) + " senders, all alive, are known already");
+    return false;
+  }
   const void* p = env.payload.data();
   const int n = static_cast<int>(env.payload.size());
-  const char* where = stream == Stream::kMetrics ? "metrics" : "results";
   bool ok = false;
   switch (t_.kind) {
     case proto::METRICS:
@@ -153,6 +175,29 @@ bool TelemetryCollector::accept(const zmq::message_t& m, Stream stream) {
   if (!ok) {
     drops_.add(Drop::kPayload, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " does not parse");
     return false;
+  }
+  // repeated fields are bounded, strings from the wire cut, before anyone uses them
+  const int entries = t_.kind == proto::METRICS ? std::max(t_.metrics.values_size(), t_.metrics.peers_size())
+                      : t_.kind == proto::HELLO ? t_.hello.datasets_size()
+                                                : 0;
+  if (entries > kMaxRepeated) {
+    drops_.add(Drop::kShape, proto::MessageKind_Name(t_.kind) + " from " + t_.sender + " with " +
+                                 std::to_string(entries) + " entries in a repeated field (at most " +
+                                 std::to_string(kMaxRepeated) + ")");
+    return false;
+  }
+  if (t_.kind == proto::METRICS) {
+    for (auto& v : *t_.metrics.mutable_values()) cut(v.mutable_name(), kMaxNameBytes);
+    for (auto& ps : *t_.metrics.mutable_peers()) {
+      cut(ps.mutable_sender(), kMaxNameBytes);
+      cut(ps.mutable_role(), kMaxNameBytes);
+    }
+  } else if (t_.kind == proto::HEARTBEAT) {
+    cut(t_.heartbeat.mutable_role(), kMaxNameBytes);
+    cut(t_.heartbeat.mutable_status(), kMaxLogBytes);
+  } else if (t_.kind == proto::HELLO) {
+    cut(t_.hello.mutable_role(), kMaxNameBytes);
+    cut(t_.hello.mutable_host(), kMaxNameBytes);
   }
   health_.heard(t_.sender);
   if (t_.kind == proto::HEARTBEAT) health_.describe(t_.sender, t_.heartbeat.role(), t_.heartbeat.id());

@@ -4,6 +4,7 @@
 #include <google/protobuf/wire_format_lite.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <climits>
 #include <cmath>
@@ -37,6 +38,12 @@ const char* drop_name(Drop d) {
       return "bad_shape";
     case Drop::kDataset:
       return "unknown_dataset";
+    case Drop::kTooLarge:
+      return "too_large";
+    case Drop::kCredit:
+      return "no_credit";
+    case Drop::kPeers:
+      return "too_many_peers";
     case Drop::kCount:
       break;
   }
@@ -54,10 +61,49 @@ void DropCounter::add(Drop d, std::string_view what) {
     return;
   }
   last_log_[i] = now;
-  MCIL_LOG(warn) << where_ << ": dropped message (" << drop_name(d) << "): " << what
+  MCIL_LOG(warn) << where_ << ": dropped message (" << drop_name(d) << "): " << cut_text(what, kMaxLogBytes)
                  << (suppressed_[i] ? " (+" + std::to_string(suppressed_[i]) + " more since last report)" : "")
                  << " [total " << drop_name(d) << ": " << counts_[i] << "]";
   suppressed_[i] = 0;
+}
+
+std::string cut_text(std::string_view s, size_t max) {
+  if (max < 4) max = 4;
+  if (s.size() <= max) return std::string(s);
+  return std::string(s.substr(0, max - 3)) + "...";
+}
+
+size_t max_batch_bytes(const proto::Config& cfg) {
+  const BatchLimits lim = batch_limits(cfg);
+  const uint64_t B = static_cast<uint64_t>(std::max(1, cfg.train().batch_sequences()));
+  const uint64_t T = static_cast<uint64_t>(std::max(1, lim.max_t));
+  const uint64_t HW3 = uint64_t(std::max(0, lim.image_size)) * uint64_t(std::max(0, lim.image_size)) * 3;
+  // per frame: the larger observation (pixels + proprio, or the state) and the action bins
+  const uint64_t frame = std::max<uint64_t>(HW3 + 4 * kProprioDim, 4 * kStateDim) + kActionDim;
+  // per sequence: its length, and the largest goal of any kind
+  const uint64_t goal = std::max({uint64_t{4} * kStateDim, HW3 + 4 * kProprioDim,
+                                  uint64_t{4} * uint64_t(std::max(0, lim.max_tokens)) + 4,
+                                  uint64_t{4} * uint64_t(std::max(0, lim.embed_dim)), uint64_t{4}});
+  const uint64_t bytes = B * (4 + T * frame + goal) + (uint64_t{64} << 10);
+  const uint64_t cap = static_cast<uint64_t>(std::max(1, cfg.net().max_message_mb())) << 20;
+  return static_cast<size_t>(std::min(bytes, cap));
+}
+
+size_t max_message_bytes(const proto::Config& cfg, uint32_t kind) {
+  if (kind == static_cast<uint32_t>(proto::BATCH)) return max_batch_bytes(cfg);
+  if (kind == static_cast<uint32_t>(proto::PARAMS))
+    return static_cast<size_t>(std::max(1, cfg.net().max_message_mb())) << 20;
+  return kMaxControlBytes;
+}
+
+Drop check_size(size_t frame_bytes, size_t limit, uint32_t kind, std::string_view sender, std::string* what) {
+  if (frame_bytes <= limit) return Drop::kNone;
+  const std::string name = proto::MessageKind_IsValid(static_cast<int>(kind))
+                               ? proto::MessageKind_Name(static_cast<proto::MessageKind>(kind))
+                               : "message of kind " + std::to_string(kind);
+  *what = name + " of " + std::to_string(frame_bytes) + " bytes from '" + cut_text(sender, kMaxNameBytes) +
+          "' is larger than its limit of " + std::to_string(limit) + " bytes (net/README.md \"Limits\")";
+  return Drop::kTooLarge;
 }
 
 uint64_t DropCounter::total() const {
@@ -170,7 +216,7 @@ Drop read_envelope(std::span<const uint8_t> bytes, uint64_t expect_hash, proto::
   }
   if (!have_version || !have_kind || !have_payload) return bad("missing version, kind or payload");
   if (out->version != kWireVersion) {
-    *what = "wire version " + std::to_string(out->version) + " from '" + std::string(out->sender) +
+    *what = "wire version " + std::to_string(out->version) + " from '" + cut_text(out->sender, kMaxNameBytes) +
             "', this build speaks version " + std::to_string(kWireVersion) + " (rebuild one side)";
     return Drop::kVersion;
   }
@@ -178,13 +224,14 @@ Drop read_envelope(std::span<const uint8_t> bytes, uint64_t expect_hash, proto::
     char buf[96];
     std::snprintf(buf, sizeof buf, "config hash %016llx, expected %016llx",
                   static_cast<unsigned long long>(out->config_hash), static_cast<unsigned long long>(expect_hash));
-    *what = std::string(buf) + " from '" + std::string(out->sender) +
+    *what = std::string(buf) + " from '" + cut_text(out->sender, kMaxNameBytes) +
             "' (it runs another model/lang/window config; `mcil config --hash` on both)";
     return Drop::kConfigHash;
   }
   if (!proto::MessageKind_IsValid(static_cast<int>(out->kind)) || out->kind == proto::KIND_UNKNOWN ||
       (expect_kind != proto::KIND_UNKNOWN && out->kind != static_cast<uint32_t>(expect_kind))) {
-    *what = "message kind " + std::to_string(out->kind) + " from '" + std::string(out->sender) + "' on a socket for " +
+    *what = "message kind " + std::to_string(out->kind) + " from '" + cut_text(out->sender, kMaxNameBytes) +
+            "' on a socket for " +
             (expect_kind == proto::KIND_UNKNOWN ? std::string("any known kind") : proto::MessageKind_Name(expect_kind));
     return Drop::kKind;
   }
@@ -441,7 +488,7 @@ Drop decode_batch(std::span<const uint8_t> bytes, uint64_t expect_hash, const Ba
   Drop d = read_envelope(bytes, expect_hash, proto::BATCH, &env, what);
   if (d != Drop::kNone) return d;
   if (!scratch->ParseFromArray(env.payload.data(), static_cast<int>(env.payload.size()))) {
-    *what = "payload of BATCH from '" + std::string(env.sender) + "' does not parse as a Batch";
+    *what = "payload of BATCH from '" + cut_text(env.sender, kMaxNameBytes) + "' does not parse as a Batch";
     return Drop::kPayload;
   }
   d = batch_from_proto(*scratch, lim, out, what);

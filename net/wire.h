@@ -44,9 +44,48 @@ enum class Drop : int {
   kPayload,     // payload bytes do not parse as the message of `kind`
   kShape,       // sizes inconsistent with B, T, dims, or values out of range
   kDataset,     // a dataset this receiver was not told to take
+  kTooLarge,    // larger than the limit of its kind (max_message_bytes), refused before parsing
+  kCredit,      // a batch from a connection holding no credit for its dataset (not stashed)
+  kPeers,       // a new sender name or connection past the table's cap (PeerTable::kMaxPeers)
   kCount
 };
 const char* drop_name(Drop d);
+
+// ---- limits on what is taken from the wire (net/README.md "Limits": all of them, in one table)
+
+// HELLO, HEARTBEAT, CREDIT, METRICS and EVAL_RESULT envelopes larger than this are refused before
+// their payload is parsed; the largest legitimate one (a learner's Metrics with kMaxPeers loaders)
+// is ~15 KB.
+inline constexpr size_t kMaxControlBytes = size_t{64} << 10;
+// entries of one repeated field of a control message (Hello.datasets, Credit.grants,
+// Metrics.values, Metrics.peers); a message with more is refused after parsing, before use.
+inline constexpr int kMaxRepeated = 256;
+// names taken from the wire (sender, role, host, dataset) are cut to this many bytes, "..." included.
+inline constexpr size_t kMaxNameBytes = 128;
+// what a drop's log line quotes of the message is cut to this many bytes, "..." included.
+inline constexpr size_t kMaxLogBytes = 400;
+
+// `s` itself if it has at most `max` bytes (max >= 4), else its first max - 3 bytes and "...".
+std::string cut_text(std::string_view s, size_t max);
+
+// the largest envelope a legitimate BATCH is under `cfg`: train.batch_sequences sequences of
+// train.window_max frames, each with the largest observation (pixels of sim.image_size plus
+// proprio) and the largest goal of any kind (an image, 256 tokens or a model.pretrained_dim
+// embedding), plus 64 KiB for the fixed fields and the envelope; at most net.max_message_mb.
+size_t max_batch_bytes(const proto::Config& cfg);
+// the largest legitimate envelope of `kind` (raw MessageKind): max_batch_bytes for BATCH,
+// net.max_message_mb for PARAMS, kMaxControlBytes for everything else.
+size_t max_message_bytes(const proto::Config& cfg, uint32_t kind);
+// ZMQ_MAXMSGSIZE for a socket whose largest legitimate message is `limit` bytes: the limit plus
+// up to 1 MiB (at most the limit again) of room, so a message a little over it (or one grown by
+// CURVE's few bytes of framing) reaches the receiver's counter as kTooLarge; ZeroMQ refuses
+// anything larger before allocating it (and drops that connection).
+inline int64_t zmq_max_message(size_t limit) {
+  return static_cast<int64_t>(limit + (limit < (size_t{1} << 20) ? limit : (size_t{1} << 20)));
+}
+// Drop::kTooLarge (with `what` filled) if a frame of `frame_bytes` holding `kind` from `sender`
+// is larger than `limit`, else Drop::kNone.
+Drop check_size(size_t frame_bytes, size_t limit, uint32_t kind, std::string_view sender, std::string* what);
 
 // counts drops by reason and logs them at most once a second per reason (with how many were
 // suppressed), so a flood of garbage cannot flood the log. thread-compatible, not thread-safe.

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "evaluator/dashboard_view.h"
 
@@ -348,6 +349,34 @@ TEST(TextGrid, ClipsAndReplacesUnprintable) {
   EXPECT_EQ(g.row(0), "   ab");
   EXPECT_EQ(g.row(1), "?z   ");
   EXPECT_EQ(g.str(), "   ab\n?z   ");
+}
+
+// made-up names do not grow the model (net/README.md "Limits"): metric names past kMaxMetrics and
+// senders past kMaxPeers (while every one is alive) are refused and counted; once the senders are
+// dead, a new one takes the place of the one silent longest.
+TEST(DashboardModel, NameChurnLeavesItsTablesAtTheirCaps) {
+  const auto t0 = Clock::now();
+  DashboardModel m(3000, 600000, t0);
+  mcil::proto::Metrics many;
+  many.set_step(1);
+  for (int i = 0; i < 10000; ++i) {
+    auto* v = many.add_values();
+    v->set_name("metric-" + std::to_string(i));
+    v->set_value(i);
+  }
+  m.on_metrics("learner-0", many, t0);
+  EXPECT_EQ(m.metrics().size(), DashboardModel::kMaxMetrics);
+  EXPECT_EQ(m.metrics_refused(), 10000u - DashboardModel::kMaxMetrics);
+  for (int i = 0; i < 10000; ++i) m.on_heartbeat("eval-" + std::to_string(i), beat("evaluator", 1, "x"), t0);
+  EXPECT_EQ(m.peers(t0).size(), DashboardModel::kMaxPeers);
+  EXPECT_EQ(m.peers_refused(), 10000u - (DashboardModel::kMaxPeers - 1));  // learner-0 holds one place
+  const auto later = t0 + milliseconds(4000);
+  m.on_heartbeat("evaluator-late", beat("evaluator", 2, "x"), later);
+  const auto peers = m.peers(later);
+  EXPECT_EQ(peers.size(), DashboardModel::kMaxPeers);
+  bool late = false;
+  for (const auto& p : peers) late = late || p.sender == "evaluator-late";
+  EXPECT_TRUE(late);
 }
 
 }  // namespace

@@ -263,7 +263,7 @@ expect_line "$FAKE_LOG" "rank 2 on node02 (binds 10.0.0.2:5572)" "mcil[node02:2]
 # errors say what is wrong
 if out="$(env -u MCIL_SHARED PATH="$bin:$PATH" MCIL_CLUSTER_DIR="$slurm" bash "$slurm/learner.sbatch" 2>&1)"; then bad "no MCIL_SHARED accepted"
 elif [[ "$out" == *"set MCIL_SHARED"* ]]; then ok "no MCIL_SHARED: clear error"; else bad "no MCIL_SHARED: $out"; fi
-# no keys yet: learner.sbatch makes them (the stub writes none, so the check after it stops the
+# no keys yet: learner.sbatch makes them (the stub mcil's net-keygen writes no files, so the check after it stops the
 # job, naming the keygen command) in a private directory, before any rank starts
 cat "$FAKE_LOG" >> "$all_calls" 2>/dev/null || true; : > "$FAKE_LOG"
 if out="$("${lenv[@]}" MCIL_KEYS="$tmp/nokeys" bash "$slurm/learner.sbatch" 2>&1)"; then bad "missing CURVE keys accepted"

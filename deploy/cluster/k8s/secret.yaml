@@ -2,12 +2,8 @@
 # pods only (net/README.md "CURVE"): each holds every role's public key and its own role's secret,
 # so a loader pod cannot subscribe to parameters or write into the dashboard, and an evaluator pod
 # cannot feed the learner batches. a template: do not apply it as it is (the placeholders are not
-# keys; every process would refuse them by name). make real keys and the four Secrets with:
-#   mcil net-keygen --dir keys
-#   for role in learner dashboard loader evaluator; do
-#     kubectl create secret generic mcil-keys-$role --from-file=keys/learner.pub --from-file=keys/dashboard.pub \
-#       --from-file=keys/loader.pub --from-file=keys/evaluator.pub --from-file=keys/$role.secret
-#   done
+# keys; every process would refuse them by name). make real keys and the four Secrets as
+# deploy/cluster/README.md "CURVE" shows (`mcil net-keygen`, then `kubectl create secret` per role),
 # or paste the files below (each one z85 line of 40 characters).
 apiVersion: v1
 kind: Secret

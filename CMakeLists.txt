@@ -50,6 +50,10 @@ include_directories(${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 enable_testing()
 include(GoogleTest)
 
+# Debian's /usr/bin/python3 (not a python3 earlier on PATH): the Python the mcil module is built
+# for and tested with, and the one `mcil results --png` runs evaluator/plots.py with.
+set(MCIL_PYTHON /usr/bin/python3 CACHE FILEPATH "the Python of the mcil module, its tests and evaluator/plots.py")
+
 # one library per part of the system; each folder owns its CMakeLists.txt.
 foreach(part common proto net sim nn model lang actors replay learner evaluator deploy cli)
   if(EXISTS ${CMAKE_SOURCE_DIR}/${part}/CMakeLists.txt)
@@ -61,7 +65,6 @@ add_subdirectory(tests)
 # the `import mcil` Python module (python/), for Debian's /usr/bin/python3 (not a python3 earlier on
 # PATH): built when pybind11 (pybind11-dev) and that Python's headers (python3-dev) are found, never
 # in ASan builds (a plain interpreter cannot load a sanitized module).
-set(MCIL_PYTHON /usr/bin/python3 CACHE FILEPATH "the Python the mcil module is built for and tested with")
 if(NOT CMAKE_BUILD_TYPE STREQUAL "ASan" AND EXISTS ${CMAKE_SOURCE_DIR}/python/CMakeLists.txt)
   set(Python3_EXECUTABLE ${MCIL_PYTHON})
   set(PYTHON_EXECUTABLE ${MCIL_PYTHON})  # pybind11's older (FindPythonLibsNew) mode

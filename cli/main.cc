@@ -53,7 +53,7 @@ const Command kCommands[] = {
     {"overfit", cmd_overfit, "train a fresh model on one fixed batch of play windows: how far below holding still"},
     {"dashboard", cmd_dashboard, "live terminal view: loss curves, throughput, Multi-18/Chain-N success, who is alive"},
     {"interact", cmd_interact, "type instructions one after another while a checkpoint's policy acts; oracle events, frames"},
-    {"results", cmd_results, "paper-style table (and --png bar chart) of an eval results file"},
+    {"results", cmd_results, "paper-style table (and --png chart, evaluator/plots.py) of an eval results file"},
     {"skills", cmd_skills, "scripted skill success table (and --chains counts)"},
     {"embed", cmd_embed, "embed texts with the pretrained sentence encoder (TransferLangLfP)"},
     {"phrases", cmd_phrases, "instruction sets (train/test/ood_syn), counts, tokenizer vocab, annotator quality"},

@@ -12,6 +12,7 @@ PKGS=(
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev
   libpng-dev zlib1g-dev
+  ffmpeg  # mcil render/interact --video (MP4, libx264) and ffprobe for their tests
   python3-torch libopenblas0-openmp
   python3-yaml python3-matplotlib shellcheck
   pybind11-dev python3-dev python3-numpy python3-pytest

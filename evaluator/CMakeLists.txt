@@ -8,3 +8,7 @@ target_link_libraries(mcil_evaluator PUBLIC mcil_model mcil_sim mcil_actors mcil
                       mcil_proto mcil_common mcil_learner mcil_net nlohmann_json::nlohmann_json
                       ${CURSES_LIBRARIES})
 target_include_directories(mcil_evaluator PRIVATE ${CURSES_INCLUDE_DIRS})
+# `mcil results --png` runs evaluator/plots.py of this source tree with ${MCIL_PYTHON} (matplotlib);
+# $MCIL_PYTHON and $MCIL_PLOTS override them at run time (eval_cmd.cc).
+target_compile_definitions(mcil_evaluator PRIVATE MCIL_DEFAULT_PYTHON="${MCIL_PYTHON}"
+                           MCIL_DEFAULT_PLOTS="${CMAKE_CURRENT_SOURCE_DIR}/plots.py")

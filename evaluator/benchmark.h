@@ -45,7 +45,7 @@ struct StandardRow {
 };
 // the rows found in `recs`, in table order; lost episodes are skipped and counted in `lost`.
 // throws std::runtime_error when the records are of more than one checkpoint (method, param step,
-// param version).
+// param version), or hold episodes that did not start neutral (EpisodeRecord::starts).
 std::vector<StandardRow> standard_rows(const std::vector<EpisodeRecord>& recs, int* lost = nullptr);
 // the markdown table: one column per seed, then the pooled rate with its count and 95% interval.
 std::string format_standard(const std::vector<StandardRow>& rows);

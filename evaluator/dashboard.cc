@@ -1,6 +1,7 @@
 // `mcil dashboard`: binds the telemetry endpoints (net::TelemetryCollector), feeds every message
 // into a DashboardModel and shows it: an ncurses screen when stdout is a terminal, else (or with
-// --plain) a few plain lines every --every seconds. q (or Ctrl-C) quits.
+// --plain) a few plain lines every --every seconds. q (or Ctrl-C) quits. The publishers answer
+// its attaching with their histories, so attached late it still shows the run from step 0.
 #include <curses.h>
 #include <unistd.h>
 
@@ -8,6 +9,8 @@
 #include <csignal>
 #include <cstdio>
 #include <ctime>
+#include <fstream>
+#include <stdexcept>
 #include <string>
 
 #include "common/flags.h"
@@ -55,6 +58,7 @@ class Curses {
     getmaxyx(stdscr, h, w);
     eval::TextGrid g(w, h);
     eval::render_screen(m, now, g);
+    last_ = g.str();
     erase();
     for (int y = 0; y < h; ++y) {
       const std::string& row = g.row(y);
@@ -70,10 +74,46 @@ class Curses {
       if (c == 'q' || c == 'Q') return true;
     return false;
   }
+  const std::string& last() const { return last_; }  // the last screen drawn, as text
 
  private:
   SCREEN* screen_ = nullptr;
+  std::string last_;
 };
+
+// feeds one message into the model.
+void take(eval::DashboardModel& model, const net::Telemetry& t, eval::DashboardModel::Clock::time_point at) {
+  switch (t.kind) {
+    case proto::METRICS:
+      model.on_metrics(t.sender, t.metrics, at);
+      break;
+    case proto::EVAL_RESULT:
+      model.on_result(t.sender, t.result, at);
+      break;
+    case proto::METRICS_HISTORY:
+      model.on_metric_history(t.sender, t.metric_history, at);
+      break;
+    case proto::RESULTS_HISTORY:
+      model.on_result_history(t.sender, t.result_history, at);
+      break;
+    case proto::HELLO:
+      model.on_hello(t.sender, t.hello, at);
+      break;
+    case proto::HEARTBEAT:
+      model.on_heartbeat(t.sender, t.heartbeat, at);
+      break;
+    default:
+      break;
+  }
+}
+
+// --dump-screen: the screen as text (the terminal's last frame; in plain mode an 80x24 one now).
+void dump_screen(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::trunc);
+  out << text << '\n';
+  out.close();
+  if (!out) throw std::runtime_error("cannot write the screen to " + path + " (--dump-screen)");
+}
 
 }  // namespace
 
@@ -88,6 +128,7 @@ int cmd_dashboard(int argc, char** argv) {
   f.add("seconds", "0", "stop after this many seconds (0: until q or Ctrl-C)");
   f.add("metrics-endpoint", "", "bind here for metrics (default net.metrics_endpoint)");
   f.add("results-endpoint", "", "bind here for eval results (default net.results_endpoint)");
+  f.add("dump-screen", "", "at exit, write the last screen drawn, as text, to this file (plain mode: an 80x24 one)");
   if (!f.parse(argc, argv)) return 0;
   const proto::Config cfg = load_config(f.str("config"), f.overrides());
   const double every = f.f64("every"), seconds = f.f64("seconds");
@@ -123,8 +164,19 @@ int cmd_dashboard(int argc, char** argv) {
                        ? t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds))
                        : Clock::time_point::max();
   auto next_show = tui ? t0 : t0 + period;
-  auto print = [&] {
-    for (const auto& line : eval::plain_lines(model, Clock::now(), utc_stamp())) std::printf("%s\n", line.c_str());
+  // history messages the last "history:" line told of, and those there at the print before
+  uint64_t history_told = 0, history_before = 0;
+  auto print = [&](bool last) {
+    const std::string stamp = utc_stamp();
+    for (const auto& line : eval::plain_lines(model, Clock::now(), stamp)) std::printf("%s\n", line.c_str());
+    // what attaching brought, in one line rather than every point: once no more came for a
+    // period (the learner's and each evaluator's come apart), or at the end
+    const uint64_t n = model.history().messages();
+    if (n != history_told && (n == history_before || last)) {
+      history_told = n;
+      if (const std::string h = eval::history_line(model, stamp); !h.empty()) std::printf("%s\n", h.c_str());
+    }
+    history_before = n;
     std::fflush(stdout);
   };
   while (!g_stop) {
@@ -135,7 +187,7 @@ int cmd_dashboard(int argc, char** argv) {
       if (tui)
         curses.draw(model, now);
       else
-        print();
+        print(false);
       next_show = now + period;
     }
     if (tui && curses.quit_key()) break;
@@ -144,29 +196,22 @@ int cmd_dashboard(int argc, char** argv) {
     const int wait_ms =
         std::max<int>(0, static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(wait).count()));
     for (const net::Telemetry* t = collector.next(wait_ms); t; t = collector.next(0)) {
-      const auto at = Clock::now();
-      switch (t->kind) {
-        case proto::METRICS:
-          model.on_metrics(t->sender, t->metrics, at);
-          break;
-        case proto::EVAL_RESULT:
-          model.on_result(t->sender, t->result, at);
-          break;
-        case proto::HELLO:
-          model.on_hello(t->sender, t->hello, at);
-          break;
-        case proto::HEARTBEAT:
-          model.on_heartbeat(t->sender, t->heartbeat, at);
-          break;
-        default:
-          break;
-      }
+      take(model, *t, Clock::now());
       if (Clock::now() >= next_show) break;
     }
   }
   if (!tui) {
     model.set_drops(collector.drops().total());
-    print();
+    print(true);
+  }
+  if (!f.str("dump-screen").empty()) {
+    std::string text = curses.last();
+    if (!tui) {
+      eval::TextGrid g(80, 24);
+      eval::render_screen(model, Clock::now(), g);
+      text = g.str();
+    }
+    dump_screen(f.str("dump-screen"), text);
   }
   return 0;
 }

@@ -1,6 +1,7 @@
 #include "evaluator/dashboard_view.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -10,25 +11,49 @@ namespace mcil::eval {
 
 // ---- Series ----
 
-void Series::add(int64_t step, double v) {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// the column of `step` among n columns spanning [x0, x1] (x0 in the first, x1 in the last); -1
+// outside the span.
+int step_column(int64_t step, int64_t x0, int64_t x1, int n) {
+  if (n <= 0 || step < x0 || step > x1) return -1;
+  if (x1 <= x0) return 0;
+  const double f = (double(step) - double(x0)) / (double(x1) - double(x0));
+  return std::clamp(static_cast<int>(f * (n - 1) + 0.5), 0, n - 1);
+}
+
+}  // namespace
+
+void Series::push(int64_t step, int64_t unix_ms, double v) {
+  steps_.push_back(step);
+  times_.push_back(unix_ms);
+  values_.push_back(v);
+}
+
+void Series::add(int64_t step, double v, int64_t unix_ms) {
   last_ = v;
   last_step_ = step;
   ++added_;
   if (std::isfinite(v)) pend_sum_ += v, ++pend_finite_;
   if (++pend_n_ < stride_) return;
   // a full bucket of `stride_` points becomes one stored point (the mean of its finite values)
-  steps_.push_back(step);
-  values_.push_back(pend_finite_ ? pend_sum_ / pend_finite_ : std::numeric_limits<double>::quiet_NaN());
+  push(step, unix_ms, pend_finite_ ? pend_sum_ / pend_finite_ : kNaN);
   pend_sum_ = 0;
   pend_n_ = pend_finite_ = 0;
-  if (steps_.size() <= cap_) return;
-  // halve the resolution: each pair of buckets becomes one, stamped with the later step; an odd
-  // last bucket goes back to the pending one (its points count towards the next, wider bucket).
+  if (steps_.size() > cap_) halve();
+}
+
+void Series::halve() {
+  // each pair of buckets becomes one, stamped with the later step and time; an odd last bucket
+  // goes back to the pending one (its points count towards the next, wider bucket).
   size_t j = 0;
   for (size_t i = 0; i + 1 < steps_.size(); i += 2, ++j) {
     const double a = values_[i], b = values_[i + 1];
     values_[j] = std::isfinite(a) && std::isfinite(b) ? 0.5 * (a + b) : (std::isfinite(b) ? b : a);
     steps_[j] = steps_[i + 1];
+    times_[j] = times_[i + 1];
   }
   if (steps_.size() % 2 && std::isfinite(values_.back())) {
     pend_sum_ = values_.back() * double(stride_);
@@ -39,7 +64,67 @@ void Series::add(int64_t step, double v) {
   }
   stride_ *= 2;
   steps_.resize(j);
+  times_.resize(j);
   values_.resize(j);
+}
+
+void Series::merge(const std::vector<net::HistoryPoint>& points) {
+  if (points.empty()) return;
+  const int64_t first = points.front().step, last = points.back().step;
+  std::vector<int64_t> steps, times;
+  std::vector<double> values;
+  auto keep = [&](bool before) {
+    for (size_t i = 0; i < steps_.size(); ++i)
+      if (before ? steps_[i] < first : steps_[i] > last) {
+        steps.push_back(steps_[i]);
+        times.push_back(times_[i]);
+        values.push_back(values_[i]);
+      }
+  };
+  keep(true);
+  for (const net::HistoryPoint& p : points) {
+    steps.push_back(p.step);
+    times.push_back(p.unix_ms);
+    values.push_back(std::isfinite(p.value) ? p.value : kNaN);
+  }
+  keep(false);
+  steps_.swap(steps);
+  times_.swap(times);
+  values_.swap(values);
+  pend_sum_ = 0;  // the few live points of a bucket not stored yet are dropped
+  pend_n_ = pend_finite_ = 0;
+  if (added_ == 0 || last >= last_step_) {
+    last_ = points.back().value;
+    last_step_ = last;
+  }
+  added_ += points.size();
+  while (steps_.size() > cap_) halve();
+}
+
+int64_t Series::max_step() const {
+  int64_t m = last_step_;
+  for (int64_t s : steps_) m = std::max(m, s);
+  return m;
+}
+
+std::vector<double> Series::by_step(int n, int64_t x0, int64_t x1) const {
+  if (n <= 0) return {};
+  std::vector<double> sum(static_cast<size_t>(n), 0.0), out(static_cast<size_t>(n), kNaN);
+  std::vector<int> k(static_cast<size_t>(n), 0);
+  for (size_t i = 0; i < steps_.size(); ++i) {
+    const int c = step_column(steps_[i], x0, x1, n);
+    if (c < 0 || !std::isfinite(values_[i])) continue;
+    sum[static_cast<size_t>(c)] += values_[i];
+    ++k[static_cast<size_t>(c)];
+  }
+  for (size_t c = 0; c < out.size(); ++c)
+    if (k[c]) out[c] = sum[c] / k[c];
+  return out;
+}
+
+double Series::minutes() const {
+  if (times_.empty() || times_.front() <= 0 || times_.back() < times_.front()) return -1;
+  return double(times_.back() - times_.front()) / 60000.0;
 }
 
 std::vector<double> Series::resample(int n) const {
@@ -95,6 +180,7 @@ DashboardModel::Peer* DashboardModel::heard(std::string_view sender, Clock::time
         return nullptr;
       }
       reported_.erase(oldest->first);
+      seen_.erase(oldest->first);
       peers_.erase(oldest);
     }
     it = peers_.emplace(std::string(sender), Peer{}).first;
@@ -118,6 +204,16 @@ DashboardModel::Peer* DashboardModel::heard(std::string_view sender, Clock::time
   return &it->second;
 }
 
+Series* DashboardModel::series(const std::string& name) {
+  auto it = metrics_.find(name);
+  if (it != metrics_.end()) return &it->second;
+  if (metrics_.size() >= kMaxMetrics) {
+    ++metrics_refused_;
+    return nullptr;
+  }
+  return &metrics_.emplace(name, Series()).first->second;
+}
+
 void DashboardModel::on_metrics(std::string_view sender, const proto::Metrics& m, Clock::time_point now) {
   if (!heard(sender, now)) return;
   ++metrics_messages_;
@@ -125,15 +221,7 @@ void DashboardModel::on_metrics(std::string_view sender, const proto::Metrics& m
   step_ = std::max(step_, step);
   for (const auto& v : m.values()) {
     if (v.name().empty()) continue;
-    auto it = metrics_.find(v.name());
-    if (it == metrics_.end()) {
-      if (metrics_.size() >= kMaxMetrics) {
-        ++metrics_refused_;
-        continue;
-      }
-      it = metrics_.emplace(v.name(), Series()).first;
-    }
-    it->second.add(step, v.value());
+    if (Series* s = series(v.name())) s->add(step, v.value(), m.unix_ms());
   }
   auto [it, fresh] = reported_.try_emplace(std::string(sender));
   Reported& r = it->second;
@@ -142,38 +230,111 @@ void DashboardModel::on_metrics(std::string_view sender, const proto::Metrics& m
   r.at = now;
 }
 
+void DashboardModel::on_metric_history(std::string_view sender, const proto::MetricHistory& h, Clock::time_point now) {
+  if (!heard(sender, now) || h.name().empty()) return;
+  Series* s = series(h.name());
+  if (!s) return;
+  const std::vector<net::HistoryPoint> points = net::history_points(h);
+  s->merge(points);
+  ++history_.metrics;
+  history_.points += points.size();
+  if (points.empty()) return;
+  if (history_.first_step < 0 || points.front().step < history_.first_step) history_.first_step = points.front().step;
+  step_ = std::max(step_, points.back().step);
+}
+
+namespace {
+
+// where a result of `suite` and `task` counts: a Multi-18 task, or Chain-N (N = 2..4).
+struct Slot {
+  int task = -1, chain = 0;
+  bool ok() const { return task >= 0 || chain > 0; }
+};
+
+Slot slot_of(const std::string& suite, const std::string& task) {
+  Slot s;
+  if (suite == "multi18" || suite == "multi") {
+    if (const std::optional<sim::Task> t = sim::task_from_name(task)) s.task = static_cast<int>(*t);
+  } else if (suite.size() == 6 && suite.compare(0, 5, "chain") == 0 && suite[5] >= '2' && suite[5] <= '4') {
+    s.chain = suite[5] - '0';
+  }
+  return s;
+}
+
+// a += b, held well below INT_MAX (histories of many senders add up)
+void add_count(int& a, int64_t b) { a = static_cast<int>(std::clamp<int64_t>(int64_t{a} + b, 0, INT_MAX / 2)); }
+
+// `n` episodes of `s`, `ok` of them successes, `stages` the chains' stage shares summed.
+void tally(VersionResults& v, const Slot& s, int64_t ok, int64_t n, double stages) {
+  if (s.task >= 0) {
+    add_count(v.ok[s.task], ok);
+    add_count(v.n[s.task], n);
+  } else {
+    v.chain_score[s.chain] += stages;
+    add_count(v.chain_n[s.chain], n);
+  }
+}
+
+}  // namespace
+
+VersionResults& DashboardModel::version(int64_t param_step) {
+  VersionResults& v = versions_[param_step];
+  v.param_step = param_step;
+  return v;
+}
+
+void DashboardModel::thin_versions() {
+  if (versions_.size() <= kMaxVersions) return;
+  // every other version goes, the first and the newest two stay: the success curve keeps
+  // covering the whole run
+  const size_t keep_from = versions_.size() - 2;
+  size_t i = 0;
+  for (auto it = versions_.begin(); it != versions_.end(); ++i) {
+    if (i % 2 == 0 || i >= keep_from) {
+      ++it;
+      continue;
+    }
+    for (auto& [name, steps] : seen_) steps.erase(it->first);
+    it = versions_.erase(it);
+  }
+}
+
 void DashboardModel::on_result(std::string_view sender, const proto::EvalResult& r, Clock::time_point now) {
   if (!heard(sender, now)) return;
-  const std::string& suite = r.suite();
-  int chain = 0;
-  std::optional<sim::Task> task;
-  if (suite == "multi18" || suite == "multi") {
-    task = sim::task_from_name(r.task());
-    if (!task) {
-      ++refused_;
-      return;
-    }
-  } else if (suite.size() == 6 && suite.compare(0, 5, "chain") == 0 && suite[5] >= '2' && suite[5] <= '4') {
-    chain = suite[5] - '0';
-  } else {
+  const Slot slot = slot_of(r.suite(), r.task());
+  if (!slot.ok()) {
     ++refused_;
     return;
   }
   ++results_;
-  VersionResults& v = versions_[r.param_step()];
-  v.param_step = r.param_step();
+  const double score = r.stages_total() > 0 ? std::clamp(double(r.stages_done()) / r.stages_total(), 0.0, 1.0)
+                                            : (r.success() ? 1.0 : 0.0);
+  VersionResults& v = version(r.param_step());
   ++v.episodes;
-  if (task) {
-    const int t = static_cast<int>(*task);
-    ++v.n[t];
-    v.ok[t] += r.success();
-  } else {
-    const double score = r.stages_total() > 0 ? std::clamp(double(r.stages_done()) / r.stages_total(), 0.0, 1.0)
-                                              : (r.success() ? 1.0 : 0.0);
-    v.chain_score[chain] += score;
-    ++v.chain_n[chain];
+  tally(v, slot, r.success() ? 1 : 0, 1, score);
+  seen_[std::string(sender)].insert(r.param_step());
+  thin_versions();
+}
+
+void DashboardModel::on_result_history(std::string_view sender, const proto::ResultHistory& h, Clock::time_point now) {
+  if (!heard(sender, now)) return;
+  if (!seen_[std::string(sender)].insert(h.param_step()).second) {
+    ++history_.skipped;  // this sender's results of that version are counted already
+    return;
   }
-  while (versions_.size() > static_cast<size_t>(kKeptVersions)) versions_.erase(versions_.begin());
+  VersionResults& v = version(h.param_step());
+  int64_t episodes = 0;
+  for (const proto::ResultTally& t : h.tallies()) {
+    const Slot slot = slot_of(t.suite(), t.task());
+    // (the collector refuses tallies out of range; held here too, so nothing can poison the view)
+    if (!slot.ok() || t.n() < 0 || !std::isfinite(t.stages())) continue;
+    tally(v, slot, std::clamp(t.ok(), 0, t.n()), t.n(), std::clamp(t.stages(), 0.0, double(t.n())));
+    episodes += t.n();
+  }
+  add_count(v.episodes, episodes);
+  ++history_.versions;
+  if (history_.first_version < 0 || h.param_step() < history_.first_version) history_.first_version = h.param_step();
+  thin_versions();
 }
 
 void DashboardModel::on_hello(std::string_view sender, const proto::Hello& h, Clock::time_point now) {
@@ -235,6 +396,13 @@ const VersionResults* DashboardModel::newest() const {
 
 const VersionResults* DashboardModel::previous() const {
   return versions_.size() < 2 ? nullptr : &std::next(versions_.rbegin())->second;
+}
+
+std::vector<std::pair<int64_t, double>> DashboardModel::success_curve() const {
+  std::vector<std::pair<int64_t, double>> out;
+  for (const auto& [step, v] : versions_)
+    if (v.multi18_tasks() > 0) out.emplace_back(step, v.multi18());
+  return out;
 }
 
 double DashboardModel::uptime_s(Clock::time_point now) const {
@@ -330,6 +498,20 @@ std::string TextGrid::str() const {
 
 // ---- drawing ----
 
+std::string fmt_steps(int64_t steps) {
+  char b[32];
+  if (steps > -1000 && steps < 1000)
+    std::snprintf(b, sizeof b, "%lld", static_cast<long long>(steps));
+  else if (steps > -1000000 && steps < 1000000)
+    std::snprintf(b, sizeof b, "%.1fk", double(steps) / 1e3);
+  else
+    std::snprintf(b, sizeof b, "%.1fM", double(steps) / 1e6);
+  std::string out = b;
+  // "18.0k" -> "18k"
+  if (out.size() >= 3 && out.compare(out.size() - 3, 2, ".0") == 0) out.erase(out.size() - 3, 2);
+  return out;
+}
+
 std::string fmt_num(double v) {
   if (!std::isfinite(v)) return std::isnan(v) ? "-" : (v > 0 ? "inf" : "-inf");
   char b[32];
@@ -394,12 +576,21 @@ void rule(TextGrid& g, int y, const std::string& title) {
   g.put(0, y, s);
 }
 
-// a multi-row plot of `v` in the box (x, y, w, h) with min/max labels in the first 8 columns.
-void plot(TextGrid& g, int x, int y, int w, int h, const Series& s) {
-  constexpr int kLabel = 8;
+constexpr int kLabel = 8;  // the plot's first columns: value labels and the '|' of the axis
+
+// the level (0..levels-1) of v between lo and hi; the middle one when hi == lo.
+int level(double v, double lo, double hi, int levels) {
+  double t = hi > lo ? (v - lo) / (hi - lo) : 0.5;
+  if (!std::isfinite(t)) t = 0.5;  // lo and hi so far apart that the difference overflows
+  return std::clamp(static_cast<int>(std::clamp(t, 0.0, 1.0) * (levels - 1) + 0.5), 0, levels - 1);
+}
+
+// a multi-row plot of `s` by step over steps [0, x1] in the box (x, y, w, h), with min/max
+// labels in the first kLabel columns.
+void plot(TextGrid& g, int x, int y, int w, int h, const Series& s, int64_t x1) {
   if (w <= kLabel + 2 || h <= 0) return;
   const int pw = w - kLabel;
-  const std::vector<double> v = s.resample(pw);
+  const std::vector<double> v = s.by_step(pw, 0, x1);
   double lo, hi;
   if (!min_max(v, &lo, &hi)) return;
   g.put(x, y, fmt_num(hi), kLabel - 1);
@@ -407,15 +598,64 @@ void plot(TextGrid& g, int x, int y, int w, int h, const Series& s) {
   for (int r = 0; r < h; ++r) g.set(x + kLabel - 1, y + r, '|');
   // three sub-levels per row: '.' low in the cell, '-' middle, '\'' high.
   static const char kSub[3] = {'.', '-', '\''};
-  const int levels = 3 * h;
-  const int off = pw - static_cast<int>(v.size());  // short histories sit at the right edge
-  for (size_t c = 0; c < v.size(); ++c) {
-    if (!std::isfinite(v[c])) continue;
-    int L = hi > lo ? static_cast<int>((v[c] - lo) / (hi - lo) * (levels - 1) + 0.5) : levels / 2;
-    L = std::clamp(L, 0, levels - 1);
-    const int row = h - 1 - L / 3;
-    g.set(x + kLabel + off + static_cast<int>(c), y + row, kSub[L % 3]);
+  for (int c = 0; c < pw; ++c) {
+    if (!std::isfinite(v[static_cast<size_t>(c)])) continue;
+    const int L = level(v[static_cast<size_t>(c)], lo, hi, 3 * h);
+    g.set(x + kLabel + c, y + h - 1 - L / 3, kSub[L % 3]);
   }
+}
+
+// the Multi-18 success of each version in one row under the plot, in its columns (by step over
+// [0, x1]), on the sparkline ramp from 0% '_' to 100% '#'.
+void success_row(TextGrid& g, int x, int y, int w, const std::vector<std::pair<int64_t, double>>& curve,
+                 int64_t x1) {
+  static const char kRamp[] = "_.,:-=+*#";
+  constexpr int kLevels = sizeof kRamp - 1;
+  const int pw = w - kLabel;
+  if (pw <= 2) return;
+  g.put(x, y, "Multi18", kLabel - 1);
+  g.set(x + kLabel - 1, y, '|');
+  for (const auto& [step, share] : curve) {
+    const int c = step_column(step, 0, x1, pw);
+    if (c >= 0 && std::isfinite(share)) g.set(x + kLabel + c, y, kRamp[level(share, 0, 1, kLevels)]);
+  }
+}
+
+std::string fmt_minutes(double m) {
+  char b[32];
+  if (m < 10)
+    std::snprintf(b, sizeof b, "%.1f min", m);
+  else
+    std::snprintf(b, sizeof b, "%.0f min", m);
+  return b;
+}
+
+// the step axis under the plot: "0" in its first column, the middle step in the middle, and
+// "<last> steps" (with the minutes the curve spans, when known) ending in its last column.
+void step_axis(TextGrid& g, int x, int y, int w, int64_t x1, double minutes) {
+  const int pw = w - kLabel;
+  std::string right = fmt_steps(x1) + " steps";
+  if (minutes >= 0) right += ", " + fmt_minutes(minutes);
+  if (pw < static_cast<int>(right.size()) + 3) return;
+  g.put(x + kLabel - 1, y, "+0");
+  const int right_at = x + w - static_cast<int>(right.size());
+  g.put(right_at, y, right);
+  const std::string mid = fmt_steps(x1 / 2);
+  const int mid_at = x + kLabel + (pw - 1) / 2 - static_cast<int>(mid.size()) / 2;
+  if (mid_at > x + kLabel + 1 && mid_at + static_cast<int>(mid.size()) + 1 < right_at) g.put(mid_at, y, mid);
+}
+
+// the loss curve by step from step 0 to the newest (so the whole run spans the width, whenever
+// the dashboard attached), then, rows allowing, the Multi-18 row and the step axis under it.
+void plot_history(TextGrid& g, int y, int w, int h, const Series& loss,
+                  const std::vector<std::pair<int64_t, double>>& success) {
+  const bool axis = h >= 3, with_success = h >= 4 && !success.empty();
+  const int curve_h = h - (axis ? 1 : 0) - (with_success ? 1 : 0);
+  int64_t x1 = std::max<int64_t>(1, loss.max_step());
+  for (const auto& [step, share] : success) x1 = std::max(x1, step);
+  plot(g, 0, y, w, curve_h, loss, x1);
+  if (with_success) success_row(g, 0, y + curve_h, w, success, x1);
+  if (axis) step_axis(g, 0, y + h - 1, w, x1, loss.minutes());
 }
 
 // "name value sparkline" in (x, y, w).
@@ -505,7 +745,7 @@ void render_screen(const DashboardModel& m, DashboardModel::Clock::time_point no
     rule(g, y++, t);
     if (plot_rows > 0) {
       if (loss)
-        plot(g, 0, y, W, plot_rows, *loss);
+        plot_history(g, y, W, plot_rows, *loss, m.success_curve());
       else if (m.metrics_messages() == 0)
         g.put(2, y, "no metrics yet (the learner publishes them to this dashboard)");
       else
@@ -607,7 +847,7 @@ std::vector<std::string> plain_lines(const DashboardModel& m, DashboardModel::Cl
   const std::string pre = stamp.empty() ? "" : stamp + " ";
   {
     std::string s = pre + "train";
-    if (m.metrics_messages() == 0) {
+    if (m.metrics_messages() == 0 && m.metrics().empty()) {
       s += ": no metrics yet";
     } else {
       s += " step " + std::to_string(m.step());
@@ -657,6 +897,21 @@ std::vector<std::string> plain_lines(const DashboardModel& m, DashboardModel::Cl
     out.push_back(std::move(s));
   }
   return out;
+}
+
+std::string history_line(const DashboardModel& m, const std::string& stamp) {
+  const DashboardModel::HistoryStats& h = m.history();
+  if (h.metrics == 0 && h.versions == 0) return "";
+  std::string s = (stamp.empty() ? "" : stamp + " ") + "history:";
+  if (h.metrics) {
+    s += " " + std::to_string(h.points) + " points of " + std::to_string(h.metrics) + " metrics";
+    if (h.first_step >= 0) s += " since step " + std::to_string(h.first_step);
+  }
+  if (h.versions) {
+    s += std::string(h.metrics ? "," : "") + " results of " + std::to_string(h.versions) + " versions since step " +
+         std::to_string(h.first_version);
+  }
+  return s;
 }
 
 }  // namespace mcil::eval

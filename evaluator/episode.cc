@@ -85,6 +85,14 @@ const std::string& pick_instruction(const Instructions& ins, Task t, sim::Rng& r
 }
 }  // namespace
 
+const char* start_scheme_name(StartScheme s) { return s == StartScheme::kNeutral ? "neutral" : "after_task"; }
+
+StartScheme start_scheme_from_name(const std::string& s) {
+  for (StartScheme x : {StartScheme::kNeutral, StartScheme::kAfterTask})
+    if (s == start_scheme_name(x)) return x;
+  throw std::invalid_argument("unknown start scheme '" + s + "' (neutral, after_task)");
+}
+
 const char* chain_protocol_name(ChainProtocol p) { return p == ChainProtocol::kPaper ? "paper" : "continue"; }
 
 ChainProtocol chain_protocol_from_name(const std::string& s) {
@@ -318,16 +326,84 @@ std::unique_ptr<Agent> make_policy_agent(const TrainedModel& tm, Method method, 
   return std::make_unique<PolicyAgent>(tm, method, std::move(scene), embeddings);
 }
 
-void run_episode(sim::Env& env, Agent& agent, const EpisodeSpec& ep, const StageTiming& timing,
-                 std::vector<StageResult>& out) {
+namespace {
+
+constexpr uint64_t kAfterTaskTag = 0x6166746572746b73ull;  // "aftertks": the after-task draws
+
+// the tasks U != `task` valid in `scene` whose effect leaves `task` valid (by the symbolic rules,
+// as Chain-N sequences are made), in task order.
+std::vector<Task> tasks_before(Task task, const float* scene) {
+  const sim::Symbolic y = sim::symbolic(scene);
+  std::vector<Task> out;
+  for (int u = 0; u < sim::kNumTasks; ++u) {
+    const Task t = static_cast<Task>(u);
+    if (t != task && sim::task_valid(t, scene) && sim::symbolic_valid(task, sim::symbolic_effect(t, y)))
+      out.push_back(t);
+  }
+  return out;
+}
+
+// one attempt of the after-task start: `env` at `scene` (neutral pose), the skill of `before` until
+// it finishes, then a few steps holding still. true when `before` was done and `task` is valid
+// where the scene ended.
+bool run_before(sim::Env& env, const float* scene, Task before, Task task, uint64_t skill_seed, float speed) {
+  env.reset_to(scene);
+  float s0[sim::kStateDim], s[sim::kStateDim], a[sim::kActionDim] = {};
+  env.state(s0);
+  auto skill = actors::make_skill(before, skill_seed, speed);
+  bool done = false;
+  for (int t = 0; t < kAfterTaskMaxSteps; ++t) {
+    env.state(s);
+    if (!skill->act(s, a)) break;
+    env.step(a);
+    env.state(s);
+    done = done || sim::task_success(before, s0, s);
+  }
+  // a finished skill writes its hold into `a`; a skill cut at kAfterTaskMaxSteps holds its last command
+  for (int t = 0; t < kAfterTaskSettleSteps; ++t) env.step(a);
+  env.state(s);
+  return done && sim::task_valid(task, s);
+}
+
+}  // namespace
+
+uint64_t start_episode(sim::Env& env, const EpisodeSpec& ep, Task* before) {
+  if (ep.tasks.empty()) throw std::invalid_argument("start_episode: an episode without a task");
+  if (ep.starts == StartScheme::kAfterTask && ep.kind != EpisodeKind::kMulti)
+    throw std::invalid_argument("start scheme after_task is for Multi-18 episodes only (a chain starts neutral)");
+  // the neutral start is drawn under both schemes, so the agent's seed (the next draw) is the same
   sim::Rng rng(ep.seed);
-  float start[sim::kStateDim], s[sim::kStateDim], a[sim::kActionDim];
+  float start[sim::kStateDim];
   if (ep.kind == EpisodeKind::kMulti)
     sim::sample_valid_start(ep.tasks[0], rng, start);
   else
     sim::sample_chain_start(ep.tasks, rng, start);
+  const uint64_t agent_seed = rng();
   env.reset_to(start);
-  agent.begin_episode(rng());
+  if (ep.starts == StartScheme::kNeutral) return agent_seed;
+  const Task task = ep.tasks[0];
+  const std::vector<Task> candidates = tasks_before(task, start);
+  if (candidates.empty())
+    throw std::runtime_error("--starts after_task: no other task is valid in the scene of episode seed " +
+                             std::to_string(ep.seed) + " and leaves " + std::string(sim::task_name(task)) + " valid");
+  sim::Rng draws(ep.seed ^ kAfterTaskTag);  // the evaluator's own stream: the neutral draws above stay as they were
+  for (int attempt = 0; attempt < kAfterTaskAttempts; ++attempt) {
+    const Task u = candidates[draws() % candidates.size()];
+    const uint64_t skill_seed = draws();
+    if (run_before(env, start, u, task, skill_seed, ep.skill_speed)) {
+      if (before) *before = u;
+      return agent_seed;
+    }
+  }
+  throw std::runtime_error("--starts after_task: in " + std::to_string(kAfterTaskAttempts) +
+                           " tries no scripted skill of another task left " + std::string(sim::task_name(task)) +
+                           " valid (episode seed " + std::to_string(ep.seed) + ")");
+}
+
+void run_episode(sim::Env& env, Agent& agent, const EpisodeSpec& ep, const StageTiming& timing,
+                 std::vector<StageResult>& out) {
+  float start[sim::kStateDim], s[sim::kStateDim], a[sim::kActionDim];
+  agent.begin_episode(start_episode(env, ep));
   out.assign(ep.tasks.size(), StageResult{});
   for (size_t k = 0; k < ep.tasks.size(); ++k) {
     const Task task = ep.tasks[k];

@@ -48,6 +48,18 @@ Instructions load_instructions(const std::string& set_or_file);
 
 enum class EpisodeKind { kMulti, kChain };
 
+// where an episode starts (evaluator/README.md "Start states"; the paper's appendix "The
+// importance of neutral starting conditions", and its Fig. 12, fig:chains_non_neutral).
+enum class StartScheme {
+  kNeutral,    // a scene where the task (chain) is valid, the gripper at the neutral pose: every reported figure
+  kAfterTask,  // Multi-18 only: where the scripted skill of another task, run from that scene, left the
+               // scene and the arm (as a Chain-N stage starts where the previous one ended); our version of
+               // the paper's non-neutral starts, since our demonstrations all start at the neutral pose
+};
+const char* start_scheme_name(StartScheme);  // "neutral", "after_task"
+// throws std::invalid_argument naming the valid values.
+StartScheme start_scheme_from_name(const std::string&);
+
 struct EpisodeSpec {
   int index = 0;  // position in the work list
   EpisodeKind kind = EpisodeKind::kMulti;
@@ -56,6 +68,8 @@ struct EpisodeSpec {
   uint64_t seed = 0;                      // start state and agent sampling
   std::string instruction_set;            // Instructions::source the instructions came from
   uint64_t eval_seed = 0;                 // the benchmark seed that made this episode
+  StartScheme starts = StartScheme::kNeutral;  // see start_episode
+  float skill_speed = 1.0f;  // kAfterTask: the scripted skills' tempo (collect.play_speed of the model's data)
 };
 
 struct BenchmarkOptions {
@@ -136,6 +150,24 @@ struct StageTiming {
   int pause_steps = 15;
   ChainProtocol chain_protocol = ChainProtocol::kPaper;
 };
+
+// puts `env` in the scene episode `ep` starts from and returns the agent's seed for it; both are
+// functions of ep alone, not of what `env` did before (run_episode starts every episode this way).
+//   kNeutral: sim::sample_valid_start (Multi-18) or sim::sample_chain_start (Chain-N) drawn
+//     from ep.seed, loaded with Env::reset_to (gripper at the neutral pose, lights off).
+//   kAfterTask (Multi-18 only): the same neutral scene, then the scripted skill (actors::make_skill
+//     at ep.skill_speed) of another task U, drawn from ep.seed among the tasks valid there whose
+//     effect leaves the episode's task valid (sim::symbolic_effect), runs until it finishes (at
+//     most kAfterTaskMaxSteps control steps, then kAfterTaskSettleSteps holding still); the
+//     episode starts from there, gripper, block, lights and all. An attempt where U was not done
+//     or the episode's task is not valid where it ended is replaced by another draw (another U
+//     and skill seed, from the neutral scene again), up to kAfterTaskAttempts, as `mcil collect`
+//     retries a demonstration.
+// the agent's seed is the same under both, so the two schemes compare pairwise. `before`, when
+// given, is set to U (kAfterTask only). throws std::invalid_argument for kAfterTask on a chain,
+// std::runtime_error (naming the task and seed) when no attempt gives a start.
+inline constexpr int kAfterTaskAttempts = 8, kAfterTaskMaxSteps = 300, kAfterTaskSettleSteps = 10;
+uint64_t start_episode(sim::Env& env, const EpisodeSpec& ep, sim::Task* before = nullptr);
 
 // runs one episode in closed loop; `out` is resized to the number of stages.
 void run_episode(sim::Env& env, Agent& agent, const EpisodeSpec& ep, const StageTiming& timing,

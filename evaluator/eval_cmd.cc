@@ -1,9 +1,17 @@
 // `mcil eval` (offline benchmarks from a checkpoint, or the scripted oracle) and `mcil results`
-// (the paper-style table and bar chart of a results file).
+// (the paper-style table of a results file, and its chart drawn by evaluator/plots.py).
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <memory>
 #include <set>
 #include <sstream>
 #include <string>
@@ -21,6 +29,8 @@
 #include "lang/use/sentence_encoder.h"
 #include "nn/threads.h"
 #include "proto/config.h"
+
+extern char** environ;
 
 namespace mcil {
 
@@ -43,6 +53,145 @@ std::vector<int> parse_int_list(const std::string& flag, const std::string& s) {
   return v;
 }
 
+// set by evaluator/CMakeLists.txt: the Python charts are drawn with, and evaluator/plots.py of the
+// source tree this binary was built from.
+#ifndef MCIL_DEFAULT_PYTHON
+#define MCIL_DEFAULT_PYTHON "/usr/bin/python3"
+#endif
+#ifndef MCIL_DEFAULT_PLOTS
+#define MCIL_DEFAULT_PLOTS "evaluator/plots.py"
+#endif
+
+// the Python that runs evaluator/plots.py: $MCIL_PYTHON, else the one the build was configured
+// with (CMake's MCIL_PYTHON, Debian's /usr/bin/python3). A name without a slash
+// (MCIL_PYTHON=python3) is looked up on $PATH, as posix_spawnp runs it.
+std::string plots_python() {
+  const char* e = std::getenv("MCIL_PYTHON");
+  const std::string py = e && *e ? e : MCIL_DEFAULT_PYTHON;
+  std::string why;
+  if (py.find('/') == std::string::npos) {
+    const char* path = std::getenv("PATH");
+    std::stringstream dirs(path && *path ? path : "/bin:/usr/bin");  // posix_spawnp's default without $PATH
+    std::string dir;
+    while (std::getline(dirs, dir, ':'))
+      if (::access(((dir.empty() ? std::string(".") : dir) + "/" + py).c_str(), X_OK) == 0) return py;
+    why = "not found on $PATH";
+  } else if (::access(py.c_str(), X_OK) == 0) {
+    return py;
+  } else {
+    why = std::strerror(errno);
+  }
+  throw std::runtime_error("mcil results --png draws its chart with Python 3 and matplotlib, and " + py +
+                           " cannot be run (" + why +
+                           "); on Debian: apt-get install python3 python3-matplotlib (deploy/install-deps.sh), "
+                           "or set MCIL_PYTHON to another python3");
+}
+
+// evaluator/plots.py: $MCIL_PLOTS, else the copy in the source tree mcil was built from, else
+// evaluator/plots.py in the folder above the binary's (build/mcil of a checkout).
+std::string plots_script() {
+  if (const char* e = std::getenv("MCIL_PLOTS"); e && *e) {
+    if (::access(e, R_OK) != 0) {
+      const int err = errno;
+      throw std::runtime_error(std::string("MCIL_PLOTS=") + e + ": " + std::strerror(err));
+    }
+    return e;
+  }
+  std::vector<std::string> candidates = {MCIL_DEFAULT_PLOTS};
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) candidates.push_back((exe.parent_path().parent_path() / "evaluator" / "plots.py").string());
+  std::string looked;
+  for (const auto& c : candidates) {
+    if (::access(c.c_str(), R_OK) == 0) return c;
+    looked += (looked.empty() ? "" : ", ") + c;
+  }
+  throw std::runtime_error("mcil results --png: cannot find evaluator/plots.py (looked at " + looked +
+                           "); set MCIL_PLOTS to its path");
+}
+
+// `plots.py tasks --out=PNG [--version=I --step=S --method=M] -- INPUT`: the per-task chart (and
+// Chain-N) of one checkpoint's episodes; with `pick`, of the checkpoint that is summary `index` of
+// the file (plots.py counts them in file order as eval::summarize does; its step and method must
+// agree, so a file read otherwise is an error, not another checkpoint's chart). The script prints
+// "wrote PNG" or its own error; a failure throws.
+void draw_tasks_chart(const std::string& input, const std::string& png, const eval::Summary* pick, size_t index) {
+  const std::string script = plots_script(), py = plots_python();
+  // --out=PATH, so that a PNG path starting with '-' is not read as an option
+  std::vector<std::string> args = {py, script, "tasks", "--out=" + png};
+  if (pick)
+    args.insert(args.end(), {"--version=" + std::to_string(index), "--step=" + std::to_string(pick->param_step),
+                             "--method=" + pick->method});
+  args.insert(args.end(), {"--", input});
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::fflush(nullptr);  // the tables printed so far come before the script's lines
+  pid_t pid = 0;
+  const int err = ::posix_spawnp(&pid, py.c_str(), nullptr, nullptr, argv.data(), environ);
+  if (err != 0) throw std::runtime_error("mcil results --png: cannot run " + py + ": " + std::strerror(err));
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) throw std::runtime_error(std::string("mcil results --png: waitpid: ") + std::strerror(errno));
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    const std::string how = WIFEXITED(status) ? "exit status " + std::to_string(WEXITSTATUS(status))
+                                              : "signal " + std::to_string(WTERMSIG(status));
+    throw std::runtime_error("mcil results --png: " + py + " " + script + " failed (" + how +
+                             "; its message is above), no chart written to " + png);
+  }
+}
+
+// can evaluator/plots.py read `path` again after mcil has? Not a pipe (/dev/stdin, a fifo,
+// <(...)) or another descriptor (/dev/, /proc/): those are read once.
+bool readable_again(const std::string& path) {
+  if (path.rfind("/dev/", 0) == 0 || path.rfind("/proc/", 0) == 0) return false;
+  std::error_code ec;
+  return std::filesystem::is_regular_file(path, ec);
+}
+
+// a private temporary file holding `text` (the results read from a pipe, for plots.py), removed
+// when this goes out of scope.
+class TempCopy {
+ public:
+  explicit TempCopy(const std::string& text) {
+    std::string name = (std::filesystem::temp_directory_path() / "mcil-results-XXXXXX").string();
+    const int fd = ::mkstemp(name.data());
+    if (fd < 0) {
+      const int e = errno;
+      throw std::runtime_error("mcil results --png: cannot create a temporary copy of the results read (" + name +
+                               "): " + std::strerror(e));
+    }
+    path_ = name;
+    size_t off = 0;
+    while (off < text.size()) {
+      const ssize_t w = ::write(fd, text.data() + off, text.size() - off);
+      if (w < 0 && errno == EINTR) continue;
+      if (w <= 0) {
+        const int e = errno;
+        ::close(fd);
+        ::unlink(path_.c_str());
+        throw std::runtime_error("mcil results --png: cannot write the temporary copy " + path_ + ": " +
+                                 (w < 0 ? std::strerror(e) : "short write"));
+      }
+      off += static_cast<size_t>(w);
+    }
+    if (::close(fd) != 0) {
+      const int e = errno;
+      ::unlink(path_.c_str());
+      throw std::runtime_error("mcil results --png: cannot write the temporary copy " + path_ + ": " +
+                               std::strerror(e));
+    }
+  }
+  ~TempCopy() { ::unlink(path_.c_str()); }
+  TempCopy(const TempCopy&) = delete;
+  TempCopy& operator=(const TempCopy&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
 }  // namespace
 
 int cmd_eval(int argc, char** argv) {
@@ -63,6 +212,12 @@ int cmd_eval(int argc, char** argv) {
         "test, train, ood_syn, people or a file of task<TAB>instruction lines (default eval.instructions)");
   f.add("results", "", "results file, JSON lines (default eval.results_file)");
   f.add("seed", "", "benchmark seed (default eval.seed)");
+  f.add("starts", "neutral",
+        "where Multi-18 episodes start: neutral (a scene where the task is valid, the gripper at the neutral pose: "
+        "every reported figure) or after_task (that scene after the scripted skill of another task valid there, "
+        "the arm where that skill left it; our version of the paper's Fig. 12, since our demonstrations start at "
+        "the neutral pose; Multi-18 only, not with --chains, --benchmark standard or --live); "
+        "evaluator/README.md \"Start states\"");
   f.add_bool("append", "append to the results file instead of replacing it");
   f.add("untrained", "",
         "write a freshly initialised model (from --config) to this checkpoint and evaluate it (a floor)");
@@ -129,8 +284,20 @@ int cmd_eval(int argc, char** argv) {
       for (const char* fixed : {"eval.seed=", "eval.episodes_per_task=", "eval.chains=", "eval.instructions="})
         if (o.rfind(fixed, 0) == 0) throw FlagError("--benchmark standard fixes the episodes; drop --set " + o);
   }
+  const eval::StartScheme starts = [&] {
+    try {
+      return eval::start_scheme_from_name(f.str("starts"));
+    } catch (const std::invalid_argument& e) {
+      throw FlagError(std::string("--starts: ") + e.what());
+    }
+  }();
+  const bool after_task = starts == eval::StartScheme::kAfterTask;
+  if (after_task && standard)
+    throw FlagError("--starts after_task: the standard benchmark starts every episode neutral; run its Multi-18 "
+                    "episodes with --episodes-per-task 10 --seed S (S = 100, 303, 404, 505, 606) instead");
+  if (after_task && live) throw FlagError("--starts after_task: live rounds start neutral, as the run's curve");
   const bool language = method == eval::Method::kLang || method == eval::Method::kPretrained;
-  const std::vector<eval::EpisodeSpec> work = standard ? eval::standard_work_list(language) : [&] {
+  std::vector<eval::EpisodeSpec> work = standard ? eval::standard_work_list(language) : [&] {
     eval::BenchmarkOptions bo;
     bo.episodes_per_task =
         static_cast<int>(f.given("episodes-per-task") ? f.i64("episodes-per-task") : ec.episodes_per_task());
@@ -151,10 +318,21 @@ int cmd_eval(int argc, char** argv) {
         bo.tasks.push_back(*t);
       }
     }
+    if (after_task && !bo.chains.empty())
+      throw FlagError(
+          "--starts after_task is for Multi-18 episodes only (a chain starts neutral); drop --chains / eval.chains");
     const eval::Instructions ins =
         eval::load_instructions(f.given("instructions") ? f.str("instructions") : ec.instructions());
     return eval::make_work_list(bo, ins);
   }();
+  for (auto& e : work) {  // the same episodes (instructions, agent seeds) from another start
+    e.starts = starts;
+    e.skill_speed = tm.cfg.collect().play_speed();  // the tempo of the skills in the model's data
+  }
+  if (after_task)
+    MCIL_LOG(info) << "Multi-18 episodes start where the scripted skill of another task, run from the neutral scene, "
+                   << "left the scene and the arm (--starts after_task, skill tempo " << tm.cfg.collect().play_speed()
+                   << ")";
   const int M = static_cast<int>(f.given("evaluators") ? f.i64("evaluators") : ec.evaluators());
   if (M < 1) throw FlagError("--evaluators must be >= 1");
   if (work.empty()) throw FlagError("nothing to run: --episodes-per-task 0 and no --chains");
@@ -266,6 +444,8 @@ int cmd_eval(int argc, char** argv) {
                                                           {"evaluators", std::to_string(M)}}));
     std::printf("summary: %s\n", summary.c_str());
   } else {
+    if (after_task)
+      std::printf("starts: after_task (where the scripted skill of another task left the scene and the arm)\n");
     for (const auto& s : eval::summarize(recs)) std::printf("%s", eval::format_table(s).c_str());
   }
   std::printf("%d episodes in %.1f s (%.2f episodes/s) over %d evaluators; %zu lost, %d evaluator deaths\n", rep.done,
@@ -275,8 +455,13 @@ int cmd_eval(int argc, char** argv) {
 
 int cmd_results(int argc, char** argv) {
   Flags f("results",
-          "Print the paper-style table of a results file (mcil eval --results); optionally a PNG bar chart.");
-  f.add("png", "", "write a bar chart (per-task success, then Chain-N) to this PNG");
+          "Print the paper-style table of a results file (mcil eval --results); optionally a PNG chart "
+          "(evaluator/plots.py, matplotlib).");
+  f.add("png", "",
+        "draw per-task success (a bar per instruction set) and Chain-N with 95% intervals into this PNG, with "
+        "evaluator/plots.py (Python 3 + matplotlib; $MCIL_PYTHON, $MCIL_PLOTS); a file of several checkpoints "
+        "gives one PNG each, named <png without .png>-step<S>.png, or <png without .png>-<I>.png (I: the "
+        "checkpoint's index in the file, from 0) when two share a step; FILE may be a pipe (/dev/stdin)");
   f.add_bool("standard", "print the standard benchmark's table (per eval seed and pooled, Wilson intervals)");
   if (!f.parse(argc, argv)) return 0;
   if (f.positional().size() != 1) throw FlagError("usage: mcil results FILE [--png out.png] [--standard]");
@@ -288,20 +473,42 @@ int cmd_results(int argc, char** argv) {
     if (lost) std::printf("lost episodes: %d\n", lost);
     return 0;
   }
-  const auto summaries = eval::summarize(eval::read_results(f.positional()[0]));
-  if (summaries.empty()) throw std::runtime_error(f.positional()[0] + ": no episodes");
+  const std::string input = f.positional()[0], png = f.str("png");
+  const std::string text = read_file(input);  // once: a pipe cannot be read again
+  const auto summaries = eval::summarize(eval::parse_results(text, input));
+  if (summaries.empty()) throw std::runtime_error(input + ": no episodes");
+  // plots.py reads the file itself: what was read from a pipe goes to a temporary copy, labelled
+  // with the name given (the label after the last ':' of PATH:LABEL)
+  std::unique_ptr<TempCopy> copy;
+  std::string chart_input = input;
+  if (!png.empty() && !readable_again(input)) {
+    copy = std::make_unique<TempCopy>(text);
+    std::string label = std::filesystem::path(input).filename().string();
+    std::replace(label.begin(), label.end(), ':', '_');
+    chart_input = copy->path() + ":" + (label.empty() ? std::string("results") : label);
+  }
+  // several checkpoints: a chart each, <png without .png>-step<S>.png, or -<index in the file>.png
+  // when two share a step (an --append of --method scripted and an untrained checkpoint: both 0)
+  std::set<int64_t> steps;
+  for (const auto& s : summaries) steps.insert(s.param_step);
+  const bool by_index = steps.size() < summaries.size();
   for (size_t i = 0; i < summaries.size(); ++i) {
     if (i) std::printf("\n");
     std::printf("%s", eval::format_table(summaries[i]).c_str());
-    if (!f.str("png").empty()) {
-      std::string p = f.str("png");
-      if (summaries.size() > 1) {
-        const size_t dot = p.rfind(".png");
-        p = (dot == std::string::npos ? p : p.substr(0, dot)) + "-" + std::to_string(i) + ".png";
-      }
-      eval::write_bar_chart(p, summaries[i]);
-      std::printf("wrote %s\n", p.c_str());
+    if (png.empty()) continue;
+    if (summaries.size() == 1) {
+      draw_tasks_chart(chart_input, png, nullptr, 0);
+      continue;
     }
+    if (summaries[i].tasks.empty() && summaries[i].chains.empty()) {
+      std::printf("no chart: nothing to draw (no Multi-18 episodes, no Chain-N by the paper's protocol)\n");
+      continue;
+    }
+    const size_t dot = png.rfind(".png");
+    const std::string p = (dot == std::string::npos ? png : png.substr(0, dot)) +
+                          (by_index ? "-" + std::to_string(i) : "-step" + std::to_string(summaries[i].param_step)) +
+                          ".png";
+    draw_tasks_chart(chart_input, p, &summaries[i], i);
   }
   return 0;
 }

@@ -1,5 +1,6 @@
 // `mcil interact`: a person types instructions one after another while a trained policy acts in
-// the playroom; oracle events are printed as they happen and frames saved every N steps.
+// the playroom; oracle events are printed as they happen, frames saved every N steps, and every
+// step recorded into an MP4 with the instruction and the events as SubRip subtitles beside it.
 #include "evaluator/interact.h"
 
 #include <poll.h>
@@ -13,8 +14,11 @@
 #include <filesystem>
 #include <memory>
 #include <sstream>
+#include <string_view>
 
 #include "actors/collect/png.h"
+#include "actors/collect/subtitles.h"
+#include "actors/collect/video.h"
 #include "common/flags.h"
 #include "common/log.h"
 #include "evaluator/episode.h"
@@ -153,13 +157,38 @@ std::string shown(const std::string& s) {
   return out;
 }
 
+// --video: every control step's frame, and (unless captions are off) the instruction while it
+// is acted on, with its oracle events from the frame each fires, as subtitles (F.srt).
+class Recording {
+ public:
+  Recording(const std::string& path, int size, int fps, bool captions)
+      : video_(path, size, size, collect::VideoOptions{fps}), subs_(fps), captions_(captions) {}
+  void instruction(const std::string& text) { caption_ = {"> " + text, ""}; }
+  void event(std::string_view task) {
+    caption_[1] += (caption_[1].empty() ? "done: " : ", ") + std::string(task);
+  }
+  void reset() { caption_ = {"", ""}; }  // a new scene: the old instruction is over
+  void frame(const uint8_t* rgb) {
+    video_.add(rgb);
+    subs_.frame(caption_[0] + "\n" + caption_[1]);
+  }
+  void finish() { video_.finish(captions_ ? &subs_ : nullptr); }
+  int64_t frames() const { return video_.frames(); }
+
+ private:
+  collect::VideoWriter video_;
+  collect::Subtitles subs_;
+  bool captions_;
+  std::vector<std::string> caption_ = {"", ""};
+};
+
 }  // namespace
 
 int cmd_interact(int argc, char** argv) {
   Flags f("interact",
           "Type instructions one after another while a trained policy acts in the playroom; prints the oracle task "
-          "events as they happen and saves frames. Reads stdin line by line (a terminal or a pipe). Commands: "
-          ":reset [seed] (new scene), :quit.");
+          "events as they happen and saves frames or an MP4 video. Reads stdin line by line (a terminal or a pipe). "
+          "Commands: :reset [seed] (new scene), :quit.");
   f.add("checkpoint", "",
         "model checkpoint (eval::save_trained_model layout; `mcil eval --untrained PATH` writes one)");
   f.add("method", "auto",
@@ -168,7 +197,13 @@ int cmd_interact(int argc, char** argv) {
   f.add("steps", "240", "control steps per instruction (30 Hz: 240 = 8 s); on a terminal a new line interrupts");
   f.add("frames", "", "save PNG frames into this directory");
   f.add("frame-every", "10", "save one frame every N control steps");
-  f.add("frame-size", "0", "frame side in pixels for state models (0: 200); pixel models use their own size");
+  f.add("frame-size", "0",
+        "frame and video side in pixels for state models (0: 200); pixel models use their own size");
+  f.add("video", "",
+        "write an MP4 of every control step (sim.control_hz frames/s), with the instruction and its oracle events as "
+        "SubRip subtitles beside it (FILE with .srt for its extension; mpv and VLC show them); needs ffmpeg "
+        "(deploy/install-deps.sh)");
+  f.add_bool("no-captions", "--video without the .srt subtitles");
   f.add("seed", "1", "scene and policy sampling seed");
   f.add("max-bytes", "1000", "longer instructions are cut to this many bytes");
   f.add_bool("quiet", "no prompt and no per-instruction summary (events are still printed)");
@@ -192,12 +227,15 @@ int cmd_interact(int argc, char** argv) {
   const bool free_text = method == eval::Method::kLang || method == eval::Method::kPretrained;
 
   proto::SimConfig sc = tm.cfg.sim();
-  const std::string frames = f.str("frames");
+  const std::string frames = f.str("frames"), video = f.str("video");
+  const bool pixels = !frames.empty() || !video.empty();
   if (!frames.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(frames, ec);
     if (ec || !std::filesystem::is_directory(frames))
       throw FlagError("--frames: cannot create directory " + frames + (ec ? ": " + ec.message() : ""));
+  }
+  if (pixels) {
     if (!tm.model->dims().pixels) {
       const int64_t size = f.i64("frame-size") > 0 ? f.i64("frame-size") : 200;
       if (size < 16 || size > 1024) throw FlagError("--frame-size must be in 16..1024");
@@ -207,7 +245,12 @@ int cmd_interact(int argc, char** argv) {
   }
   auto scene = sim::Scene::load(sc);
   sim::Env env(scene, sc);
-  if (!frames.empty()) env.enable_pixels();
+  if (pixels) env.enable_pixels();
+  std::unique_ptr<Recording> rec;  // started before any step: a missing ffmpeg stops the command here
+  if (!video.empty() && !f.on("no-captions") && collect::subtitles_path(video) == video)
+    throw FlagError("--video " + video + " ends in .srt, the name of its subtitles: give it .mp4");
+  if (!video.empty())
+    rec = std::make_unique<Recording>(video, env.image_size(), sc.control_hz(), !f.on("no-captions"));
 
   eval::EmbeddingTable emb;
   std::unique_ptr<CachedSentenceEncoder> enc;
@@ -236,11 +279,13 @@ int cmd_interact(int argc, char** argv) {
     ++n_frames;
   };
   save_frame();
+  if (rec) rec->frame(env.pixels());
 
   const bool tty = ::isatty(STDIN_FILENO);
-  std::printf("interact: %s (step %lld, method %s), %lld steps per instruction%s%s\n", tm.path.c_str(),
+  std::printf("interact: %s (step %lld, method %s), %lld steps per instruction%s%s%s\n", tm.path.c_str(),
               static_cast<long long>(tm.step), eval::method_name(method), static_cast<long long>(steps),
               frames.empty() ? "" : (", frames every " + std::to_string(every) + " steps in " + frames).c_str(),
+              video.empty() ? "" : (", video of every step into " + video).c_str(),
               free_text ? "" : "; type task names");
   if (!quiet && tty) std::printf("type an instruction and Enter (a new line interrupts the current one); :quit ends\n");
   std::fflush(stdout);
@@ -282,6 +327,7 @@ int cmd_interact(int argc, char** argv) {
       env.reset(scene_seed);
       agent->begin_episode(scene_seed);
       events.reset();
+      if (rec) rec->reset();
       env.state(s);
       events.push(s);
       std::printf("scene reset (seed %llu)\n", static_cast<unsigned long long>(scene_seed));
@@ -317,6 +363,7 @@ int cmd_interact(int argc, char** argv) {
       continue;
     }
     ++n_instructions;
+    if (rec) rec->instruction(shown(text));
     std::vector<std::string> happened;
     int64_t t = 0;
     for (; t < steps; ++t) {
@@ -328,10 +375,12 @@ int cmd_interact(int argc, char** argv) {
       for (sim::Task k : events.push(s)) {
         ++n_events;
         happened.emplace_back(sim::task_name(k));
+        if (rec) rec->event(sim::task_name(k));
         std::printf("  step %lld: %s\n", static_cast<long long>(t + 1), std::string(sim::task_name(k)).c_str());
         std::fflush(stdout);
       }
       if (total_steps % every == 0) save_frame();
+      if (rec) rec->frame(env.pixels());
       if (trace > 0 && (t + 1) % trace == 0)
         std::printf("  step %4lld  gripper %+.3f %+.3f %+.3f  rpy %+.2f %+.2f %+.2f  fingers %.3f %.3f  block %+.3f %+.3f %+.3f  "
                     "door %.3f drawer %.3f buttons %.3f %.3f %.3f\n",
@@ -357,6 +406,13 @@ int cmd_interact(int argc, char** argv) {
               static_cast<long long>(total_steps), static_cast<long long>(n_events));
   if (!frames.empty()) std::printf(", %lld frame(s) in %s", static_cast<long long>(n_frames), frames.c_str());
   std::printf("\n");
+  if (rec) {
+    rec->finish();
+    std::printf("interact: video of %lld frame(s) at %d frames/s in %s", static_cast<long long>(rec->frames()),
+                sc.control_hz(), video.c_str());
+    if (!f.on("no-captions")) std::printf(", its captions in %s", collect::subtitles_path(video).c_str());
+    std::printf("\n");
+  }
   return 0;
 }
 

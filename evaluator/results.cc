@@ -13,7 +13,6 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "actors/collect/png.h"
 #include "common/atomic_file.h"
 #include "common/log.h"
 #include "nn/params.h"
@@ -37,6 +36,7 @@ std::string record_to_json(const EpisodeRecord& r) {
   if (r.kind == EpisodeKind::kChain) j["chain_protocol"] = r.chain_protocol;
   if (!r.instruction_set.empty()) j["instruction_set"] = r.instruction_set;
   if (r.eval_seed) j["eval_seed"] = r.eval_seed;
+  if (r.starts != "neutral") j["starts"] = r.starts;
   if (r.lost) {
     j["lost"] = true;
   } else {
@@ -76,6 +76,8 @@ EpisodeRecord record_from_json(const std::string& line, const std::string& origi
     r.lost = j.value("lost", false);
     r.instruction_set = j.value("instruction_set", std::string());
     r.eval_seed = j.value("eval_seed", uint64_t{0});
+    r.starts = j.value("starts", std::string("neutral"));  // older files, and neutral starts: no field
+    start_scheme_from_name(r.starts);                       // throws for another value
     if (r.kind == EpisodeKind::kChain) {
       r.chain_protocol = j.value("chain_protocol", std::string("continue"));  // older files: continue
       chain_protocol_from_name(r.chain_protocol);                            // throws for another value
@@ -131,6 +133,7 @@ EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>&
   if (ep.kind == EpisodeKind::kChain) r.chain_protocol = chain_protocol_name(protocol);
   r.instruction_set = ep.instruction_set;
   r.eval_seed = ep.eval_seed;
+  r.starts = start_scheme_name(ep.starts);
   return r;
 }
 
@@ -156,15 +159,16 @@ size_t without_torn_last_line(const std::string& text, const std::string& path) 
 }
 }  // namespace
 
-std::vector<EpisodeRecord> read_results(const std::string& path) {
-  std::string text = read_file(path);
-  text.resize(without_torn_last_line(text, path));
+std::vector<EpisodeRecord> read_results(const std::string& path) { return parse_results(read_file(path), path); }
+
+std::vector<EpisodeRecord> parse_results(std::string text, const std::string& name) {
+  text.resize(without_torn_last_line(text, name));
   std::vector<EpisodeRecord> out;
   std::istringstream in(text);
   std::string line;
   for (int no = 1; std::getline(in, line); ++no) {
     if (line.empty()) continue;
-    out.push_back(record_from_json(line, path + ":" + std::to_string(no)));
+    out.push_back(record_from_json(line, name + ":" + std::to_string(no)));
   }
   return out;
 }
@@ -278,8 +282,15 @@ std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs) {
   std::vector<Summary> out;
   auto find = [&](const EpisodeRecord& r) -> Summary& {
     for (auto& s : out)
-      if (s.method == r.method && s.param_step == r.param_step && s.param_version == r.param_version) return s;
-    out.push_back({r.method, r.param_version, r.param_step, {}, {}, {}, 0});
+      if (s.method == r.method && s.param_step == r.param_step && s.param_version == r.param_version &&
+          s.starts == r.starts)
+        return s;
+    Summary s;
+    s.method = r.method;
+    s.param_version = r.param_version;
+    s.param_step = r.param_step;
+    s.starts = r.starts;
+    out.push_back(std::move(s));
     return out.back();
   };
   for (const auto& r : recs) {
@@ -334,6 +345,7 @@ std::string format_table(const Summary& s) {
   char buf[256];
   o << "method " << s.method << "  param_step " << s.param_step;
   if (!s.param_version.empty()) o << "  params " << s.param_version;
+  if (s.starts != "neutral") o << "  starts " << s.starts;
   o << "\n";
   std::snprintf(buf, sizeof buf, "%-16s %8s %9s %17s\n", "task", "success", "count", "95% CI (Wilson)");
   o << buf;
@@ -376,44 +388,6 @@ std::string format_table(const Summary& s) {
   }
   if (s.lost) o << "lost episodes: " << s.lost << " (evaluator died while running them)\n";
   return o.str();
-}
-
-void write_bar_chart(const std::string& path, const Summary& s) {
-  // one bar per task (paper order), a gap, one bar per chain length; grid lines every 25%.
-  const auto tasks = ordered_tasks(s);
-  std::vector<std::pair<double, Interval>> bars;
-  for (const auto& [name, c] : tasks) bars.push_back({double(c.ok) / c.n, wilson95(c.ok, c.n)});
-  const size_t n_tasks = bars.size();
-  for (const auto& [len, c] : s.chains) bars.push_back({c.mean(), bootstrap95(c.scores)});
-  const int bw = 16, gap = 6, margin = 20, H = 240;
-  const int W = margin * 2 + static_cast<int>(bars.size()) * (bw + gap) + (s.chains.empty() ? 0 : 3 * gap);
-  std::vector<uint8_t> img(static_cast<size_t>(W) * H * 3, 255);
-  auto px = [&](int x, int y, uint8_t r, uint8_t g, uint8_t b) {
-    if (x < 0 || y < 0 || x >= W || y >= H) return;
-    uint8_t* p = &img[(static_cast<size_t>(y) * W + x) * 3];
-    p[0] = r, p[1] = g, p[2] = b;
-  };
-  const int top = margin, bottom = H - margin, h = bottom - top;
-  auto y_of = [&](double v) { return bottom - static_cast<int>(std::lround(v * h)); };
-  for (int q = 0; q <= 4; ++q)
-    for (int x = margin / 2; x < W - margin / 2; ++x) px(x, y_of(q / 4.0), 210, 210, 210);
-  int x = margin;
-  for (size_t i = 0; i < bars.size(); ++i) {
-    if (i == n_tasks && i > 0) x += 3 * gap;
-    const bool chain = i >= n_tasks;
-    for (int xx = x; xx < x + bw; ++xx)
-      for (int y = y_of(bars[i].first); y <= bottom; ++y)
-        px(xx, y, chain ? 220 : 60, chain ? 120 : 110, chain ? 40 : 200);
-    const int cx = x + bw / 2;  // CI whisker
-    for (int y = y_of(bars[i].second.hi); y <= y_of(bars[i].second.lo); ++y) px(cx, y, 0, 0, 0);
-    for (int xx = cx - 3; xx <= cx + 3; ++xx) {
-      px(xx, y_of(bars[i].second.hi), 0, 0, 0);
-      px(xx, y_of(bars[i].second.lo), 0, 0, 0);
-    }
-    x += bw + gap;
-  }
-  for (int xx = margin / 2; xx < W - margin / 2; ++xx) px(xx, bottom, 0, 0, 0);
-  collect::write_png(path, img.data(), W, H);
 }
 
 }  // namespace mcil::eval

@@ -6,8 +6,10 @@
 // chain lines also carry "chain_protocol" ("paper" or "continue"; a line without it was made
 // before the field existed, by the continue protocol); under the paper's protocol the stages after
 // a timed-out one are not attempted: success and valid false, steps 0. optional fields:
-// "instruction_set" (test, people, ... or a file), "eval_seed" (the benchmark seed) and
-// "other_done" (per stage, the other tasks done during it: StageResult::other_done).
+// "instruction_set" (test, people, ... or a file), "eval_seed" (the benchmark seed),
+// "other_done" (per stage, the other tasks done during it: StageResult::other_done) and "starts"
+// (the start scheme, start_scheme_name, only when not neutral: "after_task"; a line without it
+// started neutral).
 // lost episodes are written as {"format":1,"lost":true,"episode":i,...} and counted apart.
 #pragma once
 #include <cstdint>
@@ -36,6 +38,7 @@ struct EpisodeRecord {
   std::string chain_protocol = "paper";  // chains only: chain_protocol_name()
   std::string instruction_set;  // EpisodeSpec::instruction_set ("" if not recorded)
   uint64_t eval_seed = 0;
+  std::string starts = "neutral";  // start_scheme_name(EpisodeSpec::starts); written only when not neutral
 };
 
 std::string record_to_json(const EpisodeRecord& r);
@@ -50,6 +53,9 @@ EpisodeRecord make_record(const EpisodeSpec& ep, const std::vector<StageResult>&
 // disk or a crash) is skipped with a warning naming the file and line; a bad line anywhere else,
 // or a bad last line that ends with its newline, is an error.
 std::vector<EpisodeRecord> read_results(const std::string& path);
+// the same for the text of a results file already read (a pipe can be read once); `name` is the
+// file errors name.
+std::vector<EpisodeRecord> parse_results(std::string text, const std::string& name);
 
 // the results file of `mcil eval`, written so that an existing file is never emptied before the
 // run has its results: lines go to a temporary file in the same directory (<path>.tmp.<pid>,
@@ -98,10 +104,11 @@ struct ChainCell {
   int stages_ok = 0, stages = 0;
   double mean() const;
 };
-// one table per (method, param_step, param_version).
+// one table per (method, param_step, param_version, starts), in the order first seen.
 struct Summary {
   std::string method, param_version;
   int64_t param_step = 0;
+  std::string starts = "neutral";  // EpisodeRecord::starts
   std::map<std::string, TaskCell> tasks;  // by task name
   std::map<int, ChainCell> chains;        // by length, the paper's protocol
   std::map<int, ChainCell> chains_continue;  // by length, the continue protocol (not the paper's)
@@ -112,7 +119,7 @@ std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs);
 // the paper-style table: per-task success % (k/n) [95% CI], Multi-18 average, Chain-N scores;
 // beside each task, the other tasks its failed episodes did most often ("failed: grasp_lift 12").
 std::string format_table(const Summary& s);
-// a bar chart of per-task success (and Chain-N) with CI whiskers; throws IoError naming the path.
-void write_bar_chart(const std::string& path, const Summary& s);
+// charts (per-task bars, Chain-N, learning curves) are drawn by evaluator/plots.py (matplotlib);
+// `mcil results --png` runs it.
 
 }  // namespace mcil::eval

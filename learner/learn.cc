@@ -276,6 +276,8 @@ int cmd_learn(int argc, char** argv) {
 
   // rank 0 publishes parameters (evaluators) and metrics (dashboard); never blocks (learner/publish.h)
   std::unique_ptr<Publisher> pub = make_publisher(cfg, m->params(), rank);
+  // resumed: the rows logged so far go into the dashboard history, which then starts at step 0
+  if (pub && step > 0) pub->seed_history(metrics_path, step);
 
   // the metrics file (rank 0). every write is checked at its flush: a failure before training
   // (the header) is an error on every rank; one during training stops it like a signal, with a

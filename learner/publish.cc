@@ -1,11 +1,79 @@
 #include "learner/publish.h"
 
 #include <chrono>
+#include <cstdlib>
+#include <fstream>
 
 #include "common/checksum.h"
 #include "common/log.h"
 
 namespace mcil::learner {
+
+namespace {
+
+// the published name of a metrics-file column; "" for the columns published otherwise or not
+// at all (seconds, data_ms, lr).
+std::string published_name(const std::string& column) {
+  if (column == "loss" || column == "grad_norm" || column == "frames_per_s") return column;
+  if (column.rfind("nll_", 0) == 0) return "nll/" + column.substr(4);
+  if (column.rfind("kl_", 0) == 0) return "kl/" + column.substr(3);
+  return "";
+}
+
+std::vector<std::string> split_tabs(const std::string& line) {
+  std::vector<std::string> out(1);
+  for (char c : line) {
+    if (c == '\t')
+      out.emplace_back();
+    else if (c != '\r')
+      out.back() += c;
+  }
+  return out;
+}
+
+struct MetricsRow {
+  int64_t step = 0;
+  std::vector<std::string> fields;  // the columns after step
+};
+
+// the rows at steps <= up_to_step, each later row at or below an earlier one's step replacing
+// the rows from its step on (the run logged those steps again after a resume).
+std::vector<MetricsRow> read_rows(std::istream& in, size_t columns, int64_t up_to_step) {
+  std::vector<MetricsRow> rows;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> f = split_tabs(line);
+    if (f.size() != columns) continue;
+    char* end = nullptr;
+    const int64_t step = static_cast<int64_t>(std::strtoll(f[0].c_str(), &end, 10));
+    if (end == f[0].c_str() || step < 0 || step > up_to_step) continue;
+    while (!rows.empty() && rows.back().step >= step) rows.pop_back();
+    rows.push_back({step, std::vector<std::string>(f.begin() + 1, f.end())});
+  }
+  return rows;
+}
+
+}  // namespace
+
+std::vector<std::pair<std::string, std::vector<net::HistoryPoint>>> read_metrics_history(const std::string& path,
+                                                                                          int64_t up_to_step) {
+  std::ifstream in(path);
+  std::string line;
+  if (!in || !std::getline(in, line)) return {};
+  const std::vector<std::string> header = split_tabs(line);
+  if (header.size() < 2 || header[0] != "step") return {};
+  const std::vector<MetricsRow> rows = read_rows(in, header.size(), up_to_step);
+  std::vector<std::pair<std::string, std::vector<net::HistoryPoint>>> out;
+  for (size_t k = 1; k < header.size(); ++k) {
+    std::string name = published_name(header[k]);
+    if (name.empty()) continue;
+    std::vector<net::HistoryPoint> points;
+    points.reserve(rows.size());
+    for (const MetricsRow& r : rows) points.push_back({r.step, 0, std::strtod(r.fields[k - 1].c_str(), nullptr)});
+    out.emplace_back(std::move(name), std::move(points));
+  }
+  return out;
+}
 
 uint64_t param_layout_hash(const nn::Params& p) {
   std::string s = std::to_string(p.size());
@@ -57,6 +125,16 @@ void Publisher::after_step(int64_t step, const nn::Params& p, bool force) {
 }
 
 void Publisher::metrics(const LogPeriod& l) { telemetry_.send(make_metrics(l, published_)); }
+
+void Publisher::seed_history(const std::string& metrics_path, int64_t up_to_step) {
+  size_t n = 0;
+  for (const auto& [name, points] : read_metrics_history(metrics_path, up_to_step)) {
+    for (const net::HistoryPoint& p : points) telemetry_.seed(name, p);
+    n += points.size();
+  }
+  if (n)
+    MCIL_LOG(info) << "dashboard history: " << n << " points of " << metrics_path << " up to step " << up_to_step;
+}
 
 std::unique_ptr<Publisher> make_publisher(const proto::Config& cfg, const nn::Params& p, int rank) {
   if (rank != 0 || cfg.train().publish_every() <= 0) return nullptr;

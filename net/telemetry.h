@@ -1,22 +1,30 @@
 // metrics, eval results and heartbeats to the dashboard (net/README.md "Telemetry").
 //
 // The dashboard binds a SUB on net.metrics_endpoint and another on net.results_endpoint; the
-// learner (metrics) and evaluators (results) connect a PUB to them. With CURVE the metrics socket
+// learner (metrics) and evaluators (results) connect an XPUB to them. With CURVE the metrics socket
 // admits the learner's key only and the results socket evaluator keys only (net/curve.h), and
-// each socket takes only its own kind (besides hello/heartbeat). Either side may start first; a
-// dashboard that joins late sees everything from then on, and every publisher's heartbeat thread
-// says "alive" every net.heartbeat_ms, so health shows up within a heartbeat.
+// each socket takes only its own kind (besides hello/heartbeat). Either side may start first.
+// A publisher is an XPUB in manual mode (ZMQ_XPUB_MANUAL): the subscription a dashboard's SUB
+// sends on connecting tells it that a dashboard has just attached; it applies that subscription
+// itself (until then the new connection gets nothing) and answers with its history before
+// anything else (the learner one METRICS_HISTORY per metric, an evaluator one RESULTS_HISTORY
+// per parameter version; net/history.h), so a dashboard that joins late shows the run from step
+// 0 and then everything live. Every publisher's heartbeat thread says "alive" every net.heartbeat_ms, so
+// health shows up within a heartbeat.
 #pragma once
 #include <atomic>
 #include <cstdint>
+#include <map>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 #include <zmq.hpp>
 
 #include "net/curve.h"
 #include "net/health.h"
+#include "net/history.h"
 #include "net/wire.h"
 
 namespace mcil::net {
@@ -32,25 +40,44 @@ class TelemetryPublisher {
   TelemetryPublisher(const TelemetryPublisher&) = delete;
   TelemetryPublisher& operator=(const TelemetryPublisher&) = delete;
 
-  // never block: with no dashboard connected the message is dropped (it is a live view).
+  // never block: with no dashboard connected the message is not sent, but it is kept in the
+  // history (metrics on the metrics stream, results on the results stream) for a later one.
   void send(const proto::Metrics& m);
   void send(const proto::EvalResult& r);
+  // a point from before this process (a resumed learner's metrics file) into `name`'s history;
+  // points must come in increasing step order, before the live ones.
+  void seed(std::string_view name, const HistoryPoint& p);
   void set_status(std::string status);  // shown with the next heartbeat
   const std::string& name() const { return name_; }
+  uint64_t attaches() const { return attaches_.load(); }  // dashboards that attached (and got the history)
+
+  static constexpr size_t kMaxHistoryMetrics = 64;  // metric names kept in the history (more: not kept)
 
  private:
   void beat_loop();
+  // under mu_: reads the (un)subscriptions that arrived and applies each to the connection that
+  // sent it; after each subscription (a dashboard attached) sends the Hello and the history.
+  void serve_attaches();
+  void send_history();
+  void record(std::string_view name, const HistoryPoint& p);  // under mu_
+  void put(proto::MessageKind kind, const google::protobuf::MessageLite& payload);  // under mu_
+  proto::Hello hello_message() const;
+  proto::Heartbeat heartbeat_message() const;  // under mu_ (reads status_)
 
   proto::Config cfg_;
+  Stream stream_;
   std::string role_, name_, endpoint_;
   uint32_t id_;
+  int64_t started_ms_ = unix_ms();  // for the Hello (sent again to each dashboard that attaches)
   zmq::context_t ctx_{1};
   zmq::socket_t pub_;
   EnvelopeHeader header_;
   std::thread beat_;
   std::mutex mu_;
   std::string status_;
-  std::atomic<uint64_t> sent_{0};
+  std::map<std::string, History, std::less<>> histories_;  // metrics stream
+  ResultTallies tallies_;                                   // results stream
+  std::atomic<uint64_t> sent_{0}, attaches_{0};
   std::atomic<bool> stop_{false};
 };
 
@@ -62,6 +89,8 @@ struct Telemetry {
   proto::EvalResult result;
   proto::Heartbeat heartbeat;
   proto::Hello hello;
+  proto::MetricHistory metric_history;  // METRICS_HISTORY, checked (check_metric_history)
+  proto::ResultHistory result_history;  // RESULTS_HISTORY, checked (check_result_history)
 };
 
 class TelemetryCollector {
@@ -71,7 +100,7 @@ class TelemetryCollector {
                               std::string results_endpoint = "");
   ~TelemetryCollector();
 
-  // the next message (metrics, result, hello or heartbeat), waiting up to timeout_ms (< 0:
+  // the next message (metrics, result, either history, hello or heartbeat), waiting up to timeout_ms (< 0:
   // forever); nullptr on timeout. Valid until the next call.
   const Telemetry* next(int timeout_ms);
   std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }

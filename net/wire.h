@@ -23,7 +23,11 @@ static_assert(std::endian::native == std::endian::little, "bulk arrays are sent 
 // 2: Hello, Heartbeat and Batch carry the sender's restart nonce (process_nonce), and a loader's
 //    batches are drawn from a stream that depends on it; a version-1 loader would resend its
 //    earlier batches after a restart, so it is refused by name rather than taken.
-inline constexpr uint32_t kWireVersion = 2;
+// 3: telemetry publishers (XPUB) answer a dashboard that has just attached with their history
+//    (METRICS_HISTORY, RESULTS_HISTORY: net/history.h); a version-2 dashboard would count those
+//    as unknown kinds, and a version-3 one would show a version-2 learner's run from the moment
+//    it attached only, so the two refuse each other by name ("rebuild one side").
+inline constexpr uint32_t kWireVersion = 3;
 inline constexpr int kStateDim = 19;   // docs/design.md §2 state vector
 inline constexpr int kProprioDim = 8;  // gripper position 3, euler 3, fingers 2
 inline constexpr int kActionDim = 8;
@@ -53,13 +57,19 @@ const char* drop_name(Drop d);
 
 // ---- limits on what is taken from the wire (net/README.md "Limits": all of them, in one table)
 
-// HELLO, HEARTBEAT, CREDIT, METRICS and EVAL_RESULT envelopes larger than this are refused before
-// their payload is parsed; the largest legitimate one (a learner's Metrics with kMaxPeers loaders)
-// is ~15 KB.
+// HELLO, HEARTBEAT, CREDIT, METRICS, EVAL_RESULT, METRICS_HISTORY and RESULTS_HISTORY envelopes
+// larger than this are refused before their payload is parsed; the largest legitimate one (a
+// learner's Metrics with kMaxPeers loaders) is ~15 KB.
 inline constexpr size_t kMaxControlBytes = size_t{64} << 10;
 // entries of one repeated field of a control message (Hello.datasets, Credit.grants,
-// Metrics.values, Metrics.peers); a message with more is refused after parsing, before use.
+// Metrics.values, Metrics.peers, ResultHistory.tallies); a message with more is refused after
+// parsing, before use.
 inline constexpr int kMaxRepeated = 256;
+// points of one MetricHistory (net/history.h); one with more is refused (bad_shape) before use.
+// 512 points of 24 bytes (step, time, value) are 12 KB, well within kMaxControlBytes.
+inline constexpr int kMaxHistoryPoints = 512;
+static_assert(static_cast<size_t>(kMaxHistoryPoints) * 24 + 1024 < kMaxControlBytes,
+              "a full MetricHistory must fit a control message");
 // names taken from the wire (sender, role, host, dataset) are cut to this many bytes, "..." included.
 inline constexpr size_t kMaxNameBytes = 128;
 // what a drop's log line quotes of the message is cut to this many bytes, "..." included.

@@ -349,6 +349,8 @@ void validate_config(const proto::Config& c) {
   if (t.minutes() < 0) bad("train.minutes", "must be >= 0");
   if (t.checkpoint_every() <= 0) bad("train.checkpoint_every", "must be positive");
   if (t.publish_every() <= 0) bad("train.publish_every", "must be positive");
+  if (t.max_annotations() < 0)
+    bad("train.max_annotations", "must be >= 0 (annotated windows the language datasets keep; 0: every one)");
   for (int i = 0; i < t.datasets_size(); ++i) {
     const auto& d = t.datasets(i);
     const std::string f = "train.datasets[" + std::to_string(i) + "]";
@@ -398,6 +400,12 @@ uint64_t config_hash(const proto::Config& c) {
   shape.mutable_lang()->clear_seed();
   shape.mutable_train()->set_window_min(c.train().window_min());
   shape.mutable_train()->set_window_max(c.train().window_max());
+  // batches of another language subset are other data: a loader started with another
+  // train.max_annotations is refused by the learner (left out at 0, so older hashes stay).
+  if (c.train().max_annotations() != 0) {
+    shape.mutable_train()->set_max_annotations(c.train().max_annotations());
+    shape.mutable_train()->set_annotation_subset_seed(c.train().annotation_subset_seed());
+  }
   std::string bytes;
   {
     pb::io::StringOutputStream raw(&bytes);

@@ -41,7 +41,8 @@ void apply_override(proto::Config& cfg, std::string_view assignment);
 void validate_config(const proto::Config& cfg);
 
 // stable hash of the parts of the config that change tensor shapes or message meaning
-// (model, lang, window sizes). Messages between processes carry it; mismatches are refused.
+// (model, lang, window sizes, the language subset of train.max_annotations). Messages between
+// processes carry it; mismatches are refused.
 uint64_t config_hash(const proto::Config& cfg);
 
 // the config as text format (for logs and run directories).

@@ -574,6 +574,7 @@ py::list eval_results(const std::string& path) {
     d["chain_protocol"] = r.kind == eval::EpisodeKind::kChain ? py::object(py::str(r.chain_protocol)) : py::object(py::none());
     d["instruction_set"] = r.instruction_set;
     d["eval_seed"] = r.eval_seed;
+    d["starts"] = r.starts;  // "neutral" or "after_task" (evaluator/README.md "Start states")
     out.append(d);
   }
   return out;

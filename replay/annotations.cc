@@ -1,7 +1,9 @@
 #include "replay/annotations.h"
 
+#include <algorithm>
 #include <cstring>
 #include <limits>
+#include <numeric>
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
@@ -11,6 +13,7 @@ namespace mcil::replay {
 namespace {
 constexpr char kMagic[8] = {'M', 'C', 'I', 'L', 'A', 'N', 'N', 'O'};
 constexpr size_t kPreamble = 24;  // magic 8, version 4, crc 4, payload size 8
+constexpr uint64_t kSubsetTag = 0x6c616e6773756273ull;  // "langsubs"
 
 [[noreturn]] void fail(const std::string& path, const std::string& why) { throw AnnotationError(path + ": " + why); }
 }  // namespace
@@ -81,6 +84,23 @@ Window resolve_annotation(const proto::AnnotationSet& set, int i, const ShardSet
     throw AnnotationError(what + ": window outside the episode's " + std::to_string(shards.episode(e).frames) +
                           " frames");
   return Window{e, a.start(), a.length()};
+}
+
+std::vector<int> kept_annotations(int n, int64_t cap, uint64_t subset_seed) {
+  if (n < 0) throw std::invalid_argument("kept_annotations: negative annotation count " + std::to_string(n));
+  if (cap < 0)
+    throw std::invalid_argument("train.max_annotations must be >= 0 (0: every annotation), got " + std::to_string(cap));
+  std::vector<int> order(static_cast<size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  if (cap == 0 || cap >= n) return order;
+  // forward Fisher-Yates: position i is settled by the i-th draw alone, so the first k entries
+  // are the same whatever k is (a smaller cap keeps a prefix of a larger cap's subset).
+  Rng rng(derive_seed({kSubsetTag, subset_seed}));
+  const int k = static_cast<int>(cap);
+  for (int i = 0; i < k; ++i) std::swap(order[size_t(i)], order[size_t(i) + rng.below(uint64_t(n - i))]);
+  order.resize(size_t(k));
+  std::sort(order.begin(), order.end());
+  return order;
 }
 
 }  // namespace mcil::replay

@@ -235,26 +235,34 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
       if (ann.annotations_size() == 0)
         throw std::invalid_argument("dataset '" + dc.name() + "': annotation file " + file + " holds no annotation");
       d->set = &open_set(cfg.replay().play_dir());
-      const int n = ann.annotations_size();
+      // train.max_annotations: a fixed subset of the file (the same for every process that builds batches)
+      const std::vector<int> kept =
+          replay::kept_annotations(ann.annotations_size(), cfg.train().max_annotations(), cfg.train().annotation_subset_seed());
+      if (kept.size() < size_t(ann.annotations_size()))
+        MCIL_LOG(info) << "dataset " << dc.name() << ": " << kept.size() << " of the " << ann.annotations_size()
+                       << " annotations of " << file << " (train.max_annotations, subset seed "
+                       << cfg.train().annotation_subset_seed() << ")";
+      const int n = static_cast<int>(kept.size());
       d->windows.resize(n);
       std::vector<std::string> texts(n);
-      for (int i = 0; i < n; ++i) {
+      for (int j = 0; j < n; ++j) {
+        const int i = kept[size_t(j)];  // the annotation's index in the file (errors name it)
         replay::Window w = replay::resolve_annotation(ann, i, *d->set);
         if (w.length < 2 * stride_ || w.length > raw_max_)
           throw std::invalid_argument("annotation " + std::to_string(i) + " of " + file + ": window length " +
                                       std::to_string(w.length) + " frames outside " + std::to_string(2 * stride_) + ".." +
                                       std::to_string(raw_max_) + " (train.window_max x model.control_stride; annotate with the "
                                       "learner's config)");
-        d->windows[i] = w;
+        d->windows[j] = w;
         d->frames += w.length;
-        texts[i] = ann.annotations(i).instruction();
-        if (texts[i].empty())
+        texts[j] = ann.annotations(i).instruction();
+        if (texts[j].empty())
           throw std::invalid_argument("annotation " + std::to_string(i) + " of " + file + ": empty instruction");
       }
       if (dc.label_balance() > 0) {
         // a label seen n times gets total weight n^(1 - balance), spread evenly over its n.
         std::map<std::string, std::vector<uint32_t>> of_label;
-        for (int i = 0; i < n; ++i) of_label[ann.annotations(i).label()].push_back(uint32_t(i));
+        for (int j = 0; j < n; ++j) of_label[ann.annotations(kept[size_t(j)]).label()].push_back(uint32_t(j));
         double total = 0;
         for (auto& [label, items] : of_label) {
           total += std::pow(double(items.size()), 1.0 - double(dc.label_balance()));

@@ -1,53 +1,58 @@
-// `mcil render SHARD`: an episode (or a span of it) as PNG frames from the fixed camera, by
-// posing the scene at each recorded state; a video too when ffmpeg is on PATH.
-#include <unistd.h>
-
+// `mcil render SHARD`: an episode (or a span of it) from the fixed camera, by posing the scene at
+// each recorded state: PNG frames (--out DIR) and/or an MP4 video (--video FILE, through ffmpeg)
+// with the frame number, the play agent's behaviour and the oracle events as SubRip subtitles
+// beside it (FILE.srt).
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
+#include <memory>
+#include <string>
 #include <vector>
 
 #include "actors/collect/events.h"
+#include "actors/collect/subtitles.h"
 #include "actors/collect/png.h"
+#include "actors/collect/video.h"
 #include "common/flags.h"
-#include "common/log.h"
 #include "replay/shard.h"
 #include "sim/env.h"
 
 namespace mcil {
 
 namespace {
-bool on_path(const char* exe) {
-  const char* path = std::getenv("PATH");
-  if (!path) return false;
-  std::string p(path);
-  size_t s = 0;
-  while (s <= p.size()) {
-    size_t c = p.find(':', s);
-    if (c == std::string::npos) c = p.size();
-    const std::filesystem::path cand = std::filesystem::path(p.substr(s, c - s)) / exe;
-    if (::access(cand.c_str(), X_OK) == 0) return true;
-    s = c + 1;
-  }
-  return false;
+
+// the caption at episode frame t: the frame and what the play agent was doing (a demo: its
+// task), then the oracle events of the last `window` frames (a line of its own).
+std::string caption_at(const proto::Episode& e, int64_t t, int64_t window) {
+  std::string doing = e.mode() == "demo" ? "demo " + e.task() : "";
+  for (const auto& b : e.behaviours())
+    if (b.frame() <= t) doing = b.name();
+  std::string done;
+  for (const auto& ev : e.events())
+    if (ev.frame() <= t && ev.frame() > t - window) done += (done.empty() ? "done: " : ", ") + ev.task();
+  return "frame " + std::to_string(t) + (doing.empty() ? "" : "  " + doing) + (done.empty() ? "" : "\n" + done);
 }
+
 }  // namespace
 
 int cmd_render(int argc, char** argv) {
   Flags f("render",
-          "Render an episode of a shard (or frames [--from, --to) of it) to PNG frames, and to a video "
-          "if ffmpeg is on PATH.");
+          "Render an episode of a shard (or frames [--from, --to) of it) to PNG frames and/or an MP4 video "
+          "(ffmpeg, deploy/install-deps.sh).");
   f.add("episode", "0", "episode index inside the shard");
   f.add("from", "0", "first frame (episode-relative)");
   f.add("to", "-1", "one past the last frame (-1: the episode's end)");
   f.add("every", "1", "render every n-th frame");
-  f.add("out", "", "output directory (required)");
+  f.add("out", "", "write PNG frames into this directory");
+  f.add("video", "",
+        "write an MP4 of the frames (sim.control_hz / --every frames/s) to this file, with its captions (frame, "
+        "behaviour, oracle events) as SubRip subtitles beside it: FILE with .srt for its extension");
+  f.add_bool("no-captions", "--video without the .srt subtitles");
   f.add("image-size", "0", "image side in pixels (0: the shard's, or 200 for state-only shards)");
   f.add_bool("stored", "write the shard's stored pixels instead of re-rendering");
   if (!f.parse(argc, argv)) return 0;
   if (f.positional().size() != 1) throw FlagError("render: give exactly one shard file");
-  if (f.str("out").empty()) throw FlagError("render: --out DIR is required");
-  const std::string out = f.str("out");
+  const std::string out = f.str("out"), video = f.str("video");
+  if (out.empty() && video.empty()) throw FlagError("render: give --out DIR (PNG frames) and/or --video FILE.mp4");
   auto shard = replay::Shard::open(f.positional()[0], replay::Verify::kStateAction);
   const int64_t ep = f.i64("episode");
   if (ep < 0 || ep >= shard->num_episodes())
@@ -59,7 +64,6 @@ int cmd_render(int argc, char** argv) {
     throw FlagError("render: frames [" + std::to_string(from) + ", " + std::to_string(to) +
                     ") not inside the episode's " + std::to_string(e.frames()) + " frames");
   if (every < 1) throw FlagError("render: --every must be >= 1");
-  std::filesystem::create_directories(out);
 
   const bool stored = f.on("stored");
   if (stored && !shard->has_pixels()) throw FlagError("render: --stored, but the shard has no pixels");
@@ -67,6 +71,24 @@ int cmd_render(int argc, char** argv) {
   if (size == 0) size = shard->has_pixels() ? shard->image_size() : 200;
   if (stored) size = shard->image_size();
   if (size < 16 || size > 1024) throw FlagError("render: --image-size must be in 16..1024");
+
+  const int hz = shard->header().sim().control_hz() > 0 ? shard->header().sim().control_hz() : 30;
+  if (every > 1000000) throw FlagError("render: --every must be at most 1000000");
+  // every n-th frame of a hz recording: hz / n frames a second, exactly (30 / 4 = 7.5: ffmpeg's -r 15/2)
+  const int rate_den = static_cast<int>(every);
+  const bool captions = !video.empty() && !f.on("no-captions");
+  if (captions && collect::subtitles_path(video) == video)
+    throw FlagError("render: --video " + video + " ends in .srt, the name of its subtitles: give it .mp4");
+  std::unique_ptr<collect::VideoWriter> vid;  // first, so that a missing ffmpeg stops before any work
+  std::unique_ptr<collect::Subtitles> subs;
+  if (!video.empty()) {
+    collect::VideoOptions opt;
+    opt.fps = hz;
+    opt.fps_den = rate_den;
+    vid = std::make_unique<collect::VideoWriter>(video, size, size, opt);
+    if (captions) subs = std::make_unique<collect::Subtitles>(hz, rate_den);
+  }
+  if (!out.empty()) std::filesystem::create_directories(out);
 
   std::unique_ptr<sim::Env> env;
   std::vector<uint32_t> lights(static_cast<size_t>(e.frames()));
@@ -90,26 +112,25 @@ int cmd_render(int argc, char** argv) {
       env->set_lights(lights[size_t(t)]);
       px = env->pixels();
     }
-    std::snprintf(name, sizeof name, "/frame_%05d.png", written);
-    collect::write_png(out + name, px, size, size);
+    if (!out.empty()) {
+      std::snprintf(name, sizeof name, "/frame_%05d.png", written);
+      collect::write_png(out + name, px, size, size);
+    }
+    if (vid) vid->add(px);
+    if (subs) subs->frame(caption_at(e, t, hz));
     ++written;
   }
-  std::printf("wrote %d frame(s) of %dx%d to %s (episode %lld, frames %lld..%lld every %lld)\n", written, size, size,
-              out.c_str(), static_cast<long long>(ep), static_cast<long long>(from), static_cast<long long>(to - 1),
+  std::printf("rendered %d frame(s) of %dx%d (episode %lld, frames %lld..%lld every %lld)\n", written, size, size,
+              static_cast<long long>(ep), static_cast<long long>(from), static_cast<long long>(to - 1),
               static_cast<long long>(every));
-  if (on_path("ffmpeg") && out.find('\'') != std::string::npos) {
-    MCIL_LOG(warn) << "no video: the output path contains a quote";
-  } else if (on_path("ffmpeg")) {
-    const int hz = shard->header().sim().control_hz() > 0 ? shard->header().sim().control_hz() : 30;
-    const std::string cmd = "ffmpeg -loglevel error -y -framerate " + std::to_string(std::max<int64_t>(1, hz / every)) +
-                            " -i '" + out + "/frame_%05d.png' -pix_fmt yuv420p -vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' '" +
-                            out + "/episode.mp4'";
-    if (std::system(cmd.c_str()) == 0)
-      std::printf("wrote %s/episode.mp4\n", out.c_str());
-    else
-      MCIL_LOG(warn) << "ffmpeg failed: " << cmd;
-  } else {
-    std::printf("ffmpeg not on PATH: no video\n");
+  if (!out.empty()) std::printf("wrote %d PNG frame(s) to %s\n", written, out.c_str());
+  if (vid) {
+    vid->finish(subs.get());
+    std::printf("wrote %s: %lld frame(s) of %dx%d at %g frames/s\n", video.c_str(),
+                static_cast<long long>(vid->frames()), size, size, vid->fps());
+    if (subs)
+      std::printf("wrote %s: %lld caption(s)\n", collect::subtitles_path(video).c_str(),
+                  static_cast<long long>(subs->cues()));
   }
   return 0;
 }

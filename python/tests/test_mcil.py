@@ -323,15 +323,18 @@ def test_eval_results_hand_written(tmp_path):
         {"format": 1, "method": "lang", "kind": "chain", "tasks": ["open_drawer", "push_red"],
          "instructions": ["open the drawer", "push red"], "success": [True, False], "valid": [True, True],
          "steps": [40, 240], "seed": 8, "episode": 1, "chain_protocol": "paper"},
+        {"format": 1, "method": "lang", "kind": "multi", "tasks": ["push_red"], "success": [True], "episode": 3,
+         "starts": "after_task"},
         {"format": 1, "lost": True, "episode": 2, "method": "lang", "kind": "multi", "tasks": ["knock"]},
     ]
     path = tmp_path / "results.jsonl"
     path.write_text("".join(json.dumps(x) + "\n" for x in lines))
     rows = mcil.eval_results(str(path))
-    assert len(rows) == 3
-    a, b, c = rows
+    assert len(rows) == 4
+    a, b, d, c = rows
     assert a["success"] == [True] and a["steps"] == [57] and a["param_step"] == 1200 and a["evaluator"] == 1
     assert a["instruction_set"] == "test" and a["eval_seed"] == 100 and a["chain_protocol"] is None
+    assert a["starts"] == "neutral" and d["starts"] == "after_task"  # no field: neutral
     assert b["kind"] == "chain" and b["tasks"] == ["open_drawer", "push_red"] and b["success"] == [True, False]
     assert b["chain_protocol"] == "paper" and b["seed"] == 8
     assert c["lost"] is True and c["success"] == []

@@ -1,6 +1,7 @@
 // `mcil eval` and `mcil results` end to end through the binary: the scripted oracle over two
 // evaluators, the results file and table, and a damaged checkpoint's error; a full disk (a
-// results write error, a torn last line) and an old results file kept until the run ends.
+// results write error, a torn last line) and an old results file kept until the run ends;
+// `mcil results --png` running evaluator/plots.py (and its errors without Python or the script).
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -30,6 +31,11 @@ std::string tmp(const std::string& name) {
   return (dir / name).string();
 }
 
+// can the Python mcil was built with (CMake's MCIL_PYTHON) draw with matplotlib?
+bool have_matplotlib() {
+  return mcil::testing::run_shell(std::string(MCIL_TEST_PYTHON) + " -c 'import matplotlib'").rc == 0;
+}
+
 TEST(EvalCli, ScriptedTwoEvaluatorsWritesResultsAndTable) {
   const std::string res = tmp("scripted.jsonl");
   const CmdOut r =
@@ -52,11 +58,22 @@ TEST(EvalCli, ScriptedTwoEvaluatorsWritesResultsAndTable) {
   }
   EXPECT_EQ(evaluators.size(), 2u);
   EXPECT_GE(ok, 15);  // of 9 + 8 stages
+  // the table, and the chart drawn by evaluator/plots.py (without matplotlib: an error saying so).
   const std::string png = tmp("chart.png");
+  std::filesystem::remove(png);
   const CmdOut t = run("results " + res + " --png " + png);
-  ASSERT_EQ(t.rc, 0) << t.out;
   EXPECT_NE(t.out.find("open_drawer"), std::string::npos) << t.out;
-  EXPECT_TRUE(std::filesystem::exists(png));
+  if (have_matplotlib()) {
+    ASSERT_EQ(t.rc, 0) << t.out;
+    EXPECT_NE(t.out.find("wrote " + png), std::string::npos) << t.out;
+    const std::string bytes = mcil::read_file(png);
+    ASSERT_GT(bytes.size(), 24u);
+    EXPECT_EQ(bytes.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  } else {
+    EXPECT_EQ(t.rc, 1) << t.out;
+    EXPECT_NE(t.out.find("matplotlib"), std::string::npos) << t.out;
+    EXPECT_FALSE(std::filesystem::exists(png));
+  }
   // the standard table of the same file: its rows, the eval seed's column, the chain protocol.
   const CmdOut st = run("results " + res + " --standard");
   ASSERT_EQ(st.rc, 0) << st.out;
@@ -98,9 +115,10 @@ TEST(EvalCli, BadInputsGiveClearErrors) {
 }
 
 // one results line of a Multi-18 episode.
-std::string result_line(int episode) {
+std::string result_line(int episode, int64_t param_step = 0, const std::string& method = "scripted") {
   mcil::eval::EpisodeRecord r;
-  r.method = "scripted";
+  r.param_step = param_step;
+  r.method = method;
   r.kind = mcil::eval::EpisodeKind::kMulti;
   r.tasks = {"open_drawer"};
   r.instructions = {"open the drawer"};
@@ -127,6 +145,119 @@ TEST(ResultsCli, ATornLastLineIsSkippedWithAWarning) {
   r = run("results " + res);
   EXPECT_EQ(r.rc, 1) << r.out;
   EXPECT_NE(r.out.find(res + ":2"), std::string::npos) << r.out;
+}
+
+// `mcil results --png` runs $MCIL_PYTHON (default: CMake's MCIL_PYTHON) on $MCIL_PLOTS (default:
+// evaluator/plots.py of the source tree): a stand-in shell script shows the exact arguments (one
+// run per checkpoint, named by its step, or by its index when steps repeat; the PNG as --out=PATH,
+// so one starting with '-' is no option) and that its failure is mcil's; a bare MCIL_PYTHON is
+// looked up on $PATH; a Python or a script that is not there is an error naming it, after the
+// table, with no PNG written.
+TEST(ResultsCli, PngRunsThePlotScriptAndReportsWhatIsMissing) {
+  namespace fs = std::filesystem;
+  const std::string res = tmp("png.jsonl"), png = tmp("png.png"), stub = tmp("plots_stub.sh");
+  mcil::write_file_atomic(res, result_line(0) + "\n" + result_line(1) + "\n");
+  const std::string mcil_bin = std::string(MCIL_BINARY_DIR) + "/mcil";
+  const std::string bin = mcil_bin + " results " + res + " --png " + png;
+  mcil::write_file_atomic(stub, "echo \"stub args: $*\"\nexit 3\n");
+  CmdOut r = mcil::testing::run_shell("MCIL_PYTHON=/bin/sh MCIL_PLOTS=" + stub + " " + bin);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("stub args: tasks --out=" + png + " -- " + res + "\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("failed (exit status 3"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("no chart written to " + png), std::string::npos) << r.out;
+
+  // MCIL_PYTHON=sh: a name without a slash is looked up on $PATH (posix_spawnp)
+  mcil::write_file_atomic(stub, "echo \"stub args: $*\"\n");
+  r = mcil::testing::run_shell("MCIL_PYTHON=sh MCIL_PLOTS=" + stub + " " + bin);
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("stub args: tasks --out=" + png + " -- " + res + "\n"), std::string::npos) << r.out;
+  r = mcil::testing::run_shell("MCIL_PYTHON=no-such-python-here MCIL_PLOTS=" + stub + " " + bin);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("no-such-python-here cannot be run (not found on $PATH)"), std::string::npos) << r.out;
+
+  // a PNG path starting with '-' reaches the script as the value of --out=
+  r = mcil::testing::run_shell("cd " + fs::path(res).parent_path().string() + " && MCIL_PYTHON=/bin/sh MCIL_PLOTS=" +
+                               stub + " " + mcil_bin + " results " + res + " --png -dash.png");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("stub args: tasks --out=-dash.png -- " + res + "\n"), std::string::npos) << r.out;
+
+  // two parameter versions: one chart each, <png without .png>-step<S>.png, each picked by its
+  // index in the file, its step and its method (plots.py refuses a pick that does not agree).
+  const std::string steps = tmp("steps.jsonl");
+  mcil::write_file_atomic(steps, result_line(0, 0) + "\n" + result_line(1, 5) + "\n");
+  r = mcil::testing::run_shell("MCIL_PYTHON=/bin/sh MCIL_PLOTS=" + stub + " " + mcil_bin + " results " + steps +
+                               " --png " + tmp("v.png"));
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("stub args: tasks --out=" + tmp("v-step0.png") + " --version=0 --step=0 --method=scripted -- " +
+                       steps + "\n"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("stub args: tasks --out=" + tmp("v-step5.png") + " --version=1 --step=5 --method=scripted -- " +
+                       steps + "\n"),
+            std::string::npos)
+      << r.out;
+  // two checkpoints at one step (an --append of --method scripted and an untrained checkpoint):
+  // named by their index in the file, <png without .png>-<I>.png
+  const std::string same = tmp("same_step.jsonl");
+  mcil::write_file_atomic(same, result_line(0, 0) + "\n" + result_line(1, 0, "lang") + "\n");
+  r = mcil::testing::run_shell("MCIL_PYTHON=/bin/sh MCIL_PLOTS=" + stub + " " + mcil_bin + " results " + same +
+                               " --png " + tmp("same.png"));
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("stub args: tasks --out=" + tmp("same-0.png") + " --version=0 --step=0 --method=scripted -- " +
+                       same + "\n"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("stub args: tasks --out=" + tmp("same-1.png") + " --version=1 --step=0 --method=lang -- " +
+                       same + "\n"),
+            std::string::npos)
+      << r.out;
+  EXPECT_EQ(r.out.find("-step0.png"), std::string::npos) << r.out;
+
+  fs::remove(png);
+  r = mcil::testing::run_shell("MCIL_PYTHON=/nonexistent/python3 " + bin);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("open_drawer"), std::string::npos) << r.out;  // the table comes first
+  EXPECT_NE(r.out.find("/nonexistent/python3 cannot be run"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("python3-matplotlib"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("MCIL_PYTHON"), std::string::npos) << r.out;
+  r = mcil::testing::run_shell("MCIL_PLOTS=/nonexistent/plots.py " + bin);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("MCIL_PLOTS=/nonexistent/plots.py: No such file or directory"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(png));
+}
+
+// `mcil results /dev/stdin --png F`: a pipe is read once, so the script gets a temporary copy of
+// what mcil read (labelled with the name given), removed when mcil is done; the table is the same.
+TEST(ResultsCli, PngOfPipedResultsGoesThroughATemporaryCopy) {
+  namespace fs = std::filesystem;
+  const std::string res = tmp("piped.jsonl"), png = tmp("piped.png"), stub = tmp("plots_cat_stub.sh");
+  const std::string lines = result_line(0) + "\n" + result_line(1) + "\n";
+  mcil::write_file_atomic(res, lines);
+  // prints its arguments, then the file it was given (the input after "--", less its ":LABEL")
+  mcil::write_file_atomic(stub, "echo \"stub args: $*\"\nfor a in \"$@\"; do last=$a; done\n"
+                                "echo \"stub reads: ${last%:*}\"\ncat \"${last%:*}\"\n");
+  const CmdOut r = mcil::testing::run_shell("cat " + res + " | MCIL_PYTHON=/bin/sh MCIL_PLOTS=" + stub + " " +
+                                            std::string(MCIL_BINARY_DIR) + "/mcil results /dev/stdin --png " + png);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("open_drawer"), std::string::npos) << r.out;  // the table of what was piped
+  EXPECT_NE(r.out.find("stub args: tasks --out=" + png + " -- "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(":stdin\n"), std::string::npos) << r.out;  // the label: the name given
+  EXPECT_NE(r.out.find(lines), std::string::npos) << "the copy holds what was piped:\n" << r.out;
+  const size_t at = r.out.find("stub reads: ");
+  ASSERT_NE(at, std::string::npos) << r.out;
+  const std::string copy = r.out.substr(at + 12, r.out.find('\n', at) - at - 12);
+  EXPECT_NE(copy, "/dev/stdin") << r.out;
+  EXPECT_NE(copy.find("mcil-results-"), std::string::npos) << copy;
+  EXPECT_FALSE(fs::exists(copy)) << copy << " is left behind";
+  // the same through a failing script: the copy is removed too
+  mcil::write_file_atomic(stub, "for a in \"$@\"; do last=$a; done\necho \"stub reads: ${last%:*}\"\nexit 4\n");
+  const CmdOut f = mcil::testing::run_shell("cat " + res + " | MCIL_PYTHON=/bin/sh MCIL_PLOTS=" + stub + " " +
+                                            std::string(MCIL_BINARY_DIR) + "/mcil results /dev/stdin --png " + png);
+  EXPECT_EQ(f.rc, 1) << f.out;
+  const size_t at2 = f.out.find("stub reads: ");
+  ASSERT_NE(at2, std::string::npos) << f.out;
+  const std::string copy2 = f.out.substr(at2 + 12, f.out.find('\n', at2) - at2 - 12);
+  EXPECT_FALSE(fs::exists(copy2)) << copy2 << " is left behind after a failure";
 }
 
 // /dev/full fails every write with ENOSPC, as a full disk does: the run stops and exits non-zero

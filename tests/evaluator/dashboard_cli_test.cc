@@ -1,5 +1,6 @@
 // `mcil dashboard` as a process: plain lines against this test's own telemetry publishers, and
-// the ncurses screen in an 80x24 pseudo-terminal that quits on q.
+// the ncurses screen in an 80x24 pseudo-terminal that quits on q; started after the publishers
+// had sent 30 log periods and a version's results, in both modes it shows the run from step 10.
 #include <gtest/gtest.h>
 #include <poll.h>
 #include <pty.h>
@@ -10,12 +11,18 @@
 #include <array>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "net/telemetry.h"
 #include "proto/config.h"
 #include "tests/common/run_mcil.h"
+
+extern char** environ;
 
 namespace {
 
@@ -137,6 +144,183 @@ TEST(DashboardCli, TerminalScreenIn80x24QuitsOnQ) {
   EXPECT_NE(screen.find("processes"), std::string::npos);
   // (later frames are sent as ncurses' differences to the screen, so their text is not searched)
   EXPECT_EQ(screen.find("plain lines instead"), std::string::npos);  // it did open the terminal
+}
+
+}  // namespace
+
+namespace {
+
+// log periods from..to (step 10 k, a minute apart) as the learner sends them: loss falling from 5.
+void send_periods(mcil::net::TelemetryPublisher& learner, int64_t from, int64_t to) {
+  for (int64_t k = from; k <= to; ++k) {
+    mcil::proto::Metrics m;
+    m.set_step(10 * k);
+    m.set_unix_ms(1700000000000 + 60000 * k);
+    auto* v = m.add_values();
+    v->set_name("loss");
+    v->set_value(5.0 - 0.01 * double(k));
+    v = m.add_values();
+    v->set_name("frames_per_s");
+    v->set_value(777);
+    learner.send(m);
+  }
+}
+
+// two Multi-18 results of version 100, one a success.
+void send_version_100(mcil::net::TelemetryPublisher& evaluator) {
+  for (bool ok : {true, false}) {
+    mcil::proto::EvalResult r;
+    r.set_param_step(100);
+    r.set_suite("multi18");
+    r.set_task("push_blue");
+    r.set_success(ok);
+    evaluator.send(r);
+  }
+}
+
+std::vector<std::string> rows_of(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<std::string> rows;
+  for (std::string line; std::getline(in, line);) rows.push_back(line);
+  return rows;
+}
+
+std::string joined(const std::vector<std::string>& rows) {
+  std::string s;
+  for (const auto& r : rows) s += r + "\n";
+  return s;
+}
+
+// marks of the loss plot (rows under "-- training" down to the step axis, whose row has "+0" in
+// column 7; the Multi18 row not counted) in columns [x0, x1).
+int plot_marks(const std::vector<std::string>& rows, size_t x0, size_t x1) {
+  int n = 0;
+  bool in_plot = false;
+  for (const std::string& r : rows) {
+    if (r.compare(0, 11, "-- training") == 0) {
+      in_plot = true;
+      continue;
+    }
+    if (!in_plot) continue;
+    if (r.size() > 8 && r.compare(7, 2, "+0") == 0) break;
+    if (r.compare(0, 7, "Multi18") == 0) continue;
+    for (size_t x = x0; x < x1 && x < r.size(); ++x) n += r[x] == '.' || r[x] == '-' || r[x] == '\'';
+  }
+  return n;
+}
+
+bool has_row(const std::vector<std::string>& rows, const std::string& what) {
+  for (const auto& r : rows)
+    if (r.find(what) != std::string::npos) return true;
+  return false;
+}
+
+// started after 30 log periods and a version's results: one "history:" line says what came (not
+// each point), the eval line counts the version's results, and the screen at exit shows the loss
+// from step 10 over a step axis with the minutes.
+TEST(DashboardCli, PlainDashboardAttachedLateGetsTheHistory) {
+  const mcil::proto::Config cfg = mcil::load_config("cpu");
+  const std::string me = endpoint("hm"), re = endpoint("hr");
+  const std::string dump = "/tmp/mcil-dash-test-" + std::to_string(::getpid()) + "-plain-screen.txt";
+  mcil::net::TelemetryPublisher learner(cfg, mcil::net::Stream::kMetrics, "learner", 0, me);
+  mcil::net::TelemetryPublisher evaluator(cfg, mcil::net::Stream::kResults, "evaluator", 3, re);
+  send_periods(learner, 1, 30);  // steps 10..300, before any dashboard
+  send_version_100(evaluator);
+  const mcil::testing::CmdOut r = mcil::testing::run_mcil("dashboard --plain --seconds 4 --every 1" +
+                                                          std::string(" --metrics-endpoint ") + me +
+                                                          " --results-endpoint " + re + " --dump-screen " + dump);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_EQ(learner.attaches(), 1u) << r.out;
+  EXPECT_NE(r.out.find("history: 60 points of 2 metrics since step 10, results of 1 versions since step 100"),
+            std::string::npos)
+      << r.out;
+  int history_lines = 0;
+  for (size_t at = 0; (at = r.out.find(" history: ", at)) != std::string::npos; ++at) ++history_lines;
+  EXPECT_EQ(history_lines, 1) << "one line for the history, not one per print\n" << r.out;
+  EXPECT_NE(r.out.find("train step 300 loss 4.700"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("eval params 100: multi18 50.0% (1 tasks) [2 results]"), std::string::npos) << r.out;
+  const std::vector<std::string> rows = rows_of(dump);
+  ASSERT_EQ(rows.size(), 24u) << joined(rows);
+  EXPECT_GT(plot_marks(rows, 8, 13), 0) << "the loss does not start at the left\n" << joined(rows);
+  EXPECT_GT(plot_marks(rows, 75, 80), 0) << joined(rows);
+  EXPECT_TRUE(has_row(rows, "300 steps, 29 min")) << joined(rows);
+  std::remove(dump.c_str());
+}
+
+// the terminal screen of a dashboard attached after 30 log periods, while training goes on:
+// its last frame (--dump-screen, written when q quits it) has the loss from step 10, in the plot's
+// first columns, to the newest step in its last ones, and the version's results.
+TEST(DashboardCli, TerminalAttachedLateShowsTheRunFromStepZero) {
+  const mcil::proto::Config cfg = mcil::load_config("cpu");
+  const std::string me = endpoint("tm"), re = endpoint("tr");
+  const std::string dump = "/tmp/mcil-dash-test-" + std::to_string(::getpid()) + "-tty-screen.txt";
+  mcil::net::TelemetryPublisher learner(cfg, mcil::net::Stream::kMetrics, "learner", 0, me);
+  mcil::net::TelemetryPublisher evaluator(cfg, mcil::net::Stream::kResults, "evaluator", 3, re);
+  send_periods(learner, 1, 30);
+  send_version_100(evaluator);
+  // everything the child needs is made before the fork (this process has threads: the child only execs)
+  const std::string bin = std::string(MCIL_BINARY_DIR) + "/mcil";
+  std::vector<std::string> args = {bin,          "dashboard",  "--refresh-ms",         "100", "--seconds", "20",
+                                   "--metrics-endpoint", me, "--results-endpoint", re,    "--dump-screen", dump};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::vector<std::string> env = {"TERM=xterm"};
+  for (char** e = environ; *e; ++e)
+    if (std::strncmp(*e, "TERM=", 5) != 0) env.emplace_back(*e);
+  std::vector<char*> envp;
+  for (auto& e : env) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  int master = -1;
+  winsize ws{};
+  ws.ws_row = 24;
+  ws.ws_col = 80;
+  const pid_t pid = ::forkpty(&master, nullptr, nullptr, &ws);
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    ::execve(bin.c_str(), argv.data(), envp.data());
+    ::_exit(127);
+  }
+  auto drain = [&](std::chrono::milliseconds d) {
+    const auto end = std::chrono::steady_clock::now() + d;
+    while (std::chrono::steady_clock::now() < end) {
+      pollfd p{master, POLLIN, 0};
+      if (::poll(&p, 1, 50) <= 0) continue;
+      char b[4096];
+      if (::read(master, b, sizeof b) <= 0) break;
+    }
+  };
+  // training goes on while it attaches and after: 25 periods more, 100 ms apart
+  for (int64_t k = 31; k <= 55; ++k) {
+    send_periods(learner, k, k);
+    drain(100ms);
+  }
+  drain(500ms);
+  ASSERT_EQ(::write(master, "q", 1), 1);
+  int st = 0;
+  pid_t done = 0;
+  const auto deadline = std::chrono::steady_clock::now() + 5s;
+  while ((done = ::waitpid(pid, &st, WNOHANG)) == 0 && std::chrono::steady_clock::now() < deadline) drain(50ms);
+  if (done == 0) {
+    ::kill(pid, SIGKILL);
+    ::waitpid(pid, &st, 0);
+  }
+  ::close(master);
+  ASSERT_EQ(done, pid) << "q did not quit the dashboard within 5 s";
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 0);
+  EXPECT_EQ(learner.attaches(), 1u);
+  const std::vector<std::string> rows = rows_of(dump);
+  ASSERT_EQ(rows.size(), 24u) << joined(rows);
+  EXPECT_NE(rows[0].find("mcil dashboard | step 550"), std::string::npos) << joined(rows);
+  // step 10 of 550 is in the plot's second column: a dashboard that had the live points only
+  // would start at step 310, past the middle
+  EXPECT_GT(plot_marks(rows, 8, 12), 0) << "the loss does not start at the left\n" << joined(rows);
+  EXPECT_GT(plot_marks(rows, 76, 80), 0) << joined(rows);
+  EXPECT_TRUE(has_row(rows, "550 steps, ")) << joined(rows);
+  EXPECT_TRUE(has_row(rows, "-- eval: params step 100, 2 results, Multi-18 50.0%")) << joined(rows);
+  EXPECT_TRUE(has_row(rows, "Multi18|")) << joined(rows);
+  std::remove(dump.c_str());
 }
 
 }  // namespace

@@ -686,11 +686,6 @@ TEST(Results, WilsonAndTableArithmetic) {
   EXPECT_NE(t.find("Multi-18            52.5%"), std::string::npos) << t;  // mean of 80% and 25%
   EXPECT_NE(t.find("Chain-2             75.0%"), std::string::npos) << t;
   EXPECT_NE(t.find("lost episodes: 1"), std::string::npos) << t;
-  const std::string png = tmp_path("chart.png");
-  write_bar_chart(png, s[0]);
-  const std::string bytes = read_file(png);
-  ASSERT_GT(bytes.size(), 8u);
-  EXPECT_EQ(bytes.substr(1, 3), "PNG");
 }
 
 TEST(Parallel, TwoEvaluatorsSplitWithoutOverlap) {

@@ -1,6 +1,7 @@
 // `mcil interact`: the incremental oracle events match collect::find_events, the line reader
 // copes with odd input, and the command runs a piped script of odd instructions on an
-// untrained checkpoint, saving frames.
+// untrained checkpoint, saving frames and an MP4 of every step (--video, read back by ffprobe)
+// with the instructions and events as SubRip subtitles beside it (F.srt).
 #include "evaluator/interact.h"
 
 #include <gtest/gtest.h>
@@ -21,6 +22,7 @@
 #include "sim/env.h"
 #include "sim/tasks.h"
 #include "tests/common/run_mcil.h"
+#include "tests/common/video_probe.h"
 
 namespace {
 
@@ -136,12 +138,18 @@ int count(const std::string& s, const std::string& what) {
   return n;
 }
 
+// writes an untrained checkpoint at `ckpt`; what `mcil eval --untrained` printed.
+std::string make_untrained(const std::string& bin, const std::string& ckpt) {
+  return run(bin + " eval --untrained " + ckpt + " --episodes-per-task 1 --tasks push_red --evaluators 1" +
+             " --set eval.stage_timeout_steps=5 --results " + tmp("r.jsonl"))
+      .out;
+}
+
 TEST(InteractCli, PipedScriptOfOddInstructionsOnAnUntrainedCheckpoint) {
   const std::string bin = std::string(MCIL_BINARY_DIR) + "/mcil";
   const std::string ckpt = tmp("untrained.ckpt"), frames = tmp("frames"), script = tmp("script.txt");
-  const CmdOut made = run(bin + " eval --untrained " + ckpt + " --episodes-per-task 1 --tasks push_red --evaluators 1" +
-                          " --set eval.stage_timeout_steps=5 --results " + tmp("r.jsonl"));
-  ASSERT_TRUE(fs::exists(ckpt)) << made.out;
+  const std::string made = make_untrained(bin, ckpt);
+  ASSERT_TRUE(fs::exists(ckpt)) << made;
   {
     std::ofstream f(script, std::ios::binary);
     f << "open the drawer\n"
@@ -173,6 +181,66 @@ TEST(InteractCli, PipedScriptOfOddInstructionsOnAnUntrainedCheckpoint) {
     ++pngs;
   }
   EXPECT_EQ(pngs, 19);
+}
+
+TEST(InteractCli, VideoOfEveryStepWithTheInstructionsAsSubtitles) {
+  const std::string why = mcil::testing::no_ffmpeg_reason();
+  if (!why.empty()) GTEST_SKIP() << why;
+  const std::string bin = std::string(MCIL_BINARY_DIR) + "/mcil";
+  const std::string ckpt = tmp("untrained-v.ckpt"), video = tmp("the policy's video.mp4");
+  const std::string srt = tmp("the policy's video.srt");
+  const std::string made = make_untrained(bin, ckpt);
+  ASSERT_TRUE(fs::exists(ckpt)) << made;
+  fs::remove(video);
+  fs::remove(srt);
+  const std::string script = "printf 'open the drawer\\n:reset 3\\npush the red button\\n' | ";
+  CmdOut r = run(script + bin + " interact --checkpoint " + ckpt + " --steps 20 --frame-size 64 --video " +
+                 mcil::testing::shell_word(video));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("video of 41 frame(s)"), std::string::npos) << r.out;  // the first frame + 2 x 20 steps
+  EXPECT_NE(r.out.find("its captions in " + srt), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(video + ".part"));
+  EXPECT_FALSE(fs::exists(srt + ".part"));
+  const auto info = mcil::testing::probe_video(video);
+  EXPECT_EQ(info.frames, 41) << info.probe;
+  EXPECT_EQ(info.w, 64) << info.probe;
+  EXPECT_EQ(info.h, 64) << info.probe;  // the frames as they are: the captions are subtitles
+  // frame 0 (before any instruction) has none; the first instruction from frame 1 (1/30 s) to 21
+  // (0.7 s), the second from 21 to 41 (1.367 s); an event the untrained policy happens to do
+  // splits its instruction's cue where it fires, with a "done:" line under the instruction
+  const std::string subs = mcil::read_file(srt);
+  EXPECT_EQ(subs.rfind("1\n00:00:00,033 --> ", 0), 0u) << subs;
+  EXPECT_NE(subs.find(" --> 00:00:00,700\n> open the drawer\n"), std::string::npos) << subs;
+  const size_t second = subs.find("\n00:00:00,700 --> ");
+  ASSERT_NE(second, std::string::npos) << subs;
+  EXPECT_EQ(subs.find("> push the red button"), subs.find('\n', second + 1) + 1) << subs;
+  EXPECT_NE(subs.find(" --> 00:00:01,367\n> push the red button"), std::string::npos) << subs;
+  EXPECT_EQ(subs.find("open the drawer", second), std::string::npos)
+      << "the second instruction's cues show only it: " << subs;
+
+  // --no-captions: the video alone (and no .srt left from the run before)
+  r = run(script + bin + " interact --checkpoint " + ckpt + " --steps 20 --frame-size 64 --no-captions --video " +
+          mcil::testing::shell_word(video));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_TRUE(fs::exists(video));
+  EXPECT_FALSE(fs::exists(srt));
+}
+
+TEST(InteractCli, VideoWithoutFfmpegIsAClearErrorAndNoFile) {
+  const std::string bin = std::string(MCIL_BINARY_DIR) + "/mcil";
+  const std::string ckpt = tmp("untrained-nf.ckpt"), video = tmp("never.mp4"), empty_bin = tmp("empty-bin");
+  const std::string made = make_untrained(bin, ckpt);
+  ASSERT_TRUE(fs::exists(ckpt)) << made;
+  fs::create_directories(empty_bin);
+  fs::remove(video);
+  const CmdOut r = run("echo 'open the drawer' | PATH=" + empty_bin + " " + bin + " interact --checkpoint " + ckpt +
+                       " --steps 5 --video " + video);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("ffmpeg not found: install it with deploy/install-deps.sh"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("done after"), std::string::npos) << r.out;  // stopped before acting
+  EXPECT_FALSE(fs::exists(video));
+  EXPECT_FALSE(fs::exists(video + ".part"));
+  EXPECT_FALSE(fs::exists(tmp("never.srt")));
 }
 
 TEST(InteractCli, ClearErrors) {

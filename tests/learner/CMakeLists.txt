@@ -12,3 +12,5 @@ add_dependencies(test_learner step_main mcil)
 mcil_add_test(test_lr_schedule SOURCES schedule_test.cc LIBS mcil_learner)
 # checkpoint files without the binary: non-finite values refused on save and resume, fuzzed files.
 mcil_add_test(test_learner_checkpoints SOURCES checkpoints_test.cc LIBS mcil_learner)
+# a resumed learner's dashboard history read from its metrics file (learner/publish.h).
+mcil_add_test(test_learner_publish SOURCES publish_test.cc LIBS mcil_learner)

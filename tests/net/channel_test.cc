@@ -640,6 +640,8 @@ void expect_dashboard_takes_only(const std::string& tag, Stream stream, const st
   add("no CURVE", "");
   TelemetryPublisher good(with_keys(cfg, keys.only(role, {role + ".secret", "dashboard.pub"})), stream, role, 0);
   const proto::MessageKind own = stream == Stream::kMetrics ? proto::METRICS : proto::EVAL_RESULT;
+  // what the role's publisher sent before it was connected comes as its history on attaching
+  const proto::MessageKind own_history = stream == Stream::kMetrics ? proto::METRICS_HISTORY : proto::RESULTS_HISTORY;
   auto publish = [&](TelemetryPublisher& to, int64_t i, bool own_kind) {
     if ((stream == Stream::kMetrics) == own_kind) {
       proto::Metrics m;
@@ -665,7 +667,8 @@ void expect_dashboard_takes_only(const std::string& tag, Stream stream, const st
     for (auto& in : intruders) publish(*in.second, i, true);
     while (const Telemetry* t = dash.next(20)) {
       ++heard[t->sender];
-      EXPECT_TRUE(t->kind == own || t->kind == proto::HELLO || t->kind == proto::HEARTBEAT) << t->kind;
+      EXPECT_TRUE(t->kind == own || t->kind == own_history || t->kind == proto::HELLO || t->kind == proto::HEARTBEAT)
+          << t->kind;
     }
     if (!settled && count(good.name()) > 0 && dash.auth_refused_keys() >= refused_want) {
       settled = true;

@@ -9,7 +9,9 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <fstream>
 #include <string>
 #include <thread>
@@ -18,6 +20,7 @@
 
 #include "net/batch_channel.h"
 #include "net/health.h"
+#include "net/history.h"
 #include "net/synthetic.h"
 #include "net/telemetry.h"
 #include "net/wire.h"
@@ -139,7 +142,8 @@ TEST(Limits, BatchBoundHoldsTheLargestLegitimateBatchOfEveryKind) {
     }
   EXPECT_GT(2 * largest, bound) << "the bound should be near the largest legitimate batch";
   EXPECT_EQ(max_message_bytes(cfg, proto::BATCH), bound);
-  for (auto kind : {proto::HELLO, proto::HEARTBEAT, proto::CREDIT, proto::METRICS, proto::EVAL_RESULT})
+  for (auto kind : {proto::HELLO, proto::HEARTBEAT, proto::CREDIT, proto::METRICS, proto::EVAL_RESULT,
+                    proto::METRICS_HISTORY, proto::RESULTS_HISTORY})
     EXPECT_EQ(max_message_bytes(cfg, kind), kMaxControlBytes) << kind;
   EXPECT_EQ(max_message_bytes(cfg, proto::PARAMS), static_cast<size_t>(cfg.net().max_message_mb()) << 20);
   EXPECT_GT(zmq_max_message(bound), static_cast<int64_t>(bound));
@@ -329,6 +333,88 @@ TEST(Limits, RepeatedFieldsPastTheirBoundAreRefusedAndNamesCut) {
     EXPECT_TRUE(name.size() >= 3 && name.compare(name.size() - 3, 3, "...") == 0) << name;
     EXPECT_EQ(dash.drops().count(Drop::kShape), 3u);
   }
+}
+
+// crafted histories at the dashboard's sockets (net/history.h): more points than
+// kMaxHistoryPoints, bytes that do not match the count, steps going back, more tallies than
+// kMaxRepeated, more successes than episodes, NaN stage shares are refused as bad_shape, a
+// history of the other stream as wrong_kind and an oversized one as too_large before it is
+// parsed; NaN values in a well-formed history are taken (the view shows them as gaps); names
+// are cut; and the genuine history after them all is taken.
+TEST(Limits, CraftedHistoriesAreRefusedAndTheDashboardGoesOn) {
+  const auto cfg = test_config("histories");
+  zmq::context_t ctx(1);
+  TelemetryCollector dash(cfg);
+  zmq::socket_t metrics = raw_socket(ctx, zmq::socket_type::pub, cfg.net().metrics_endpoint());
+  zmq::socket_t results = raw_socket(ctx, zmq::socket_type::pub, cfg.net().results_endpoint());
+  ASSERT_TRUE(connected(metrics, dash, cfg, "learner-0"));
+  ASSERT_TRUE(connected(results, dash, cfg, "evaluator-1"));
+  History h(64);
+  for (int64_t i = 0; i < 50; ++i) h.add({10 * (i + 1), 0, i == 3 ? std::nan("") : 1.0 / (i + 1)});
+  proto::MetricHistory good = metric_history_message("loss", h);
+  good.set_name(std::string(300, 'n'));  // longer than a publisher sends: the receiver cuts it
+  proto::MetricHistory many = good, short_bytes = good, back = good;
+  many.set_count(kMaxHistoryPoints + 8);
+  const std::string zeros(size_t{8} * many.count(), '\0');
+  many.set_steps(zeros);  // (also not increasing: the count alone must refuse it first)
+  many.set_unix_ms(zeros);
+  many.set_values(zeros);
+  ASSERT_LT(many.ByteSizeLong() + 200, kMaxControlBytes) << "within the size limit: only the count refuses it";
+  short_bytes.mutable_values()->resize(good.values().size() - 1);
+  const int64_t earlier = 5;
+  std::memcpy(back.mutable_steps()->data() + 8 * 20, &earlier, 8);
+  proto::ResultHistory tallies, lying, nan_stages, fine;
+  tallies.set_param_step(100);
+  for (int i = 0; i <= kMaxRepeated; ++i) {
+    auto* t = tallies.add_tallies();
+    t->set_suite("multi18");
+    t->set_task("knock");
+  }
+  lying.set_param_step(100);
+  auto* t = lying.add_tallies();
+  t->set_suite("multi18");
+  t->set_task("knock");
+  t->set_ok(9);
+  t->set_n(3);
+  nan_stages = lying;
+  nan_stages.mutable_tallies(0)->set_ok(1);
+  nan_stages.mutable_tallies(0)->set_stages(std::nan(""));
+  fine = lying;
+  fine.mutable_tallies(0)->set_ok(2);
+  fine.mutable_tallies(0)->set_stages(2);
+  fine.mutable_tallies(0)->set_task(std::string(300, 't'));
+  put(metrics, envelope(cfg, proto::METRICS_HISTORY, "learner-0", many.SerializeAsString()));
+  put(metrics, envelope(cfg, proto::METRICS_HISTORY, "learner-0", short_bytes.SerializeAsString()));
+  put(metrics, envelope(cfg, proto::METRICS_HISTORY, "learner-0", back.SerializeAsString()));
+  put(metrics, envelope(cfg, proto::METRICS_HISTORY, "learner-0", junk(kMaxControlBytes + 10)));
+  put(metrics, envelope(cfg, proto::RESULTS_HISTORY, "learner-0", fine.SerializeAsString()));
+  put(results, envelope(cfg, proto::RESULTS_HISTORY, "evaluator-1", tallies.SerializeAsString()));
+  put(results, envelope(cfg, proto::RESULTS_HISTORY, "evaluator-1", lying.SerializeAsString()));
+  put(results, envelope(cfg, proto::RESULTS_HISTORY, "evaluator-1", nan_stages.SerializeAsString()));
+  put(results, envelope(cfg, proto::METRICS_HISTORY, "evaluator-1", good.SerializeAsString()));
+  put(metrics, envelope(cfg, proto::METRICS_HISTORY, "learner-0", good.SerializeAsString()));
+  put(results, envelope(cfg, proto::RESULTS_HISTORY, "evaluator-1", fine.SerializeAsString()));
+  std::vector<proto::MetricHistory> got_metrics;
+  std::vector<proto::ResultHistory> got_results;
+  const auto until = Clock::now() + 10s;
+  while ((got_metrics.empty() || got_results.empty()) && Clock::now() < until)
+    if (const Telemetry* m = dash.next(20)) {
+      if (m->kind == proto::METRICS_HISTORY) got_metrics.push_back(m->metric_history);
+      if (m->kind == proto::RESULTS_HISTORY) got_results.push_back(m->result_history);
+    }
+  ASSERT_EQ(got_metrics.size(), 1u) << "only the well-formed history is taken";
+  ASSERT_EQ(got_results.size(), 1u);
+  const auto pts = history_points(got_metrics[0]);
+  ASSERT_EQ(pts.size(), 50u);
+  EXPECT_EQ(pts.front().step, 10);
+  EXPECT_TRUE(std::isnan(pts[3].value)) << "a NaN value is a gap, not a reason to refuse";
+  EXPECT_EQ(got_metrics[0].name().size(), kMaxNameBytes);
+  EXPECT_EQ(got_results[0].tallies(0).task().size(), kMaxNameBytes) << "names from the wire are cut";
+  EXPECT_EQ(got_results[0].tallies(0).ok(), 2);
+  EXPECT_EQ(dash.drops().count(Drop::kShape), 6u);
+  EXPECT_EQ(dash.drops().count(Drop::kKind), 2u);
+  EXPECT_EQ(dash.drops().count(Drop::kTooLarge), 1u);
+  EXPECT_EQ(dash.drops().count(Drop::kPayload), 0u);
 }
 
 // 10,000 distinct sender names leave the peer table at its cap (new ones refused while all are

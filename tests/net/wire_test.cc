@@ -126,11 +126,15 @@ TEST(Wire, RefusesWrongVersionHashKindAndGarbage) {
   EXPECT_EQ(check(e2, proto::BATCH), Drop::kVersion);
   EXPECT_NE(what.find("wire version " + std::to_string(kWireVersion + 1)), std::string::npos) << what;
   // a loader of a build before restart nonces (version 1) would resend its batches after a
-  // restart: it is refused by name.
-  EXPECT_EQ(kWireVersion, 2u);
+  // restart, and a build before the dashboard histories (version 2) would count them as unknown
+  // kinds: both are refused by name.
+  EXPECT_EQ(kWireVersion, 3u);
   e2.set_version(1);
   EXPECT_EQ(check(e2, proto::BATCH), Drop::kVersion);
   EXPECT_NE(what.find("wire version 1 from 'x'"), std::string::npos) << what;
+  e2.set_version(2);
+  EXPECT_EQ(check(e2, proto::BATCH), Drop::kVersion);
+  EXPECT_NE(what.find("wire version 2 from 'x', this build speaks version 3"), std::string::npos) << what;
   e2 = env;
   e2.set_config_hash(hash + 1);
   EXPECT_EQ(check(e2, proto::BATCH), Drop::kConfigHash);

@@ -141,6 +141,14 @@ TEST(Config, NegativeCountsAreRefused) {
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("train.datasets[0].max_frames"), std::string::npos) << e.what();
   }
+  try {
+    load_config("cpu", {"train.max_annotations=-1"});
+    ADD_FAILURE() << "train.max_annotations -1 accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("train.max_annotations"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(">= 0"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(load_config("cpu", {"train.max_annotations=250"}).train().max_annotations(), 250);
 }
 
 // ---- base configs (Config.base): every method's config is cpu's plus what makes the method.

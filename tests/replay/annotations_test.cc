@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <set>
 
 #include "common/atomic_file.h"
 #include "tests/common/temp_dir.h"
@@ -129,6 +131,34 @@ TEST(Annotations, ChangedOrMissingShardIsRefusedOnResolve) {
   EXPECT_THROW(resolve_annotation(set, 0, changed), AnnotationError);
   set.mutable_shards(0)->set_name("gone.shard");
   EXPECT_THROW(resolve_annotation(set, 2, changed), AnnotationError);
+}
+
+// train.max_annotations (paper Fig. 15): a fixed subset of exactly N distinct annotations, in file
+// order; every count's subset inside every larger count's; 0 or a count past the file keeps all.
+TEST(Annotations, KeptAnnotationsAreNestedSubsetsOfExactlyTheCap) {
+  const int n = 1000;
+  std::vector<int> smaller;
+  for (int64_t cap : {1, 10, 250, 999}) {
+    const std::vector<int> kept = kept_annotations(n, cap, 0);
+    ASSERT_EQ(kept.size(), size_t(cap));
+    EXPECT_TRUE(std::is_sorted(kept.begin(), kept.end()));
+    EXPECT_EQ(std::set<int>(kept.begin(), kept.end()).size(), size_t(cap)) << "distinct";
+    EXPECT_TRUE(std::all_of(kept.begin(), kept.end(), [&](int i) { return i >= 0 && i < n; }));
+    EXPECT_TRUE(std::includes(kept.begin(), kept.end(), smaller.begin(), smaller.end())) << "cap " << cap;
+    EXPECT_EQ(kept, kept_annotations(n, cap, 0)) << "a function of (n, cap, seed)";
+    smaller = kept;
+  }
+  EXPECT_NE(kept_annotations(n, 250, 0), kept_annotations(n, 250, 1)) << "the seed picks the subset";
+  std::vector<int> all(n);
+  for (int i = 0; i < n; ++i) all[size_t(i)] = i;
+  EXPECT_EQ(kept_annotations(n, 0, 3), all);
+  EXPECT_EQ(kept_annotations(n, n, 3), all);
+  EXPECT_EQ(kept_annotations(n, 5 * n, 3), all);
+  EXPECT_THROW(kept_annotations(n, -1, 0), std::invalid_argument);
+  // a subset is a sample of the whole file, not of its start
+  const std::vector<int> kept = kept_annotations(n, 100, 0);
+  EXPECT_GT(kept.back(), n / 2);
+  EXPECT_LT(kept.front(), n / 2);
 }
 
 }  // namespace

@@ -486,6 +486,83 @@ TEST(BatchBuilder, LabelBalanceDrawsRareLabelsAsOftenAsAsked) {
   EXPECT_THROW(BatchBuilder(bad, nullptr, 7, 0, &enc), std::invalid_argument);
 }
 
+// train.max_annotations (paper Fig. 15): both language datasets draw from exactly the N kept
+// annotated windows, each row with its own window's instruction; the subsets of 5 < 10 < 20 are
+// nested and the ones kept_annotations names; 0 or a cap past the file's 30 keeps all.
+TEST(BatchBuilder, MaxAnnotationsKeepsAFixedNestedSubsetOfTheLanguageWindows) {
+  Data data;
+  FakeEncoder enc;
+  proto::AnnotationSet ann = read_annotations(data.ann);
+  for (int i = 0; i < ann.annotations_size(); ++i)  // one instruction per annotation: a row names its annotation
+    ann.mutable_annotations(i)->set_instruction(data.texts[size_t(i) % data.texts.size()] + " " + std::to_string(i));
+  write_annotations(data.ann, ann);
+  const int n = ann.annotations_size();
+  const ShardSet set = ShardSet::open_dir(data.play);
+  std::map<std::pair<float, int>, int> index_of;  // (first frame id, length) -> annotation
+  for (int i = 0; i < n; ++i) {
+    const Window w = resolve_annotation(ann, i, set);
+    index_of[{set.frames(size_t(w.episode), w.start, 1).states[kIdDim], w.length}] = i;
+  }
+  ASSERT_EQ(index_of.size(), size_t(n)) << "the test's annotated windows are distinct";
+  const proto::Config base = data.config({{"lang_scratch", "annotations"}, {"lang_pretrained", "annotations"}});
+  const lang::Tokenizer tok = training_tokenizer(base);
+  const int B = 16, T = base.train().window_max();
+  // the annotations the rows of 40 batches of each dataset came from, checking every row's goal
+  auto drawn = [&](int64_t cap) {
+    proto::Config cfg = base;
+    cfg.mutable_train()->set_max_annotations(cap);
+    BatchBuilder bb(cfg, &tok, 9, 0, &enc);
+    const uint64_t kept = cap == 0 || cap > n ? uint64_t(n) : uint64_t(cap);
+    EXPECT_EQ(bb.num_windows(0), kept);
+    EXPECT_EQ(bb.num_windows(1), kept);
+    std::set<int> seen[2];
+    model::Batch b;
+    for (int step = 0; step < 40; ++step) {
+      bb.set_step(step);
+      for (int k = 0; k < 2; ++k) {
+        bb.build(k, B, b);
+        for (int r = 0; r < B; ++r) {
+          const auto it = index_of.find({b.states[size_t(r) * T * model::kStateDim + kIdDim], b.lengths[r]});
+          if (it == index_of.end()) {
+            ADD_FAILURE() << "cap " << cap << ", dataset " << k << ", row " << r << " is no annotated window";
+            continue;
+          }
+          const std::string& text = ann.annotations(it->second).instruction();
+          if (k == 0) {
+            std::vector<int32_t> ids(size_t(b.L));
+            EXPECT_EQ(b.token_lengths[r], tok.encode_padded(text, ids.data(), b.L));
+            EXPECT_TRUE(std::equal(ids.begin(), ids.end(), b.tokens.begin() + size_t(r) * b.L)) << text;
+          } else {
+            const std::vector<float> want = enc.of(text);
+            EXPECT_TRUE(std::equal(want.begin(), want.end(), b.lang_embed.begin() + size_t(r) * 512)) << text;
+          }
+          seen[k].insert(it->second);
+        }
+      }
+    }
+    // 640 draws per dataset from at most 30 windows: every kept one is seen (misses ~1e-8)
+    EXPECT_EQ(seen[0].size(), size_t(kept)) << "cap " << cap;
+    EXPECT_EQ(seen[0], seen[1]) << "every language dataset keeps the same subset";
+    return seen[0];
+  };
+  const std::set<int> s5 = drawn(5), s10 = drawn(10), s20 = drawn(20), all = drawn(0);
+  EXPECT_TRUE(std::includes(s10.begin(), s10.end(), s5.begin(), s5.end()));
+  EXPECT_TRUE(std::includes(s20.begin(), s20.end(), s10.begin(), s10.end()));
+  const std::vector<int> k10 = kept_annotations(n, 10, 0);
+  EXPECT_EQ(s10, std::set<int>(k10.begin(), k10.end()));
+  EXPECT_EQ(all.size(), size_t(n));
+  EXPECT_EQ(drawn(1000), all) << "a cap past the file keeps every annotation";
+  // the subset seed picks another subset of the same size
+  proto::Config other = base;
+  other.mutable_train()->set_max_annotations(10);
+  other.mutable_train()->set_annotation_subset_seed(1);
+  EXPECT_EQ(BatchBuilder(other, &tok, 9, 0, &enc).num_windows(0), 10u);
+  EXPECT_NE(kept_annotations(n, 10, 1), k10);
+  proto::Config bad = base;
+  bad.mutable_train()->set_max_annotations(-1);
+  EXPECT_THROW(BatchBuilder(bad, &tok, 9, 0, &enc), std::invalid_argument);
+}
+
 TEST(BatchBuilder, BadDatasetsAreRefusedWithAMessage) {
   Data data;
   FakeEncoder enc;

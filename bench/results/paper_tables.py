@@ -11,12 +11,15 @@ Standard library only (json, no numpy), for Debian's /usr/bin/python3.
 """
 import datetime
 import json
-import math
 import os
 import re
 import subprocess
 import sys
 from collections import namedtuple
+
+# the interval formulas live in one place, evaluator/plots.py (the same as evaluator/results.cc)
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "evaluator"))
+from plots import wilson95  # noqa: E402
 
 # the paper (Lynch & Sermanet, "Language Conditioned Imitation Learning over Unstructured Data",
 # RSS 2021): Table 1 (tab:main_results), success
@@ -80,15 +83,6 @@ def summary_rows(path):
     return rows
 
 
-def wilson95(k, n):
-    if n == 0:
-        return 0.0, 1.0
-    z = 1.959963984540054
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, mid - half), min(1.0, mid + half)
 
 
 START_SCHEMES = ("neutral", "after_task")  # evaluator/episode.h start_scheme_name; no field: neutral

@@ -61,6 +61,38 @@ void publish_for(std::chrono::milliseconds d) {
   }
 }
 
+// reads what the dashboard on the pty `master` writes for `d` (appended to `out` when given).
+void drain_pty(int master, std::chrono::milliseconds d, std::string* out = nullptr) {
+  const auto end = std::chrono::steady_clock::now() + d;
+  while (std::chrono::steady_clock::now() < end) {
+    pollfd p{master, POLLIN, 0};
+    if (::poll(&p, 1, 50) <= 0) continue;
+    char b[4096];
+    const ssize_t n = ::read(master, b, sizeof b);
+    if (n <= 0) break;
+    if (out) out->append(b, static_cast<size_t>(n));
+  }
+}
+
+// types q, then waits up to 5 s for the dashboard to exit (killed past that); closes the pty.
+// success when it quit by itself with status 0.
+testing::AssertionResult quits_on_q(int master, pid_t pid, std::string* out = nullptr) {
+  if (::write(master, "q", 1) != 1) return testing::AssertionFailure() << "could not type q";
+  int st = 0;
+  pid_t done = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while ((done = ::waitpid(pid, &st, WNOHANG)) == 0 && std::chrono::steady_clock::now() < deadline)
+    drain_pty(master, std::chrono::milliseconds(50), out);
+  if (done == 0) {
+    ::kill(pid, SIGKILL);
+    ::waitpid(pid, &st, 0);
+  }
+  ::close(master);
+  if (done != pid) return testing::AssertionFailure() << "q did not quit the dashboard within 5 s";
+  if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) return testing::AssertionFailure() << "the dashboard exited with " << st;
+  return testing::AssertionSuccess();
+}
+
 TEST(DashboardCli, PlainLinesFromLivePublishers) {
   const std::string cmd =
       std::string(MCIL_BINARY_DIR) + "/mcil dashboard --plain --seconds 4 --every 1" + endpoint_flags() + " 2>&1";
@@ -112,33 +144,10 @@ TEST(DashboardCli, TerminalScreenIn80x24QuitsOnQ) {
     ::_exit(127);
   }
   std::string screen;
-  auto drain = [&](std::chrono::milliseconds d) {
-    const auto end = std::chrono::steady_clock::now() + d;
-    while (std::chrono::steady_clock::now() < end) {
-      pollfd p{master, POLLIN, 0};
-      if (::poll(&p, 1, 50) <= 0) continue;
-      char b[4096];
-      const ssize_t n = ::read(master, b, sizeof b);
-      if (n <= 0) break;
-      screen.append(b, static_cast<size_t>(n));
-    }
-  };
   std::thread pub([] { publish_for(1500ms); });
-  drain(2000ms);
+  drain_pty(master, 2000ms, &screen);
   pub.join();
-  ASSERT_EQ(::write(master, "q", 1), 1);
-  int st = 0;
-  pid_t done = 0;
-  const auto deadline = std::chrono::steady_clock::now() + 5s;
-  while ((done = ::waitpid(pid, &st, WNOHANG)) == 0 && std::chrono::steady_clock::now() < deadline) drain(50ms);
-  if (done == 0) {
-    ::kill(pid, SIGKILL);
-    ::waitpid(pid, &st, 0);
-  }
-  ::close(master);
-  ASSERT_EQ(done, pid) << "q did not quit the dashboard within 5 s";
-  ASSERT_TRUE(WIFEXITED(st));
-  EXPECT_EQ(WEXITSTATUS(st), 0);
+  ASSERT_TRUE(quits_on_q(master, pid, &screen));
   EXPECT_NE(screen.find("mcil dashboard"), std::string::npos);
   EXPECT_NE(screen.find("q quit"), std::string::npos);
   EXPECT_NE(screen.find("processes"), std::string::npos);
@@ -281,34 +290,13 @@ TEST(DashboardCli, TerminalAttachedLateShowsTheRunFromStepZero) {
     ::execve(bin.c_str(), argv.data(), envp.data());
     ::_exit(127);
   }
-  auto drain = [&](std::chrono::milliseconds d) {
-    const auto end = std::chrono::steady_clock::now() + d;
-    while (std::chrono::steady_clock::now() < end) {
-      pollfd p{master, POLLIN, 0};
-      if (::poll(&p, 1, 50) <= 0) continue;
-      char b[4096];
-      if (::read(master, b, sizeof b) <= 0) break;
-    }
-  };
   // training goes on while it attaches and after: 25 periods more, 100 ms apart
   for (int64_t k = 31; k <= 55; ++k) {
     send_periods(learner, k, k);
-    drain(100ms);
+    drain_pty(master, 100ms);
   }
-  drain(500ms);
-  ASSERT_EQ(::write(master, "q", 1), 1);
-  int st = 0;
-  pid_t done = 0;
-  const auto deadline = std::chrono::steady_clock::now() + 5s;
-  while ((done = ::waitpid(pid, &st, WNOHANG)) == 0 && std::chrono::steady_clock::now() < deadline) drain(50ms);
-  if (done == 0) {
-    ::kill(pid, SIGKILL);
-    ::waitpid(pid, &st, 0);
-  }
-  ::close(master);
-  ASSERT_EQ(done, pid) << "q did not quit the dashboard within 5 s";
-  ASSERT_TRUE(WIFEXITED(st));
-  EXPECT_EQ(WEXITSTATUS(st), 0);
+  drain_pty(master, 500ms);
+  ASSERT_TRUE(quits_on_q(master, pid));
   EXPECT_EQ(learner.attaches(), 1u);
   const std::vector<std::string> rows = rows_of(dump);
   ASSERT_EQ(rows.size(), 24u) << joined(rows);
@@ -324,3 +312,4 @@ TEST(DashboardCli, TerminalAttachedLateShowsTheRunFromStepZero) {
 }
 
 }  // namespace
+

@@ -189,7 +189,7 @@ current=""
 trap '[ -z "$current" ] || echo "paper_tables: stopped in cell $current; rerun the same command to resume (finished cells are skipped)" >&2' EXIT
 
 total=${#names[@]}
-todo_minutes=0
+minutes_left=0
 ran=0
 for i in "${!names[@]}"; do
   k=$((i + 1))
@@ -202,7 +202,7 @@ for i in "${!names[@]}"; do
     echo "$line (skipped: results exist: ${results[$i]})"
     continue
   fi
-  todo_minutes=$((todo_minutes + minutes[i]))
+  minutes_left=$((minutes_left + minutes[i]))
   if [ "$dry_run" = 1 ]; then
     echo "$line: ~${minutes[$i]} min, results ${results[$i]}"
     echo "    $(describe "${commands[$i]}")"
@@ -235,7 +235,7 @@ for i in "${!names[@]}"; do
 done
 
 if [ "$dry_run" = 1 ]; then
-  echo "to run: ~$todo_minutes min ($((todo_minutes / 60)) h $((todo_minutes % 60)) min) on the 2-core box; nothing was run"
+  echo "to run: ~$minutes_left min ($((minutes_left / 60)) h $((minutes_left % 60)) min) on the 2-core box; nothing was run"
   exit 0
 fi
 echo "paper_tables: $ran cell(s) run"
@@ -248,24 +248,20 @@ for i in "${!names[@]}"; do
     "${variants[$i]}" "${results[$i]}" "${bases[$i]}" "$(describe "${commands[$i]}")" "${minutes[$i]}" "${logs[$i]}"
 done > "$manifest"
 
-# charts of the finished training cells, with evaluator/plots.py (matplotlib) where it is there
+# the Chain-N chart of the finished Table 1 cells (evaluator/plots.py); Fig. 15 has its table
+# only, no chart yet (issue 15)
 charts=()
-if [ -f evaluator/plots.py ]; then
-  runs=()
-  for i in "${!names[@]}"; do
-    [ "${groups[$i]}" = table1 ] && [ -e "${results[$i]}" ] && runs+=("$(dirname "${results[$i]}"):${labels[$i]} s${seeds[$i]}")
-  done
-  if [ ${#runs[@]} -gt 0 ]; then
-    chart="${out%.md}-chains.png"
-    if "$PY" evaluator/plots.py chains --out "$chart" "${runs[@]}"; then
-      charts+=("$chart")
-    else
-      echo "paper_tables: evaluator/plots.py chains failed (above); the page is written without its chart" >&2
-    fi
+runs=()
+for i in "${!names[@]}"; do
+  [ "${groups[$i]}" = table1 ] && [ -e "${results[$i]}" ] && runs+=("$(dirname "${results[$i]}"):${labels[$i]} s${seeds[$i]}")
+done
+if [ ${#runs[@]} -gt 0 ]; then
+  chart="${out%.md}-chains.png"
+  if "$PY" evaluator/plots.py chains --out "$chart" "${runs[@]}"; then
+    charts+=("$chart")
+  else
+    echo "paper_tables: evaluator/plots.py chains failed (above); the page is written without its chart" >&2
   fi
-  # TODO(issue 15): a chart of Fig. 15 (Multi-18 against annotated windows) once evaluator/plots.py has one.
-else
-  echo "paper_tables: TODO: evaluator/plots.py is not there; no chart drawn" >&2
 fi
 
 invocation="bench/results/paper_tables.sh"

@@ -7,3 +7,7 @@ add_test(NAME deploy_cluster_check COMMAND bash ${CMAKE_SOURCE_DIR}/deploy/clust
 # a "skip  ..." line (shellcheck missing, no binary for the flag check) marks the test Skipped, not Passed
 set_tests_properties(deploy_cluster_check PROPERTIES ENVIRONMENT "MCIL_CHECK_BIN=${CMAKE_BINARY_DIR}/mcil"
                      SKIP_REGULAR_EXPRESSION "skip  (shellcheck|flag check)" TIMEOUT 300)
+# bench/results/paper_tables.sh: shellcheck-clean, and its dry run lists all 22 cells and runs nothing
+add_test(NAME paper_tables_dry_run
+         COMMAND bash -c "set -euo pipefail; shellcheck bench/results/paper_tables.sh; out=$(bench/results/paper_tables.sh --dry-run); grep -q '^cell 22/22: ' <<<\"$out\"; grep -q 'nothing was run' <<<\"$out\""
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})

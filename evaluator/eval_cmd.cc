@@ -257,10 +257,10 @@ int cmd_eval(int argc, char** argv) {
       eval::save_trained_model(ckpt, fresh, cli_cfg, &tok);
     }
     if (ckpt.empty()) throw FlagError("--checkpoint is required unless --method scripted");
-    tm = eval::load_trained_model(ckpt);
+    tm = eval::load_trained_model(ckpt, eval::weights_from_name(ec.weights()));
     method = mname == "auto" ? eval::default_method(tm.model->dims()) : eval::method_from_name(mname);
     MCIL_LOG(info) << "loaded " << tm.path << " (step " << tm.step << ", " << tm.model->params().size()
-                   << " parameters), method " << eval::method_name(method);
+                   << (tm.averaged ? " averaged" : " trained") << " parameters), method " << eval::method_name(method);
   } else {
     tm.cfg = cli_cfg;
   }
@@ -368,7 +368,10 @@ int cmd_eval(int argc, char** argv) {
     lo.results = results;
     return eval::run_live(tm, method, work, timing, emb, lo);
   }
-  const std::string version = method == eval::Method::kScripted ? "scripted" : tm.path;
+  // a checkpoint with a running average is two models: its results say which one acted
+  const std::string version = method == eval::Method::kScripted ? "scripted"
+                              : tm.has_average ? tm.path + (tm.averaged ? " (average)" : " (trained)")
+                                               : tm.path;
   std::vector<eval::EpisodeRecord> recs;
   // the results go through a temporary file in the results file's directory, renamed over it at
   // the end (eval::ResultsWriter): an existing file is not emptied before this run has its

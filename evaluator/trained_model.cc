@@ -1,6 +1,7 @@
 #include "evaluator/trained_model.h"
 
 #include <cstring>
+#include <vector>
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
@@ -45,7 +46,14 @@ proto::CheckpointHeader read_header(const std::string& path) {
 }
 }  // namespace
 
-TrainedModel load_trained_model(const std::string& path) {
+Weights weights_from_name(const std::string& name) {
+  if (name == "average") return Weights::kAverage;
+  if (name == "trained") return Weights::kTrained;
+  throw std::invalid_argument("eval.weights is \"" + name + "\": \"average\" (the running average, where the "
+                              "checkpoint has one) or \"trained\"");
+}
+
+TrainedModel load_trained_model(const std::string& path, Weights weights) {
   const proto::CheckpointHeader hdr = read_header(path);
   const std::string* fmt = nullptr;
   const std::string* cfg_text = nullptr;
@@ -75,7 +83,13 @@ TrainedModel load_trained_model(const std::string& path) {
     throw ModelFileError("model checkpoint " + path + ": cannot build the model from its config: " + e.what());
   }
   try {
-    tm.step = nn::load_checkpoint(path, tm.model->params(), nullptr).step;  // refuses non-finite values
+    std::vector<float> average;
+    tm.step = nn::load_checkpoint(path, tm.model->params(), nullptr, &average).step;  // refuses non-finite values
+    tm.has_average = !average.empty();
+    if (weights == Weights::kAverage && tm.has_average) {
+      std::memcpy(tm.model->params().value(), average.data(), average.size() * sizeof(float));
+      tm.averaged = true;
+    }
   } catch (const std::exception& e) {
     throw ModelFileError(std::string("model checkpoint: ") + e.what());
   }

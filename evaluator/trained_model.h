@@ -35,7 +35,14 @@ struct TrainedModel {
   std::optional<lang::Tokenizer> tokenizer;  // present when the file carries one
   int64_t step = 0;                          // training step of the checkpoint
   std::string path;
+  bool has_average = false;                  // the file holds a running average (train.ema_decay)
+  bool averaged = false;                     // the parameters are that average
 };
+
+// which of a checkpoint's parameters act (eval.weights): its running average where it has one
+// (train.ema_decay), or the trained parameters. throws std::invalid_argument naming the choices.
+enum class Weights { kAverage, kTrained };
+Weights weights_from_name(const std::string& name);
 
 // writes params (and adam, may be null) plus the config and tokenizer (may be null) to `path`
 // atomically. `state.extra` may hold more keys (the mcil.* keys are overwritten). throws
@@ -44,9 +51,10 @@ void save_trained_model(const std::string& path, const model::Model& m, const pr
                         const lang::Tokenizer* tok, const nn::Adam* adam = nullptr, nn::CheckpointState state = {});
 
 // reads the header's extra state, rebuilds the Model from the stored config and loads the
-// parameters (names and shapes checked by nn::load_checkpoint). throws ModelFileError naming
-// the path: missing file, bad magic, truncated/damaged header, no stored config, a config that
-// does not parse or validate, any checkpoint error, or a NaN/infinite parameter (named).
-TrainedModel load_trained_model(const std::string& path);
+// parameters (names and shapes checked by nn::load_checkpoint): with kAverage the file's
+// averaged values where it has them (tm.averaged), else its trained ones. throws ModelFileError
+// naming the path: missing file, bad magic, truncated/damaged header, no stored config, a config
+// that does not parse or validate, any checkpoint error, or a NaN/infinite parameter (named).
+TrainedModel load_trained_model(const std::string& path, Weights weights = Weights::kAverage);
 
 }  // namespace mcil::eval

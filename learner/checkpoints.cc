@@ -140,7 +140,8 @@ std::vector<std::string> list_checkpoints(const std::string& dir) {
 }
 
 std::string write_checkpoint(const std::string& dir, int64_t step, const model::Model& m, const nn::Adam& adam,
-                             const proto::Config& cfg, const lang::Tokenizer* tok, int ranks, int keep) {
+                             const proto::Config& cfg, const lang::Tokenizer* tok, int ranks, int keep,
+                             const float* average) {
   nn::CheckpointState st;
   st.step = step;
   st.extra[kModelFormatKey] = kModelFormat;
@@ -149,8 +150,8 @@ std::string write_checkpoint(const std::string& dir, int64_t step, const model::
   st.extra["learner.ranks"] = std::to_string(ranks);
   st.extra["learner.seed"] = std::to_string(cfg.train().seed());
   const std::string path = checkpoint_path(dir, step);
-  nn::check_finite(path, m.params(), &adam);
-  nn::save_checkpoint(path, m.params(), &adam, st);
+  nn::check_finite(path, m.params(), &adam, average);
+  nn::save_checkpoint(path, m.params(), &adam, st, average);
   // `keep` counts good files, newest first, and the one just written is one of them wherever it
   // falls (damaged newer files may be left from before a resume): a damaged or non-finite file
   // never pushes the newest good one out. it is set aside as <name>.damaged (kept for a look, no
@@ -190,7 +191,7 @@ std::vector<std::string> resume_config_differences(const proto::Config& stored, 
 }
 
 std::optional<Resumed> load_latest_checkpoint(const std::string& dir, model::Model& m, nn::Adam& adam,
-                                              const proto::Config* requested) {
+                                              const proto::Config* requested, std::vector<float>* average) {
   Resumed r;
   auto skip = [&](const std::string& p, const std::string& why) {
     MCIL_LOG(warn) << "resume: skipping damaged checkpoint " << p << ": " << why;
@@ -224,7 +225,7 @@ std::optional<Resumed> load_latest_checkpoint(const std::string& dir, model::Mod
     }
     try {
       // nn::load_checkpoint changes m and adam only when the whole file checks out
-      r.step = nn::load_checkpoint(p, m.params(), &adam).step;
+      r.step = nn::load_checkpoint(p, m.params(), &adam, average).step;
       r.path = p;
       return r;
     } catch (const nn::CheckpointMismatch& e) {

@@ -1,5 +1,6 @@
 // the learner's checkpoint directory: one file per saved step, "ckpt-<step, 9 digits>.ckpt",
-// each an nn checkpoint (nn/checkpoint.h: params incl. normalization, Adam m/v, step, crc32)
+// each an nn checkpoint (nn/checkpoint.h: params incl. normalization, Adam m/v, the running
+// average of the params when train.ema_decay > 0, step, crc32)
 // carrying the evaluator's model keys (evaluator/trained_model.h: mcil.model_format,
 // mcil.config, mcil.tokenizer), so `mcil eval --checkpoint <file>` loads any of them directly.
 // extra learner keys: "learner.ranks", "learner.seed" (decimal text).
@@ -33,9 +34,11 @@ std::vector<std::string> list_checkpoints(const std::string& dir);
 // and deletes the older ones. the file just written is always kept; a damaged file does not
 // count toward `keep`: newer than the keep-th good file it is renamed to <name>.damaged (no
 // longer listed), older it is deleted with the rest. returns the path. non-finite parameters or
-// moments throw (nn::check_finite) before anything is written or deleted.
+// moments throw (nn::check_finite) before anything is written or deleted. `average`: the running
+// average of the params (m.params().size() floats) or null.
 std::string write_checkpoint(const std::string& dir, int64_t step, const model::Model& m, const nn::Adam& adam,
-                             const proto::Config& cfg, const lang::Tokenizer* tok, int ranks, int keep);
+                             const proto::Config& cfg, const lang::Tokenizer* tok, int ranks, int keep,
+                             const float* average = nullptr);
 
 // the fields of a stored config that differ in `requested` and matter to a resumed run, each
 // "path stored -> requested" (text format values: model.rnn_hidden 256 -> 512,
@@ -57,7 +60,8 @@ struct Resumed {
   int64_t step = 0;
   std::vector<std::string> skipped;  // "path: why" for each damaged newer checkpoint
 };
-// loads the newest checkpoint of `dir` that checks out into m and adam, skipping (and
+// loads the newest checkpoint of `dir` that checks out into m and adam (and its running average
+// into *average when given: empty when the file has none), skipping (and
 // reporting in `skipped`, and in the log) the damaged ones and those holding non-finite values.
 // nullopt when there is none at all or none is good (then m and adam are untouched).
 // with `requested` (the config the run was started with), the newest good file's stored config
@@ -65,6 +69,7 @@ struct Resumed {
 // file whose tensors are not the model's, throws ConfigDiffers before m or adam is changed;
 // without it a file of other tensors is skipped like a damaged one.
 std::optional<Resumed> load_latest_checkpoint(const std::string& dir, model::Model& m, nn::Adam& adam,
-                                              const proto::Config* requested = nullptr);
+                                              const proto::Config* requested = nullptr,
+                                              std::vector<float>* average = nullptr);
 
 }  // namespace mcil::learner

@@ -77,6 +77,15 @@ double scheduled_lr(const proto::TrainConfig& t, int64_t step, int64_t end_step)
   return lo + (lr - lo) * 0.5 * (1 + std::cos(M_PI * x));
 }
 
+double average_decay(double decay, int64_t t) { return std::min(decay, (1.0 + double(t)) / (10.0 + double(t))); }
+
+void update_average(float* avg, const float* params, size_t n, double decay, int64_t t) {
+  const float w = float(1.0 - average_decay(decay, t));  // the weight of the new parameters
+  const std::ptrdiff_t len = std::ptrdiff_t(n);
+#pragma omp parallel for simd schedule(static)
+  for (std::ptrdiff_t i = 0; i < len; ++i) avg[i] += w * (params[i] - avg[i]);
+}
+
 uint64_t param_checksum(const model::Model& m) {
   return crc32(m.params().value(), m.params().size() * sizeof(float));
 }
@@ -191,6 +200,7 @@ int cmd_learn(int argc, char** argv) {
   std::unique_ptr<model::Model> m;
   std::unique_ptr<nn::Adam> adam;
   int64_t step = 0;
+  std::vector<float> resumed_average;  // rank 0: the resumed checkpoint's running average, if any
   on_all_ranks(dist, "setup", [&] {
     bool lang = false;
     for (const auto& d : tc.datasets()) lang |= d.goal() == "lang_scratch";
@@ -239,7 +249,7 @@ int cmd_learn(int argc, char** argv) {
       // a shape change included, is refused naming the field; steps, budget, paths may change)
       std::optional<Resumed> r;
       try {
-        r = load_latest_checkpoint(dir, *m, *adam, &cfg);
+        r = load_latest_checkpoint(dir, *m, *adam, &cfg, &resumed_average);
       } catch (const ConfigDiffers& e) {
         throw std::runtime_error(std::string("--resume: ") + e.what());
       }
@@ -274,8 +284,22 @@ int cmd_learn(int argc, char** argv) {
     if (!dist.all_equal(param_checksum(*m))) throw std::runtime_error("ranks disagree on the initial parameters");
   }
 
+  // rank 0 keeps the running average of the parameters (train.ema_decay), from the resumed
+  // checkpoint's or, fresh or resumed from a file without one, from the parameters themselves
+  std::unique_ptr<nn::Params> average;
+  if (rank == 0 && tc.ema_decay() > 0) {
+    average = std::make_unique<nn::Params>(m->params());
+    if (resumed_average.size() == average->size())
+      std::copy(resumed_average.begin(), resumed_average.end(), average->value());
+    else if (step > 0)
+      MCIL_LOG(info) << "the resumed checkpoint has no parameter average: it starts from the step-" << step
+                     << " parameters";
+  }
+  resumed_average = {};
+  const nn::Params& acting = average ? *average : m->params();  // what evaluators get
+
   // rank 0 publishes parameters (evaluators) and metrics (dashboard); never blocks (learner/publish.h)
-  std::unique_ptr<Publisher> pub = make_publisher(cfg, m->params(), rank);
+  std::unique_ptr<Publisher> pub = make_publisher(cfg, acting, rank);
   // resumed: the rows logged so far go into the dashboard history, which then starts at step 0
   if (pub && step > 0) pub->seed_history(metrics_path, step);
 
@@ -332,7 +356,7 @@ int cmd_learn(int argc, char** argv) {
   double lr_now = tc.lr();
   auto save = [&] {
     if (rank == 0) {
-      last_ckpt = write_checkpoint(dir, step, *m, *adam, cfg, tok.get(), R, keep);
+      last_ckpt = write_checkpoint(dir, step, *m, *adam, cfg, tok.get(), R, keep, average ? average->value() : nullptr);
       MCIL_LOG(info) << "checkpoint " << last_ckpt;
     }
     last_written = step;
@@ -392,12 +416,13 @@ int cmd_learn(int argc, char** argv) {
       return 3;
     }
     ++step;
+    if (average) update_average(average->value(), m->params().value(), average->size(), tc.ema_decay(), adam->t());
     if (delay_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
     frames_since_log += stats.frames;
     ++since_log;
     for (int k = 0; k < K; ++k) mean_terms[k * 2] += stats.terms[k].nll, mean_terms[k * 2 + 1] += stats.terms[k].kl;
     smooth_loss += stats.loss;
-    if (pub) pub->after_step(step, m->params());
+    if (pub) pub->after_step(step, acting);
 
     if (step % check_every == 0 && !dist.all_equal(param_checksum(*m)))
       throw std::runtime_error("replicas diverged: parameter checksums differ across ranks at step " +
@@ -466,7 +491,7 @@ int cmd_learn(int argc, char** argv) {
     }
   }
   if (last_written != step) save();
-  if (pub) pub->after_step(step, m->params(), true);  // the final parameters, for live evaluators
+  if (pub) pub->after_step(step, acting, true);  // the final parameters, for live evaluators
   if (metrics) {
     if (metrics_error.empty()) metrics_error = metrics_write_error(metrics, metrics_path);
     if (std::fclose(metrics) != 0 && metrics_error.empty())

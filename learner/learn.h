@@ -38,6 +38,12 @@ bool data_parallel_step(model::Model& m, nn::Adam& adam, const Dist& dist, const
 // to train.lr_final * train.lr, which it keeps beyond end_step.
 double scheduled_lr(const proto::TrainConfig& t, int64_t step, int64_t end_step = 0);
 
+// the running average of the parameters (train.ema_decay): after update t (1-based, Adam's t),
+// avg = d * avg + (1 - d) * params with d = min(decay, (1 + t) / (10 + t)), so the early updates
+// are not averaged with the initial values for ~1 / (1 - decay) updates. OpenMP over the buffer.
+double average_decay(double decay, int64_t t);
+void update_average(float* avg, const float* params, size_t n, double decay, int64_t t);
+
 // crc32 of the parameter values (replica identity check).
 uint64_t param_checksum(const model::Model& m);
 

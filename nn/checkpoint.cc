@@ -5,6 +5,7 @@
 #include <limits>
 #include <sstream>
 #include <string_view>
+#include <vector>
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
@@ -32,8 +33,17 @@ std::string first_non_finite(const Params& p, const char* bytes) {
   return "";
 }
 
-// what the k-th buffer of a payload (parameters, then Adam's m and v) holds, for error messages.
-constexpr const char* kBufferWhat[3] = {"", "optimizer state (m) of ", "optimizer state (v) of "};
+// what a payload buffer holds, for error messages; a payload is the parameters, then Adam's m
+// and v if present, then the average if present (buffers_of).
+enum Buffer { kValues, kAdamM, kAdamV, kAverage };
+constexpr const char* kBufferWhat[4] = {"", "optimizer state (m) of ", "optimizer state (v) of ",
+                                        "averaged values of "};
+std::vector<Buffer> buffers_of(bool adam, bool average) {
+  std::vector<Buffer> b{kValues};
+  if (adam) b.insert(b.end(), {kAdamM, kAdamV});
+  if (average) b.push_back(kAverage);
+  return b;
+}
 
 constexpr char kMagic[8] = {'M', 'C', 'I', 'L', 'C', 'K', 'P', 'T'};
 constexpr size_t kPrefix = sizeof(kMagic) + 2 * sizeof(uint32_t);
@@ -62,19 +72,23 @@ uint32_t get_u32(const char* p) {
 }
 }  // namespace
 
-void save_checkpoint(const std::string& path, const Params& params, const Adam* adam, const CheckpointState& state) {
+void save_checkpoint(const std::string& path, const Params& params, const Adam* adam, const CheckpointState& state,
+                     const float* average) {
   if (!params.allocated()) fail(path, "save_checkpoint: params are not allocated");
   const size_t n = params.size();
   if (adam && adam->size() != n)
     fail(path, "save_checkpoint: optimizer has " + std::to_string(adam->size()) + " values but params have " +
                    std::to_string(n));
   const size_t bytes = n * sizeof(float);
+  const std::vector<Buffer> buffers = buffers_of(adam != nullptr, average != nullptr);
   std::string payload;
-  payload.resize(bytes * (adam ? 3 : 1));
-  std::memcpy(payload.data(), params.value(), bytes);
-  if (adam) {
-    std::memcpy(payload.data() + bytes, adam->m(), bytes);
-    std::memcpy(payload.data() + 2 * bytes, adam->v(), bytes);
+  payload.resize(bytes * buffers.size());
+  for (size_t k = 0; k < buffers.size(); ++k) {
+    const float* from = buffers[k] == kValues  ? params.value()
+                        : buffers[k] == kAdamM ? adam->m()
+                        : buffers[k] == kAdamV ? adam->v()
+                                               : average;
+    std::memcpy(payload.data() + k * bytes, from, bytes);
   }
 
   proto::CheckpointHeader h;
@@ -89,6 +103,7 @@ void save_checkpoint(const std::string& path, const Params& params, const Adam* 
   }
   h.set_step(state.step);
   h.set_has_adam(adam != nullptr);
+  h.set_has_average(average != nullptr);
   if (adam) {
     h.set_adam_t(adam->t());
     h.set_adam_lr(adam->config().lr);
@@ -138,9 +153,10 @@ std::string_view check_file(const std::string& path, const std::string& file, pr
   std::string_view header(file.data() + kPrefix, hlen);
   if (crc32(header) != hcrc) fail(path, "header checksum mismatch (file is damaged)");
   if (!h.ParseFromArray(header.data(), static_cast<int>(header.size()))) fail(path, "header does not parse");
-  if (h.version() != kCheckpointVersion)
-    fail(path, "unknown checkpoint version " + std::to_string(h.version()) + " (this build reads " +
+  if (h.version() < 1 || h.version() > kCheckpointVersion)
+    fail(path, "unknown checkpoint version " + std::to_string(h.version()) + " (this build reads 1 to " +
                    std::to_string(kCheckpointVersion) + ")");
+  if (h.version() < 2 && h.has_average()) fail(path, "a version-1 header names averaged values");
   if (h.dtype() != "float32") fail(path, "unsupported dtype \"" + h.dtype() + "\"");
   std::string_view payload(file.data() + kPrefix + hlen, file.size() - kPrefix - hlen);
   if (payload.size() != h.payload_bytes())
@@ -167,11 +183,12 @@ CheckpointState state_of(const proto::CheckpointHeader& h) {
   CheckpointState st;
   st.step = h.step();
   for (const auto& e : h.extra()) st.extra[e.key()] = e.value();
+  st.has_average = h.has_average();
   return st;
 }
 }  // namespace
 
-CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* adam) {
+CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* adam, std::vector<float>* average) {
   if (!params.allocated()) fail(path, "load_checkpoint: params are not allocated");
   const std::string file = read_checkpoint_file(path);
   proto::CheckpointHeader h;
@@ -211,24 +228,32 @@ CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* a
     throw CheckpointMismatch("checkpoint " + path + ": file has " + std::to_string(h.num_values()) +
                              " values, model has " + std::to_string(n));
   const size_t bytes = n * sizeof(float);
-  if (h.payload_bytes() != bytes * (h.has_adam() ? 3 : 1))
+  const std::vector<Buffer> buffers = buffers_of(h.has_adam(), h.has_average());
+  if (h.payload_bytes() != bytes * buffers.size())
     fail(path, "payload size " + std::to_string(h.payload_bytes()) + " does not match " + std::to_string(n) +
-                   " values" + (h.has_adam() ? " with optimizer state" : ""));
+                   " values" + (h.has_adam() ? " with optimizer state" : "") +
+                   (h.has_average() ? " and an average" : ""));
   if (adam && !h.has_adam()) fail(path, "no optimizer state in the file, but one was asked for");
   if (adam && adam->size() != n)
     fail(path, "optimizer has " + std::to_string(adam->size()) + " values, model has " + std::to_string(n));
 
-  for (int k = 0; k < (h.has_adam() ? 3 : 1); ++k)
+  for (size_t k = 0; k < buffers.size(); ++k)
     if (std::string bad = first_non_finite(params, payload.data() + k * bytes); !bad.empty())
-      fail(path, kBufferWhat[k] + bad + ": non-finite values are never loaded");
+      fail(path, kBufferWhat[buffers[k]] + bad + ": non-finite values are never loaded");
 
   // all checks passed: now modify.
-  std::memcpy(params.value(), payload.data(), bytes);
-  if (adam) {
-    std::memcpy(adam->m(), payload.data() + bytes, bytes);
-    std::memcpy(adam->v(), payload.data() + 2 * bytes, bytes);
-    adam->set_t(h.adam_t());
+  for (size_t k = 0; k < buffers.size(); ++k) {
+    const char* from = payload.data() + k * bytes;
+    if (buffers[k] == kValues) std::memcpy(params.value(), from, bytes);
+    if (buffers[k] == kAdamM && adam) std::memcpy(adam->m(), from, bytes);
+    if (buffers[k] == kAdamV && adam) std::memcpy(adam->v(), from, bytes);
+    if (buffers[k] == kAverage && average) {
+      average->resize(n);
+      std::memcpy(average->data(), from, bytes);
+    }
   }
+  if (adam) adam->set_t(h.adam_t());
+  if (average && !h.has_average()) average->clear();
   return state_of(h);
 }
 
@@ -236,28 +261,29 @@ CheckpointState verify_checkpoint(const std::string& path) {
   const std::string file = read_checkpoint_file(path);
   proto::CheckpointHeader h;
   const std::string_view payload = check_file(path, file, h);
-  // by division: a crafted num_values times 12 could wrap around to the payload's size
-  const int arrays = h.has_adam() ? 3 : 1;
-  const uint64_t per_value = uint64_t(arrays) * sizeof(float);
+  // by division: a crafted num_values times 16 could wrap around to the payload's size
+  const std::vector<Buffer> buffers = buffers_of(h.has_adam(), h.has_average());
+  const uint64_t per_value = uint64_t(buffers.size()) * sizeof(float);
   if (h.payload_bytes() % per_value != 0 || h.payload_bytes() / per_value != h.num_values())
     fail(path, "payload of " + std::to_string(h.payload_bytes()) + " bytes does not hold " +
-                   std::to_string(h.num_values()) + " values" + (h.has_adam() ? " with optimizer state" : ""));
+                   std::to_string(h.num_values()) + " values" + (h.has_adam() ? " with optimizer state" : "") +
+                   (h.has_average() ? " and an average" : ""));
   const uint64_t n = h.num_values();
-  for (int k = 0; k < arrays; ++k)
+  for (size_t k = 0; k < buffers.size(); ++k)
     for (uint64_t i = 0; i < n; ++i) {
       float v;
       std::memcpy(&v, payload.data() + (uint64_t(k) * n + i) * sizeof(float), sizeof v);
       if (!std::isfinite(v))
-        fail(path, kBufferWhat[k] + file_element_name(h, i) + " is " + std::to_string(v) +
+        fail(path, kBufferWhat[buffers[k]] + file_element_name(h, i) + " is " + std::to_string(v) +
                        ": non-finite values are never loaded");
     }
   return state_of(h);
 }
 
-void check_finite(const std::string& path, const Params& params, const Adam* adam) {
+void check_finite(const std::string& path, const Params& params, const Adam* adam, const float* average) {
   const bool moments = adam && adam->size() == params.size();
-  const float* buffers[3] = {params.value(), moments ? adam->m() : nullptr, moments ? adam->v() : nullptr};
-  for (int k = 0; k < 3; ++k)
+  const float* buffers[4] = {params.value(), moments ? adam->m() : nullptr, moments ? adam->v() : nullptr, average};
+  for (int k = 0; k < 4; ++k)
     if (buffers[k])
       if (std::string bad = first_non_finite(params, reinterpret_cast<const char*>(buffers[k])); !bad.empty())
         fail(path, kBufferWhat[k] + bad + ": non-finite values are never saved or loaded");

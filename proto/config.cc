@@ -346,6 +346,8 @@ void validate_config(const proto::Config& c) {
   if (!(t.lr_decay_share() >= 0 && t.lr_decay_share() <= 1))
     bad("train.lr_decay_share", "must be in [0, 1] (0: constant lr)");
   if (!(t.lr_final() >= 0 && t.lr_final() <= 1)) bad("train.lr_final", "must be in [0, 1] (a fraction of train.lr)");
+  if (!(t.ema_decay() >= 0 && t.ema_decay() < 1))
+    bad("train.ema_decay", "must be in [0, 1) (0: no running average of the parameters)");
   if (t.minutes() < 0) bad("train.minutes", "must be >= 0");
   if (t.checkpoint_every() <= 0) bad("train.checkpoint_every", "must be positive");
   if (t.publish_every() <= 0) bad("train.publish_every", "must be positive");
@@ -387,6 +389,8 @@ void validate_config(const proto::Config& c) {
   if (!(e.plan_temperature() >= 0 && e.plan_temperature() <= 10)) bad("eval.plan_temperature", "must be in [0, 10]");
   if (e.chain_protocol() != "paper" && e.chain_protocol() != "continue")
     bad("eval.chain_protocol", "must be paper or continue, got '" + e.chain_protocol() + "'");
+  if (e.weights() != "average" && e.weights() != "trained")
+    bad("eval.weights", "must be average or trained, got '" + e.weights() + "'");
   for (int i = 0; i < e.chains_size(); ++i)
     if (e.chains(i) < 2 || e.chains(i) > 4) bad("eval.chains", "chain lengths must be 2, 3 or 4");
 }

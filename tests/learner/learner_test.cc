@@ -260,6 +260,57 @@ TEST_F(Learner, SigkillThenResumeGivesTheUninterruptedParameters) {
   EXPECT_EQ(load(learner::checkpoint_path(d, 30)).values, ref.values);
 }
 
+// train.ema_decay: the running average of the parameters is in every checkpoint, it does not
+// change what is trained, a resumed run continues it exactly, and `mcil eval` acts with it unless
+// eval.weights says "trained" (the results name which).
+TEST_F(Learner, TheParameterAverageIsCheckpointedAndResumedAndActs) {
+  // a constant lr: a 20-step run is then the first 20 steps of a 30-step one
+  const std::string constant = "--set train.lr_decay_share=0", ema = constant + " --set train.ema_decay=0.9";
+  std::string out;
+  const std::string plain = dir("avg-plain"), straight = dir("avg-straight"), resumed = dir("avg-resumed");
+  ASSERT_EQ(sh(learn(plain, 20, constant), &out), 0) << out;
+  ASSERT_EQ(sh(learn(straight, 30, ema), &out), 0) << out;
+  ASSERT_EQ(sh(learn(resumed, 20, ema), &out), 0) << out;
+  ASSERT_EQ(sh(learn(resumed, 30, ema + " --resume"), &out), 0) << out;
+
+  const proto::Config cfg = config();
+  struct WithAverage {
+    std::vector<float> values, average;
+  };
+  auto load_avg = [&](const std::string& path) {
+    model::Model m(model::dims_from_config(cfg), 1);
+    WithAverage w;
+    nn::load_checkpoint(path, m.params(), nullptr, &w.average);
+    w.values.assign(m.params().value(), m.params().value() + m.params().size());
+    return w;
+  };
+  const WithAverage at20 = load_avg(learner::checkpoint_path(straight, 20));
+  EXPECT_EQ(at20.values, load(learner::checkpoint_path(plain, 20)).values) << "the average changed the training";
+  ASSERT_EQ(at20.average.size(), at20.values.size());
+  EXPECT_NE(at20.average, at20.values);
+  EXPECT_TRUE(load_avg(learner::checkpoint_path(plain, 20)).average.empty());
+  const WithAverage a = load_avg(learner::checkpoint_path(straight, 30)), b = load_avg(learner::checkpoint_path(resumed, 30));
+  EXPECT_EQ(b.values, a.values);
+  EXPECT_EQ(b.average, a.average) << "the resumed run's average differs from the uninterrupted run's";
+
+  // one Multi-18 episode each way: the log and the results name the parameters that acted
+  const std::string ck = learner::checkpoint_path(straight, 30);
+  for (const std::string weights : {"average", "trained"}) {
+    const std::string res = dir("avg-" + weights + ".jsonl");
+    ASSERT_EQ(sh(kMcil + " eval --checkpoint " + ck + " --tasks push_red --episodes-per-task 1 --evaluators 1 --results " +
+                     res + " --set eval.weights=" + weights,
+                 &out),
+              0)
+        << out;
+    EXPECT_NE(out.find(weights == "average" ? "averaged parameters" : "trained parameters"), std::string::npos) << out;
+    EXPECT_NE(slurp(res).find(ck + " (" + weights + ")"), std::string::npos) << slurp(res);
+  }
+  EXPECT_EQ(sh(kMcil + " eval --checkpoint " + ck + " --tasks push_red --episodes-per-task 1 --set eval.weights=mean", &out),
+            1)
+      << out;
+  EXPECT_NE(out.find("eval.weights"), std::string::npos) << out;
+}
+
 TEST_F(Learner, SigtermWritesACheckpointAndExitsCleanly) {
   const std::string d = dir("term");
   const pid_t pid = fork();

@@ -1,6 +1,8 @@
 // train.lr_decay_share / train.lr_final: the learning rate of each update.
 #include <gtest/gtest.h>
 
+#include <vector>
+
 #include "learner/learn.h"
 #include "proto/config.h"
 
@@ -53,4 +55,23 @@ TEST(LrSchedule, TheCpuConfigsDecay) {
     EXPECT_LT(learner::scheduled_lr(t, t.steps()), 0.1 * t.lr()) << name;
     EXPECT_DOUBLE_EQ(learner::scheduled_lr(t, 0), t.lr()) << name;
   }
+}
+
+// train.ema_decay: the running average's decay warms up as (1 + t) / (10 + t) (the first update
+// weighs the new parameters 0.9, not 1 - decay), reaches `decay` and stays there; an update moves
+// each value that share of the way to the parameters.
+TEST(ParameterAverage, DecayWarmsUpThenHoldsAndTheUpdateIsAConvexStep) {
+  EXPECT_DOUBLE_EQ(learner::average_decay(0.999, 1), 2.0 / 11.0);
+  EXPECT_DOUBLE_EQ(learner::average_decay(0.999, 100), 101.0 / 110.0);
+  EXPECT_DOUBLE_EQ(learner::average_decay(0.999, 100000), 0.999);
+  EXPECT_DOUBLE_EQ(learner::average_decay(0.9, 80), 0.9);  // (1 + 80) / 90 = 0.9: the warm-up ends
+  for (int64_t t = 1; t < 20000; t += 7) EXPECT_LE(learner::average_decay(0.999, t), learner::average_decay(0.999, t + 7));
+
+  std::vector<float> avg = {1.f, -2.f, 0.f, 4.f}, p = {3.f, -2.f, 1.f, 0.f};
+  learner::update_average(avg.data(), p.data(), avg.size(), 0.5, 1000);
+  EXPECT_EQ(avg, (std::vector<float>{2.f, -2.f, 0.5f, 2.f}));
+  // a constant parameter is a fixed point; averaging converges to it
+  std::vector<float> a2 = {0.f}, c = {1.f};
+  for (int64_t t = 1; t <= 5000; ++t) learner::update_average(a2.data(), c.data(), 1, 0.99, t);
+  EXPECT_NEAR(a2[0], 1.f, 1e-6);
 }

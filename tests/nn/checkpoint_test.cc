@@ -6,6 +6,7 @@
 #include <cstring>
 #include <filesystem>
 #include <limits>
+#include <vector>
 
 #include "common/atomic_file.h"
 #include "common/checksum.h"
@@ -42,6 +43,23 @@ std::string error_of(Fn f) {
     return e.what();
   }
   return "";
+}
+
+// rewrites the header of the checkpoint at `path` through `edit` (checksums made good again).
+template <class Edit>
+void rewrite_header(const std::string& path, Edit edit) {
+  const std::string file = read_file(path);
+  uint32_t hlen;
+  std::memcpy(&hlen, file.data() + 8, 4);
+  proto::CheckpointHeader h;
+  ASSERT_TRUE(h.ParseFromString(file.substr(16, hlen)));
+  edit(h);
+  const std::string header = h.SerializeAsString();
+  uint32_t nl = header.size(), nc = crc32(header);
+  std::string out = file.substr(0, 8);
+  out.append(reinterpret_cast<char*>(&nl), 4).append(reinterpret_cast<char*>(&nc), 4);
+  out += header + file.substr(16 + hlen);
+  write_file_atomic(path, out);
 }
 
 struct CheckpointTest : ::testing::Test {
@@ -141,21 +159,70 @@ TEST_F(CheckpointTest, DamagedFilesAreRejectedWithTheFileNamed) {
 
 TEST_F(CheckpointTest, UnknownVersionIsRefused) {
   write_sample();
-  std::string file = read_file(path);
-  uint32_t hlen;
-  std::memcpy(&hlen, file.data() + 8, 4);
-  proto::CheckpointHeader h;
-  ASSERT_TRUE(h.ParseFromString(file.substr(16, hlen)));
-  h.set_version(kCheckpointVersion + 1);
-  std::string header = h.SerializeAsString();
-  uint32_t nl = header.size(), nc = crc32(header);
-  std::string out = file.substr(0, 8);
-  out.append(reinterpret_cast<char*>(&nl), 4).append(reinterpret_cast<char*>(&nc), 4);
-  out += header + file.substr(16 + hlen);
-  write_file_atomic(path, out);
+  rewrite_header(path, [](proto::CheckpointHeader& h) { h.set_version(kCheckpointVersion + 1); });
   auto q = make_params();
   std::string e = error_of([&] { load_checkpoint(path, *q, nullptr); });
-  EXPECT_NE(e.find("unknown checkpoint version 2"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown checkpoint version " + std::to_string(kCheckpointVersion + 1)), std::string::npos) << e;
+  rewrite_header(path, [](proto::CheckpointHeader& h) { h.set_version(0); });
+  e = error_of([&] { load_checkpoint(path, *q, nullptr); });
+  EXPECT_NE(e.find("unknown checkpoint version 0"), std::string::npos) << e;
+}
+
+// the running average (train.ema_decay) is a payload array of its own: it round-trips beside
+// the parameters and Adam, a file without one leaves the caller's vector empty, a version-1 file
+// (written before the average existed) still loads, and a non-finite average is refused.
+TEST_F(CheckpointTest, AverageRoundTripsAndOlderFilesLoad) {
+  auto p = make_params();
+  Adam opt(p->size());
+  std::vector<float> avg(p->size());
+  for (size_t i = 0; i < avg.size(); ++i) avg[i] = 0.5f * p->value()[i] + 0.25f;
+  save_checkpoint(path, *p, &opt, {.step = 7, .extra = {}}, avg.data());
+  EXPECT_TRUE(verify_checkpoint(path).has_average);
+
+  auto q = make_params();
+  q->init(99);
+  Adam qopt(q->size());
+  std::vector<float> got;
+  EXPECT_EQ(load_checkpoint(path, *q, &qopt, &got).step, 7);
+  ASSERT_EQ(got.size(), avg.size());
+  EXPECT_EQ(std::memcmp(got.data(), avg.data(), avg.size() * sizeof(float)), 0);
+  EXPECT_EQ(std::memcmp(q->value(), p->value(), p->size() * sizeof(float)), 0);  // the trained values, not the average
+  // without asking for it, and without Adam, the same file loads the parameters
+  auto r = make_params();
+  r->init(98);
+  load_checkpoint(path, *r, nullptr);
+  EXPECT_EQ(std::memcmp(r->value(), p->value(), p->size() * sizeof(float)), 0);
+
+  // no average in the file: the vector comes back empty; a version-1 header of such a file loads
+  save_checkpoint(path, *p, &opt);
+  got.assign(3, 1.0f);
+  load_checkpoint(path, *q, &qopt, &got);
+  EXPECT_TRUE(got.empty());
+  EXPECT_FALSE(verify_checkpoint(path).has_average);
+  rewrite_header(path, [](proto::CheckpointHeader& h) { h.set_version(1); });
+  EXPECT_NO_THROW(load_checkpoint(path, *q, &qopt, &got));
+  EXPECT_NO_THROW(verify_checkpoint(path));
+
+  // a version-1 header that claims an average is crafted, not old
+  save_checkpoint(path, *p, &opt, {}, avg.data());
+  rewrite_header(path, [](proto::CheckpointHeader& h) { h.set_version(1); });
+  std::string e = error_of([&] { load_checkpoint(path, *q, &qopt, &got); });
+  EXPECT_NE(e.find("version-1 header names averaged values"), std::string::npos) << e;
+
+  // a NaN in the average: refused by load and verify, naming the tensor; nothing changed
+  avg[2] = std::numeric_limits<float>::quiet_NaN();
+  save_checkpoint(path, *p, &opt, {}, avg.data());
+  q->init(97);
+  const std::vector<float> before(q->value(), q->value() + q->size());
+  got.clear();
+  e = error_of([&] { load_checkpoint(path, *q, &qopt, &got); });
+  EXPECT_NE(e.find("averaged values of tensor \"enc.w\" element 2"), std::string::npos) << e;
+  EXPECT_TRUE(got.empty());
+  EXPECT_EQ(std::memcmp(q->value(), before.data(), before.size() * sizeof(float)), 0);
+  e = error_of([&] { verify_checkpoint(path); });
+  EXPECT_NE(e.find("averaged values of tensor \"enc.w\" element 2"), std::string::npos) << e;
+  e = error_of([&] { check_finite(path, *p, &opt, avg.data()); });
+  EXPECT_NE(e.find("averaged values of tensor \"enc.w\" element 2"), std::string::npos) << e;
 }
 
 TEST_F(CheckpointTest, MismatchedModelNamesTensorsAndShapes) {

@@ -65,6 +65,10 @@ TEST(Config, BadValuesAreNamed) {
   expect_error({"train.lr_final=1.5"}, "train.lr_final");
   expect_error({"eval.plan_temperature=-0.5"}, "eval.plan_temperature");
   expect_error({"eval.chain_protocol=lenient"}, "eval.chain_protocol");
+  expect_error({"train.ema_decay=1"}, "train.ema_decay");
+  expect_error({"train.ema_decay=-0.1"}, "train.ema_decay");
+  expect_error({"train.ema_decay=nan"}, "train.ema_decay");
+  expect_error({"eval.weights=mean"}, "eval.weights");
   expect_error({"model.obs=lidar"}, "model.obs");
   expect_error({"net.batch_endpoint=localhost"}, "net.batch_endpoint");
   expect_error({"sim.pixels=maybe"}, "sim.pixels");

@@ -244,6 +244,9 @@ int cmd_eval(int argc, char** argv) {
     if (f.i64("id") < 0 || f.i64("rounds") < 0 || f.i64("every-steps") < 0)
       throw FlagError("--id, --rounds and --every-steps must be >= 0");
     tm = eval::live_model(cli_cfg);
+    if (ec.weights() != "average")
+      MCIL_LOG(warn) << "--live acts with what the learner publishes (its running average with train.ema_decay > 0, "
+                        "else its parameters): eval.weights=" << ec.weights() << " applies to --checkpoint only";
     method = mname == "auto" ? eval::default_method(tm.model->dims()) : eval::method_from_name(mname);
     MCIL_LOG(info) << "live: a " << tm.model->params().size() << "-parameter model of config " << cli_cfg.name()
                    << ", method " << eval::method_name(method);
@@ -439,7 +442,8 @@ int cmd_eval(int argc, char** argv) {
     std::snprintf(buf, sizeof buf, "%.1f", secs);
     const std::string summary = results.substr(0, results.rfind(".jsonl")) + ".summary.json";
     write_file_atomic(summary, eval::standard_json(rows, {{"benchmark", "standard"},
-                                                          {"checkpoint", version},
+                                                          {"checkpoint", tm.path},
+                                                          {"weights", tm.averaged ? "average" : "trained"},
                                                           {"step", std::to_string(tm.step)},
                                                           {"method", eval::method_name(method)},
                                                           {"results", results},

@@ -36,6 +36,8 @@ namespace pb = google::protobuf;
 //   train.checkpoint_dir          where checkpoints go (copied or moved directories resume)
 //   train.checkpoint_every        how often it checkpoints
 //   train.publish_every           how often it publishes parameters to live evaluators
+//   train.ema_decay               the running average of the parameters, which never feeds back
+//                                 into training (turned on, it starts from the parameters)
 //   train.datasets[i].source      where a dataset's files live (its other fields are compared)
 //   replay.*                      paths of data, `mcil annotate`'s settings, the loaders' queues
 //   net.*                         endpoints, keys, ranks, credits, heartbeats, message sizes
@@ -55,6 +57,7 @@ constexpr const char* kMayChangeOnResume[] = {
     "train.checkpoint_dir",
     "train.checkpoint_every",
     "train.publish_every",
+    "train.ema_decay",
     "train.datasets.source",
     "replay",
     "net",

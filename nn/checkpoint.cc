@@ -92,7 +92,7 @@ void save_checkpoint(const std::string& path, const Params& params, const Adam* 
   }
 
   proto::CheckpointHeader h;
-  h.set_version(kCheckpointVersion);
+  h.set_version(average ? kCheckpointVersion : 1);  // a file without an average reads in older builds too
   h.set_dtype("float32");
   h.set_num_values(n);
   for (const auto& t : params.tensors()) {
@@ -241,19 +241,16 @@ CheckpointState load_checkpoint(const std::string& path, Params& params, Adam* a
     if (std::string bad = first_non_finite(params, payload.data() + k * bytes); !bad.empty())
       fail(path, kBufferWhat[buffers[k]] + bad + ": non-finite values are never loaded");
 
-  // all checks passed: now modify.
+  // all checks passed: now modify (the allocation first, so that nothing is half-loaded).
+  if (average) average->resize(h.has_average() ? n : 0);
   for (size_t k = 0; k < buffers.size(); ++k) {
     const char* from = payload.data() + k * bytes;
     if (buffers[k] == kValues) std::memcpy(params.value(), from, bytes);
     if (buffers[k] == kAdamM && adam) std::memcpy(adam->m(), from, bytes);
     if (buffers[k] == kAdamV && adam) std::memcpy(adam->v(), from, bytes);
-    if (buffers[k] == kAverage && average) {
-      average->resize(n);
-      std::memcpy(average->data(), from, bytes);
-    }
+    if (buffers[k] == kAverage && average) std::memcpy(average->data(), from, bytes);
   }
   if (adam) adam->set_t(h.adam_t());
-  if (average && !h.has_average()) average->clear();
   return state_of(h);
 }
 

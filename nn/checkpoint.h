@@ -29,8 +29,8 @@ struct CheckpointMismatch : CheckpointError {
   using CheckpointError::CheckpointError;
 };
 
-// current CheckpointHeader.version (2: the averaged values); readers take versions 1..current
-// (a version-1 file has no average) and refuse newer ones.
+// current CheckpointHeader.version (2: the averaged values; a file without them is written as
+// version 1, which older builds read); readers take versions 1..current and refuse newer ones.
 inline constexpr uint32_t kCheckpointVersion = 2;
 
 struct CheckpointState {

@@ -304,7 +304,7 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
 void BatchBuilder::init_demos(Dataset& d, const proto::DatasetConfig& dc, const std::string& dir, uint64_t seed) {
   d.set = &open_set(dir);
   d.demos = true;
-  const std::vector<int32_t> frames = replay::episode_lengths(*d.set, "demo");
+  std::vector<int32_t> frames = replay::episode_lengths(*d.set, "demo");
   const size_t E = frames.size();
   d.demo_text.assign(E, "");
   d.task_of.assign(E, -1);
@@ -318,7 +318,11 @@ void BatchBuilder::init_demos(Dataset& d, const proto::DatasetConfig& dc, const 
       throw std::invalid_argument("dataset '" + dc.name() + "': demo episode " + std::to_string(e) + " in " + dir +
                                   " names an unknown task '" + m.task() + "'");
     ++demos;
-    short_demos += frames[e] < raw_min_;
+    // a window is at least two policy steps; shorter demos (none of the skills') hold none
+    if (frames[e] < 2 * stride_) {
+      frames[e] = 0;
+      ++short_demos;
+    }
     d.frames += frames[e];
     d.task_of[e] = static_cast<int32_t>(*task);
     // one instruction per demo, a function of the demo alone (not of the set or the run seed).
@@ -330,8 +334,11 @@ void BatchBuilder::init_demos(Dataset& d, const proto::DatasetConfig& dc, const 
                                 " holds no demonstration (collect some with `mcil collect --mode demos`)");
   if (short_demos > 0)
     MCIL_LOG(warn) << "dataset " << dc.name() << ": " << short_demos << " of " << demos << " demos are shorter than "
-                   << raw_min_ << " frames (train.window_min x model.control_stride) and hold no window";
-  d.sampler = std::make_unique<replay::WindowSampler>(frames, raw_min_, raw_max_, seed);
+                   << 2 * stride_ << " frames (two policy steps) and hold no window";
+  // every demo equally likely, then a window of it (replay/windows.h Draw::kEpisode): a demo
+  // shorter than the windows is one window of its whole length
+  d.sampler = std::make_unique<replay::WindowSampler>(frames, raw_min_, raw_max_, seed,
+                                                      replay::WindowSampler::Draw::kEpisode);
 }
 
 void BatchBuilder::init_restricted_play(Dataset& d, int64_t budget, uint64_t seed) {

@@ -30,8 +30,9 @@ std::vector<int32_t> episode_lengths(const ShardSet& set, const std::string& mod
   return v;
 }
 
-WindowSampler::WindowSampler(std::vector<int32_t> episode_frames, int window_min, int window_max, uint64_t seed)
-    : frames_(std::move(episode_frames)), wmin_(window_min), wmax_(window_max), rng_(seed) {
+WindowSampler::WindowSampler(std::vector<int32_t> episode_frames, int window_min, int window_max, uint64_t seed,
+                             Draw draw)
+    : frames_(std::move(episode_frames)), wmin_(window_min), wmax_(window_max), draw_(draw), rng_(seed) {
   if (wmin_ < 1 || wmax_ < wmin_)
     throw std::invalid_argument("window lengths [" + std::to_string(wmin_) + ", " + std::to_string(wmax_) +
                                 "] are not a range >= 1");
@@ -48,6 +49,11 @@ WindowSampler::WindowSampler(std::vector<int32_t> episode_frames, int window_min
   }
   cum_[L * E] = c;
   total_ = c;
+  if (draw_ == Draw::kEpisode)
+    for (size_t e = 0; e < E; ++e) {
+      if (frames_[e] > 0) drawable_.push_back(int64_t(e));
+      if (frames_[e] > 0 && frames_[e] < wmin_) ++total_;  // its whole length
+    }
   if (total_ == 0)
     throw std::invalid_argument("no window of " + std::to_string(wmin_) + ".." + std::to_string(wmax_) +
                                 " frames fits in any of " + std::to_string(E) + " episode(s)");
@@ -56,7 +62,18 @@ WindowSampler::WindowSampler(std::vector<int32_t> episode_frames, int window_min
 WindowSampler::WindowSampler(const ShardSet& set, int window_min, int window_max, uint64_t seed)
     : WindowSampler(episode_lengths(set), window_min, window_max, seed) {}
 
+Window WindowSampler::sample_episode() {
+  Window w;
+  w.episode = drawable_[rng_.below(drawable_.size())];
+  const int32_t T = frames_[size_t(w.episode)];
+  const int32_t hi = std::min<int32_t>(wmax_, T), lo = std::min<int32_t>(wmin_, hi);
+  w.length = lo + int32_t(rng_.below(uint64_t(hi - lo + 1)));
+  w.start = int32_t(rng_.below(uint64_t(T - w.length + 1)));
+  return w;
+}
+
 Window WindowSampler::at(uint64_t i) const {
+  if (draw_ != Draw::kWindow) throw std::logic_error("WindowSampler::at: an episode-first sampler has no enumeration");
   if (i >= total_) throw std::out_of_range("window " + std::to_string(i) + " of " + std::to_string(total_));
   // the last cell whose first window is <= i; empty cells share their start with the next one,
   // so upper_bound - 1 lands on the non-empty cell that holds i.

@@ -50,17 +50,30 @@ struct Window {
 
 class WindowSampler {
  public:
-  // episode_frames[e]: frame count of episode e. Episodes shorter than window_min hold no
-  // window. throws std::invalid_argument if the bounds are bad or no window fits anywhere.
-  WindowSampler(std::vector<int32_t> episode_frames, int window_min, int window_max, uint64_t seed);
+  // how a window is drawn:
+  //   kWindow   uniform over every (episode, start, length) (play: paper Algorithm 2, where a
+  //             longer stretch of play holds more behaviour); episodes shorter than window_min
+  //             hold no window.
+  //   kEpisode  an episode first, each equally likely whatever its length, then a length uniform
+  //             in [window_min, min(window_max, T)] and a start uniform in [0, T - length]; an
+  //             episode shorter than window_min is one window of its whole length. For
+  //             demonstrations: each (demo, instruction) pair is one datum (LangBC), and a short
+  //             task's demos are trained on as often as a long task's. Episodes of 0 frames hold none.
+  enum class Draw { kWindow, kEpisode };
+  // episode_frames[e]: frame count of episode e. throws std::invalid_argument if the bounds are
+  // bad or no window fits anywhere.
+  WindowSampler(std::vector<int32_t> episode_frames, int window_min, int window_max, uint64_t seed,
+                Draw draw = Draw::kWindow);
   // every episode of the set (use a ShardSet of play shards for Algorithm 2).
   WindowSampler(const ShardSet& set, int window_min, int window_max, uint64_t seed);
 
+  // distinct windows (kEpisode: a short episode's whole-length window counts one).
   uint64_t num_windows() const { return total_; }
-  // the i-th window of a fixed enumeration (length-major, then episode, then start).
+  // the i-th window of a fixed enumeration (length-major, then episode, then start) of the
+  // window_min..window_max windows; kWindow only (std::logic_error otherwise), as sample_distinct.
   Window at(uint64_t i) const;
-  // a uniformly random window. No allocation.
-  Window sample() { return at(rng_.below(total_)); }
+  // a random window, drawn as `draw` says. No allocation.
+  Window sample() { return draw_ == Draw::kWindow ? at(rng_.below(total_)) : sample_episode(); }
   void sample(Window* out, int n) {
     for (int i = 0; i < n; ++i) out[i] = sample();
   }
@@ -74,8 +87,12 @@ class WindowSampler {
   void set_rng_state(uint64_t s) { rng_.set_state(s); }
 
  private:
+  Window sample_episode();
+
   std::vector<int32_t> frames_;
   int wmin_, wmax_;
+  Draw draw_;
+  std::vector<int64_t> drawable_;  // kEpisode: the episodes of at least one frame
   // cum_[k]: windows before cell k, cells ordered (length, episode); size L*E + 1.
   std::vector<uint64_t> cum_;
   uint64_t total_ = 0;

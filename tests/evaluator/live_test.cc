@@ -137,6 +137,7 @@ class Live : public ::testing::Test {
     cfg.mutable_replay()->set_annotations(ann());
     return cfg;
   }
+  void expect_published_versions_are_the_checkpoints(bool average);
   static std::string learn(const std::string& ckdir, int steps, int publish_every, int ckpt_every) {
     return kMcil + " learn --play " + play() + " --annotations " + ann() + " --checkpoint-dir " + ckdir + " --steps " +
            std::to_string(steps) + " --checkpoint-every " + std::to_string(ckpt_every) +
@@ -152,7 +153,8 @@ class Live : public ::testing::Test {
 };
 fs::path Live::root_;
 
-TEST_F(Live, LearnerPublishesParameterVersionsEqualToItsCheckpointsAndMetrics) {
+// with train.ema_decay the published versions are the checkpoints' running average instead.
+void Live::expect_published_versions_are_the_checkpoints(bool average) {
   const proto::Config cfg = config();
   model::Model m(model::dims_from_config(cfg), 1);
   const uint64_t layout = learner::param_layout_hash(m.params());
@@ -160,8 +162,9 @@ TEST_F(Live, LearnerPublishesParameterVersionsEqualToItsCheckpointsAndMetrics) {
   net::ParamsSubscriber other(cfg, layout ^ 1);  // a model of another layout
   int other_got = 0;
   net::TelemetryCollector col(cfg);
-  const std::string ck = path("pub-ckpt");
-  const pid_t pid = start(learn(ck, 60, 10, 10), path("pub-learn.log"), "MCIL_LEARN_TEST_STEP_DELAY_MS=40");
+  const std::string ck = path(average ? "pub-avg-ckpt" : "pub-ckpt");
+  const pid_t pid = start(learn(ck, 60, 10, 10) + (average ? " --set train.ema_decay=0.9" : ""), path("pub-learn.log"),
+                          "MCIL_LEARN_TEST_STEP_DELAY_MS=40");
   std::map<int64_t, std::vector<float>> versions;
   std::vector<proto::Metrics> metrics;
   const auto t0 = std::chrono::steady_clock::now();
@@ -178,15 +181,19 @@ TEST_F(Live, LearnerPublishesParameterVersionsEqualToItsCheckpointsAndMetrics) {
   for (const auto& [step, values] : versions) {
     EXPECT_EQ(step % 10, 0) << step;
     ASSERT_GT(step, 0);
-    // bitwise the parameters of the checkpoint written at the same step
+    // bitwise the parameters (or their average) of the checkpoint written at the same step
     char name[64];
     std::snprintf(name, sizeof name, "ckpt-%09lld.ckpt", static_cast<long long>(step));
     const std::string file = ck + "/" + name;
     ASSERT_TRUE(fs::exists(file)) << file;
     model::Model ref(model::dims_from_config(cfg), 1);
-    EXPECT_EQ(nn::load_checkpoint(file, ref.params(), nullptr).step, step);
+    std::vector<float> avg;
+    EXPECT_EQ(nn::load_checkpoint(file, ref.params(), nullptr, &avg).step, step);
+    ASSERT_EQ(avg.empty(), !average) << file;
+    const float* want = average ? avg.data() : ref.params().value();
     ASSERT_EQ(values.size(), ref.params().size());
-    EXPECT_EQ(0, std::memcmp(values.data(), ref.params().value(), values.size() * sizeof(float))) << "step " << step;
+    EXPECT_EQ(0, std::memcmp(values.data(), want, values.size() * sizeof(float))) << "step " << step;
+    if (average) EXPECT_NE(0, std::memcmp(values.data(), ref.params().value(), values.size() * sizeof(float)));
   }
   // the versions change as training goes on
   EXPECT_NE(versions.begin()->second, versions.rbegin()->second);
@@ -200,6 +207,14 @@ TEST_F(Live, LearnerPublishesParameterVersionsEqualToItsCheckpointsAndMetrics) {
   for (const auto& mm : metrics) EXPECT_EQ(mm.step() % 5, 0);
   // a subscriber of another layout refused every version
   EXPECT_EQ(other_got, 0);
+}
+
+TEST_F(Live, LearnerPublishesParameterVersionsEqualToItsCheckpointsAndMetrics) {
+  expect_published_versions_are_the_checkpoints(false);
+}
+
+TEST_F(Live, WithARunningAverageTheLearnerPublishesTheCheckpointsAverage) {
+  expect_published_versions_are_the_checkpoints(true);
 }
 
 TEST_F(Live, EvaluatorsFollowTheLearnerSurviveAKillAndALateJoinerTakesAShare) {

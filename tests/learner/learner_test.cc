@@ -292,6 +292,10 @@ TEST_F(Learner, TheParameterAverageIsCheckpointedAndResumedAndActs) {
   const WithAverage a = load_avg(learner::checkpoint_path(straight, 30)), b = load_avg(learner::checkpoint_path(resumed, 30));
   EXPECT_EQ(b.values, a.values);
   EXPECT_EQ(b.average, a.average) << "the resumed run's average differs from the uninterrupted run's";
+  // a run without the average resumed with it on: it starts from the parameters, and says so
+  ASSERT_EQ(sh(learn(plain, 30, ema + " --resume"), &out), 0) << out;
+  EXPECT_NE(out.find("has no parameter average"), std::string::npos) << out;
+  EXPECT_EQ(load_avg(learner::checkpoint_path(plain, 30)).average.size(), a.values.size());
 
   // one Multi-18 episode each way: the log and the results name the parameters that acted
   const std::string ck = learner::checkpoint_path(straight, 30);

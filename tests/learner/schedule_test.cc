@@ -58,7 +58,7 @@ TEST(LrSchedule, TheCpuConfigsDecay) {
 }
 
 // train.ema_decay: the running average's decay warms up as (1 + t) / (10 + t) (the first update
-// weighs the new parameters 0.9, not 1 - decay), reaches `decay` and stays there; an update moves
+// weighs the new parameters 9/11, not 1 - decay), reaches `decay` and stays there; an update moves
 // each value that share of the way to the parameters.
 TEST(ParameterAverage, DecayWarmsUpThenHoldsAndTheUpdateIsAConvexStep) {
   EXPECT_DOUBLE_EQ(learner::average_decay(0.999, 1), 2.0 / 11.0);

@@ -69,6 +69,34 @@ TEST(Windows, SamplingIsUniformOverWindows) {
   for (auto& [k, c] : hist) EXPECT_NEAR(double(c) / n, 1.0 / 15, 0.006);  // ~6 sigma
 }
 
+// Draw::kEpisode (demonstrations): every episode equally likely whatever its length, a short
+// one (under window_min) is one window of its whole length, an empty one holds none; within an
+// episode the length is uniform over what fits, the start uniform for that length.
+TEST(Windows, EpisodeDrawWeighsEpisodesAlikeAndTakesShortOnesWhole) {
+  const std::vector<int32_t> frames = {200, 10, 0, 18};
+  WindowSampler ws(frames, 16, 20, 5, WindowSampler::Draw::kEpisode);
+  EXPECT_EQ(ws.num_windows(), brute_count({200, 18}, 16, 20) + 1);  // + the 10-frame episode, whole
+  std::map<int64_t, int> per_episode;
+  std::map<int, int> lengths_of_0, lengths_of_3;
+  const int n = 120000;
+  for (int i = 0; i < n; ++i) {
+    const Window w = ws.sample();
+    ++per_episode[w.episode];
+    ASSERT_GE(w.start, 0);
+    ASSERT_LE(w.start + w.length, frames[size_t(w.episode)]) << "window leaves episode " << w.episode;
+    if (w.episode == 1) ASSERT_EQ(std::tie(w.start, w.length), std::make_tuple(0, 10)) << "a short episode is taken whole";
+    if (w.episode == 0) ++lengths_of_0[w.length];
+    if (w.episode == 3) ++lengths_of_3[w.length];
+  }
+  ASSERT_EQ(per_episode.size(), 3u) << "the empty episode holds no window";
+  for (int64_t e : {0, 1, 3}) EXPECT_NEAR(double(per_episode[e]) / n, 1.0 / 3, 0.01) << "episode " << e;
+  ASSERT_EQ(lengths_of_0.size(), 5u);  // 16..20
+  for (auto& [l, c] : lengths_of_0) EXPECT_NEAR(double(c) / per_episode[0], 1.0 / 5, 0.02) << l;
+  ASSERT_EQ(lengths_of_3.size(), 3u);  // 16..18: no longer window fits 18 frames
+  EXPECT_THROW(ws.at(0), std::logic_error);
+  EXPECT_THROW(WindowSampler(std::vector<int32_t>{0, 0}, 16, 20, 5, WindowSampler::Draw::kEpisode), std::invalid_argument);
+}
+
 TEST(Windows, DistinctSampleHasNoRepeats) {
   WindowSampler ws(std::vector<int32_t>{50, 50}, 16, 32, 3);
   auto v = ws.sample_distinct(200);

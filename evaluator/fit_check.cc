@@ -3,12 +3,17 @@
 // along the recorded states vs the recorded action, and the same for "hold still", the
 // action = current pose baseline) and (2) closed-loop: the policy started from the window's
 // first state with the window's last state as goal, run for 2x the window length; the distance
-// of gripper, block and articulations to the goal before and after.
+// of gripper, block and articulations to the goal before and after. --instructions checks the
+// checkpoint's first language dataset instead: does the action NLL depend on the instruction?
 #include <cmath>
 #include <algorithm>
 #include <cstdio>
 #include <functional>
 #include <memory>
+#include <numeric>
+#include <optional>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "common/flags.h"
@@ -29,6 +34,148 @@ double goal_dist(const float* s, const float* g) {
   for (int j : {0, 1, 2, 8, 9, 10, 14, 15, 16, 17, 18}) d += double(s[j] - g[j]) * (s[j] - g[j]);
   return std::sqrt(d);
 }
+
+// --instructions: at the start of a window only the instruction tells the task.
+constexpr int kFirstSteps = 4;
+
+struct PlanNll {
+  double post = 0, prior = 0;  // action nll per frame, plan = posterior mean / prior mean
+  int frames = 0;
+};
+PlanNll plan_nll(model::Model& m, const model::Batch& b) {
+  model::LossTerms post, prior;
+  m.plan_loss(b, false, &post);
+  m.plan_loss(b, true, &prior);
+  return {post.nll, prior.nll, post.frames};
+}
+
+// the checkpoint's first language dataset (windows and source as stored): the plan NLLs with each
+// window's own instruction and with the instructions permuted so that a row gets one of another
+// task, over whole windows and over their first kFirstSteps policy steps.
+int check_instructions(eval::TrainedModel& tm, proto::Config cfg, int B, uint64_t seed) {
+  if (B < 2) throw FlagError("--instructions needs --windows >= 2 (instructions are swapped between rows)");
+  const proto::DatasetConfig* found = nullptr;
+  std::string have;
+  for (const auto& d : cfg.train().datasets()) {
+    if (!found && (d.goal() == "lang_scratch" || d.goal() == "lang_pretrained")) found = &d;
+    have += (have.empty() ? "" : ", ") + d.name() + " (goal " + d.goal() + ")";
+  }
+  if (!found)
+    throw std::invalid_argument(tm.path + " has no language dataset (goal lang_scratch or lang_pretrained) for --instructions; "
+                                "its train.datasets: " + (have.empty() ? std::string("none") : have));
+  const proto::DatasetConfig dc = *found;  // copied: clear_datasets() frees it
+  const std::string windows = replay::dataset_windows(dc);
+  cfg.mutable_train()->clear_datasets();
+  *cfg.mutable_train()->add_datasets() = dc;
+  std::optional<lang::Tokenizer> own_tok;
+  const lang::Tokenizer* tok = nullptr;
+  if (dc.goal() == "lang_scratch") {
+    if (!tm.tokenizer) {
+      MCIL_LOG(warn) << tm.path << " carries no tokenizer: using its config's training tokenizer";
+      own_tok = replay::training_tokenizer(cfg);
+    }
+    tok = tm.tokenizer ? &*tm.tokenizer : &*own_tok;
+  }
+  model::Batch batch;
+  {
+    replay::BatchBuilder bb(cfg, tok, seed, 0);
+    bb.set_step(0);
+    bb.build(0, B, batch);
+  }
+  // what tells rows apart: demo windows, their task (the same windows built with goal task_id);
+  // otherwise (annotations) the instruction itself, key = the first row with an identical one
+  std::vector<int> key(B);
+  bool by_task = false;
+  if (windows == "demos") {
+    proto::Config tcfg = cfg;
+    tcfg.mutable_train()->mutable_datasets(0)->set_goal("task_id");
+    replay::BatchBuilder tb(tcfg, nullptr, seed, 0);
+    model::Batch t;
+    tb.set_step(0);
+    tb.build(0, B, t);
+    by_task = t.lengths == batch.lengths && t.actions == batch.actions && t.states == batch.states &&
+              t.proprio == batch.proprio;
+    if (by_task) {
+      for (int b = 0; b < B; ++b) key[b] = t.task_ids[b];
+    } else {
+      MCIL_LOG(warn) << "dataset " << dc.name() << " built with goal task_id drew other windows: rows told apart by instruction";
+    }
+  }
+  const bool scratch = batch.goal == model::GoalKind::kLangScratch;
+  const size_t L = size_t(batch.L), D = scratch ? 0 : batch.lang_embed.size() / size_t(B);
+  if (!by_task) {
+    auto same = [&](int a, int c) {
+      if (scratch)
+        return batch.token_lengths[a] == batch.token_lengths[c] &&
+               std::equal(&batch.tokens[size_t(a) * L], &batch.tokens[size_t(a) * L] + batch.token_lengths[a],
+                          &batch.tokens[size_t(c) * L]);
+      return std::equal(&batch.lang_embed[size_t(a) * D], &batch.lang_embed[size_t(a) * D] + D, &batch.lang_embed[size_t(c) * D]);
+    };
+    for (int b = 0; b < B; ++b) {
+      key[b] = b;
+      for (int a = 0; a < b; ++a)
+        if (same(a, b)) {
+          key[b] = key[a];
+          break;
+        }
+    }
+  }
+  // rows sorted by key, each given the instruction of the row `shift` places on (cyclically):
+  // with shift = the largest group and no group over half the rows, every row gets another key
+  std::vector<int> order(B), src(B);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int c) { return key[a] < key[c]; });
+  int largest = 0;
+  for (int i = 0, run = 0; i < B; ++i) {
+    run = i > 0 && key[order[i]] == key[order[i - 1]] ? run + 1 : 1;
+    largest = std::max(largest, run);
+  }
+  const int shift = largest < B ? largest : B / 2;
+  for (int i = 0; i < B; ++i) src[order[i]] = order[(i + shift) % B];
+  int moved = 0;
+  for (int b = 0; b < B; ++b) moved += key[src[b]] != key[b];
+  model::Batch swapped = batch;
+  for (int b = 0; b < B; ++b) {
+    const size_t r = size_t(src[b]);
+    if (scratch) {
+      std::copy_n(&batch.tokens[r * L], L, &swapped.tokens[size_t(b) * L]);
+      swapped.token_lengths[b] = batch.token_lengths[r];
+    } else {
+      std::copy_n(&batch.lang_embed[r * D], D, &swapped.lang_embed[size_t(b) * D]);
+    }
+  }
+  auto first_steps = [](model::Batch b) {
+    for (int32_t& l : b.lengths) l = std::min<int32_t>(l, kFirstSteps);
+    return b;
+  };
+  const PlanNll own = plan_nll(*tm.model, batch), swp = plan_nll(*tm.model, swapped);
+  const PlanNll own_f = plan_nll(*tm.model, first_steps(batch)), swp_f = plan_nll(*tm.model, first_steps(swapped));
+
+  const std::string from = !dc.source().empty() ? dc.source()
+                           : windows == "demos" ? cfg.replay().demo_dir()
+                                                : cfg.replay().annotations() + " over " + cfg.replay().play_dir();
+  std::printf("instructions: dataset %s (goal %s, windows %s from %s), %d windows (seed %llu)\n", dc.name().c_str(),
+              dc.goal().c_str(), windows.c_str(), from.c_str(), B, static_cast<unsigned long long>(seed));
+  if (by_task)
+    std::printf("swapped: each row gets the instruction of a row of another task where possible: %d/%d rows do\n", moved, B);
+  else
+    std::printf("swapped: no per-row task for %s windows, rows told apart by instruction: %d/%d rows get a different "
+                "instruction (possibly of the same task)\n", windows.c_str(), moved, B);
+  std::printf("  %-26s %-23s    %s\n", "action nll per frame", "posterior mean plan", "prior mean plan");
+  std::printf("  %-26s %7s %7s %7s    %7s %7s %7s\n", "", "own", "swapped", "change", "own", "swapped", "change");
+  auto row = [](const char* what, const PlanNll& o, const PlanNll& s) {
+    char label[64];
+    std::snprintf(label, sizeof label, "%s (%d frames)", what, o.frames);
+    std::printf("  %-26s %7.3f %7.3f %+7.3f    %7.3f %7.3f %+7.3f\n", label, o.post, s.post, s.post - o.post, o.prior,
+                s.prior, s.prior - o.prior);
+  };
+  row("whole windows", own, swp);
+  row("first 4 steps", own_f, swp_f);
+  std::printf("how to read: if the prior NLL barely changes when instructions are swapped (first 4 steps above all, "
+              "where only the instruction tells the task), the policy and prior do not use the instruction; if the "
+              "posterior NLL is far below the prior NLL, the posterior's plan carries what the instruction should.\n");
+  return 0;
+}
 }  // namespace
 
 int cmd_fit_check(int argc, char** argv) {
@@ -40,10 +187,13 @@ int cmd_fit_check(int argc, char** argv) {
   f.add("replan", "", "replan every k steps (default eval.replan_every)");
   f.add_bool("sample", "sample plans and actions (default: prior mean and mixture mode)");
   f.add_bool("reset-on-replan", "zero the policy LSTM at every replan");
+  f.add_bool("instructions", "instead: the plan NLLs of the checkpoint's first language dataset with its own and with "
+                             "swapped instructions (whole windows and their first 4 steps)");
   if (!f.parse(argc, argv)) return 0;
   eval::TrainedModel tm = eval::load_trained_model(f.str("checkpoint"));
   proto::Config cfg = tm.cfg;
   if (!f.str("play").empty()) cfg.mutable_replay()->set_play_dir(f.str("play"));
+  if (f.on("instructions")) return check_instructions(tm, cfg, int(f.i64("windows")), uint64_t(f.i64("seed")));
   cfg.mutable_train()->clear_datasets();
   auto* ds = cfg.mutable_train()->add_datasets();
   ds->set_name("play_goal");

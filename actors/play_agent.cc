@@ -103,7 +103,7 @@ void PlayAgent::act(const float* s, float* a) {
 }
 
 bool run_demo(Env& env, Task task, uint64_t seed, std::vector<float>& states, std::vector<float>& actions,
-              float speed) {
+              float speed, const std::function<void(float*)>& perturb) {
   constexpr int max_steps = 300;
   Rng rng(seed);
   float start[kStateDim], s[kStateDim], a[kActionDim];
@@ -119,6 +119,7 @@ bool run_demo(Env& env, Task task, uint64_t seed, std::vector<float>& states, st
     if (!skill->act(s, a)) break;
     states.insert(states.end(), s, s + kStateDim);
     actions.insert(actions.end(), a, a + kActionDim);
+    if (perturb) perturb(a);
     env.step(a);
     env.state(s);
     success = success || task_success(task, start, s);

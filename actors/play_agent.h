@@ -1,6 +1,7 @@
 // scripted play and demonstrations (docs/design.md §3).
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -47,7 +48,9 @@ class PlayAgent {
 // from `seed`); runs the scripted skill at `speed` (make_skill) until it finishes, at most 300
 // control steps (the slowest skill at the lowest speed takes about 250).
 // states: T*19 (the state before each action), actions: T*8. returns whether the oracle saw success.
+// `perturb` (may be empty) changes each action after it is recorded and before it is executed
+// (collect.noise_*: the skill's clean command is recorded, a perturbed one runs).
 bool run_demo(sim::Env& env, sim::Task task, uint64_t seed, std::vector<float>& states, std::vector<float>& actions,
-              float speed = 1.0f);
+              float speed = 1.0f, const std::function<void(float*)>& perturb = {});
 
 }  // namespace mcil::actors

@@ -94,9 +94,6 @@ proto::CollectConfig plan_identity(const proto::CollectConfig& c) {
   if (id.mode() == "demos") {
     id.clear_hours();
     id.clear_shard_steps();
-    id.clear_noise_pos();  // demonstrations are recorded clean
-    id.clear_noise_rot();
-    id.clear_noise_corr();
   } else {
     id.clear_demos_per_task();
   }
@@ -218,7 +215,10 @@ int64_t run_job(const ShardJob& job, const proto::CollectConfig& c, const proto:
         seed = replay::derive_seed({c.seed(), kDemoTag, uint64_t(job.task), uint64_t(d), uint64_t(attempt)});
         states.clear();
         actions.clear();
-        ok = actors::run_demo(env, task, seed, states, actions, c.play_speed());
+        // the play's command noise (collect.noise_*): recorded clean, executed perturbed, so the
+        // demonstrations show recoveries as the play does
+        CommandNoise noise(c, replay::derive_seed({seed, kDemoTag}));
+        ok = actors::run_demo(env, task, seed, states, actions, c.play_speed(), [&](float* a) { noise.apply(a); });
       }
       const int64_t T = int64_t(actions.size() / sim::kActionDim);
       if (!ok || T == 0) {
@@ -373,8 +373,17 @@ int cmd_collect(int argc, char** argv) {
       try {
         auto s = replay::Shard::open(path, replay::Verify::kStateAction);
         const std::string why = collect::plan_mismatch(s->header(), cfg.collect(), cfg.sim());
-        if (!why.empty())
-          throw ConfigError(path + " was collected with other settings (" + why + "); " + collect::kOtherOut);
+        if (!why.empty()) {
+          // clean demonstrations (as all were before they got the command noise, session 14)
+          const proto::CollectConfig& had = s->header().collect();
+          const bool old_clean_demos = cfg.collect().mode() == "demos" && had.noise_pos() == 0 && had.noise_rot() == 0 &&
+                                       (cfg.collect().noise_pos() > 0 || cfg.collect().noise_rot() > 0);
+          throw ConfigError(path + " was collected with other settings (" + why + "); " + collect::kOtherOut +
+                            (old_clean_demos ? ". Demonstrations are executed with collect.noise_* as play since "
+                                               "session 14: collect them again into another replay.demo_dir, or add "
+                                               "--set collect.noise_pos=0 --set collect.noise_rot=0 for these clean ones"
+                                             : ""));
+        }
         ++done;
         done_frames += s->frames();
         continue;

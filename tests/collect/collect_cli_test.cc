@@ -5,11 +5,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <thread>
 #include <vector>
@@ -259,6 +261,58 @@ TEST(CollectCli, CommandNoisePerturbsTheExecutedCommandNotTheRecordedOne) {
   EXPECT_NE(out.find("noise_pos"), std::string::npos) << out;
   EXPECT_NE(run(kMcil + " collect --out " + d / "x" + args + " --set collect.noise_corr=1", &out), 0);
   EXPECT_NE(out.find("collect.noise_corr"), std::string::npos) << out;
+}
+
+// demonstrations get the play's command noise the same way (recorded clean, executed perturbed),
+// still succeed, and a demo directory of another noise is refused.
+TEST(CollectCli, DemosAreExecutedWithTheCommandNoiseAndRecordedClean) {
+  TempDir d;
+  std::string out;
+  const std::string args = " --mode demos --demos-per-task 1 --actors 1 --seed 4";
+  ASSERT_EQ(run(kMcil + " collect --out " + d / "clean" + args + " --set collect.noise_pos=0 --set collect.noise_rot=0", &out),
+            0)
+      << out;
+  ASSERT_EQ(
+      run(kMcil + " collect --out " + d / "noisy" + args + " --set collect.noise_pos=0.02 --set collect.noise_rot=0.1", &out),
+      0)
+      << out;
+  // mean |pos_{t+1} - recorded command_t| over x, y, z of every demo, and each demo's success;
+  // `first`: the first state and recorded command of each demo that succeeded at its first attempt
+  auto tracking = [](const std::string& dir, std::map<std::string, std::vector<float>>* first) {
+    replay::ShardSet set = replay::ShardSet::open_dir(dir, {replay::Verify::kFull, false});
+    double err = 0;
+    int64_t n = 0;
+    for (size_t e = 0; e < set.num_episodes(); ++e) {
+      EXPECT_TRUE(set.episode_meta(e).success()) << dir << " demo " << e;
+      const int T = set.episode(e).frames;
+      const auto sp = set.frames(e, 0, T);
+      if (set.episode_meta(e).attempts() == 1) {
+        std::vector<float>& f = (*first)[set.episode_meta(e).task()];
+        f.assign(sp.states, sp.states + 19);
+        f.insert(f.end(), sp.actions, sp.actions + 8);
+      }
+      for (int t = 0; t + 1 < T; ++t, ++n)
+        for (int k = 0; k < 3; ++k) err += std::abs(sp.states[(t + 1) * 19 + k] - sp.actions[t * 8 + k]);
+    }
+    EXPECT_EQ(set.num_episodes(), 18u) << dir;
+    return err / double(std::max<int64_t>(1, n));
+  };
+  std::map<std::string, std::vector<float>> f_clean, f_noisy;
+  const double e_clean = tracking(d / "clean", &f_clean), e_noisy = tracking(d / "noisy", &f_noisy);
+  EXPECT_GT(e_noisy, e_clean + 0.01) << "clean " << e_clean << ", noisy " << e_noisy;
+  // the start and the skill's first command do not depend on the noise (it only moves what runs)
+  int compared = 0;
+  for (const auto& [task, f] : f_clean)
+    if (f_noisy.count(task)) {
+      EXPECT_EQ(f, f_noisy[task]) << task;
+      ++compared;
+    }
+  EXPECT_GE(compared, 9) << "demos that succeeded at their first attempt in both directories";
+  EXPECT_NE(run(kMcil + " collect --out " + d / "noisy" + args + " --set collect.noise_pos=0.01", &out), 0);
+  EXPECT_NE(out.find("noise_pos"), std::string::npos) << out;
+  // demonstrations collected clean (as before session 14) are refused with the way on
+  EXPECT_NE(run(kMcil + " collect --out " + d / "clean" + args + " --set collect.noise_pos=0.02", &out), 0);
+  EXPECT_NE(out.find("collect them again into another replay.demo_dir"), std::string::npos) << out;
 }
 
 TEST(CollectCli, DemosOfEveryTask) {

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -191,6 +192,15 @@ class TempCopy {
  private:
   std::string path_;
 };
+
+// test-only fault injection: MCIL_EVAL_TEST_DIE_AT_EPISODE=K makes the evaluator process about to
+// run episode K of `mcil eval` (not --live) SIGKILL itself, so that tests/evaluator can check the
+// lost record, the summary line and exit 3 of a dead evaluator. It fires once: run_parallel
+// reports the in-flight episode lost and does not hand it to the replacement. -1 when unset.
+int die_at_episode_for_test() {
+  const char* s = std::getenv("MCIL_EVAL_TEST_DIE_AT_EPISODE");
+  return s && *s ? std::atoi(s) : -1;
+}
 
 }  // namespace
 
@@ -386,6 +396,7 @@ int cmd_eval(int argc, char** argv) {
   MCIL_LOG(info) << work.size() << " episodes over " << M << " evaluators, results to " << results << through;
   const auto t0 = std::chrono::steady_clock::now();
 
+  const int die_at = die_at_episode_for_test();  // read once, in the parent, before the fork
   eval::MakeWorker make = [&](int e) -> std::function<std::string(int)> {
     set_log_tag("evaluator-" + std::to_string(e));
     auto scene = sim::Scene::load(sc);
@@ -396,6 +407,7 @@ int cmd_eval(int argc, char** argv) {
             : std::shared_ptr<eval::Agent>(eval::make_policy_agent(tm, method, scene, &emb));
     auto stages = std::make_shared<std::vector<eval::StageResult>>();
     return [&, env, agent, stages, e](int i) {
+      if (i == die_at) std::raise(SIGKILL);  // test only: after "S i", so i is in flight
       eval::run_episode(*env, *agent, work[i], timing, *stages);
       return eval::record_to_json(
           eval::make_record(work[i], *stages, method, tm.step, version, e, timing.chain_protocol));

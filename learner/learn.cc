@@ -364,18 +364,28 @@ int cmd_learn(int argc, char** argv) {
 
   if (rank == 0)
     std::printf("%8s %9s %s %9s %10s %8s %8s\n", "step", "loss", "per-dataset nll / kl", "grad_norm", "frames/s", "min", "data_ms");
+  const auto budget_spent = [&] {
+    return minutes > 0 && std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count() / 60 >= minutes;
+  };
   while (step < tc.steps()) {
     const auto t_data = std::chrono::steady_clock::now();
+    bool starved = false;  // a stop signal or the time budget came while this rank waited for loaders
     if (!feed) {
       data->set_step(step);
       for (int k = 0; k < K; ++k) data->build(k, B, batches[k]);
-    } else if (!feed->fill(batches.data(), [&] {
-                 const double min = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count() / 60;
-                 return g_stop_signal != 0 || (minutes > 0 && min >= minutes);
-               })) {
-      // a rank that stops here skips the step's collectives: ranks stop alike only if they all starve or get the signal
-      MCIL_LOG(info) << (g_stop_signal ? "stop signal" : "time budget") << " while waiting for loaders: stopped at step "
-                     << step;
+    } else {
+      starved = !feed->fill(batches.data(), [&] { return g_stop_signal != 0 || budget_spent(); });
+    }
+    // stop on a signal (any rank's), when the wall-time budget is spent, or when rank 0 cannot
+    // write the metrics file. Every rank agrees here, before the step's collectives: a rank that
+    // stopped on its own while waiting for loaders would leave the others in the allreduce.
+    if (dist.any(starved || g_stop_signal != 0 || budget_spent() || !metrics_error.empty())) {
+      if (rank == 0)
+        MCIL_LOG(info) << (g_stop_signal            ? "stop signal"
+                           : !metrics_error.empty() ? "metrics write error"
+                           : budget_spent()         ? "time budget"
+                                                    : "another rank's stop")
+                       << (starved ? " while waiting for loaders" : "") << ": stopped at step " << step;
       break;
     }
     step_data_wait_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_data).count();
@@ -477,20 +487,9 @@ int cmd_learn(int argc, char** argv) {
       smooth_loss = 0;
       std::fill(mean_terms.begin(), mean_terms.end(), 0.0);
     }
-    // stop on a signal (any rank's), when the wall-time budget is spent, or when rank 0 cannot
-    // write the metrics file; every rank agrees
-    const bool stop = dist.any(g_stop_signal != 0 || (minutes > 0 && elapsed_min >= minutes) || !metrics_error.empty());
-    if (step % tc.checkpoint_every() == 0 || stop) save();
-    if (stop) {
-      if (rank == 0)
-        MCIL_LOG(info) << (g_stop_signal            ? "stop signal"
-                           : !metrics_error.empty() ? "metrics write error"
-                                                    : "time budget")
-                       << ": stopped at step " << step;
-      break;
-    }
+    if (step % tc.checkpoint_every() == 0) save();
   }
-  if (last_written != step) save();
+  if (last_written != step) save();  // the stop checkpoint
   if (pub) pub->after_step(step, acting, true);  // the final parameters, for live evaluators
   if (metrics) {
     if (metrics_error.empty()) metrics_error = metrics_write_error(metrics, metrics_path);

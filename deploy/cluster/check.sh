@@ -337,16 +337,13 @@ elif [[ "$out" == *"no finished collection"* ]]; then ok "annotate before collec
 cat "$FAKE_LOG" >> "$all_calls"
 
 # ---- 4. every flag the specs pass exists in `mcil <command> --help` (with MCIL_CHECK_BIN).
-# commands and flags being written now (mcil loader, mcil dashboard, eval --live, ...) are listed as
-# pending while the binary lacks them; once it has the command, its flags are checked for real.
+# a command or flag the specs use that the binary lacks is a failure.
 if [ -n "${MCIL_CHECK_BIN:-}" ] && [ ! -x "$MCIL_CHECK_BIN" ]; then
   echo "skip  flag check: $MCIL_CHECK_BIN is not built"
 elif [ -n "${MCIL_CHECK_BIN:-}" ]; then
   if python3 - "$MCIL_CHECK_BIN" "$all_calls" "$MCIL_K8S_LINES" "$root" <<'PY'
 import re, subprocess, sys
 binary, calls, k8s = sys.argv[1:4]
-# in the working tree on 2026-12-13 but not yet in every build: learn --loaders, eval --live --id
-pending = {("loader", None), ("dashboard", None), ("eval", "--live"), ("eval", "--id"), ("learn", "--loaders")}
 runs = []
 for line in open(calls):
     f = line.rstrip("\n").split("\t")
@@ -367,11 +364,9 @@ for where, argv in runs:
         if key in seen: continue
         seen.add(key)
         if known is None:
-            if (cmd, None) in pending: print(f"pend  mcil {cmd} {a}: command not in this binary yet ({where})")
-            else: print(f"FAIL  mcil {cmd}: no such command ({where})"); bad += 1
+            print(f"FAIL  mcil {cmd}: no such command ({where})"); bad += 1
         elif a not in known:
-            if key in pending: print(f"pend  mcil {cmd} {a}: flag not in this binary yet ({where})")
-            else: print(f"FAIL  mcil {cmd} {a}: no such flag ({where})"); bad += 1
+            print(f"FAIL  mcil {cmd} {a}: no such flag ({where})"); bad += 1
     if (cmd, None) not in seen:
         seen.add((cmd, None))
         if known is not None: print(f"ok    mcil {cmd}: its flags are in --help")

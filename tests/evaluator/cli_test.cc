@@ -1,6 +1,7 @@
 // `mcil eval` and `mcil results` end to end through the binary: the scripted oracle over two
 // evaluators, the results file and table, and a damaged checkpoint's error; a full disk (a
-// results write error, a torn last line) and an old results file kept until the run ends;
+// results write error, a torn last line) and an old results file kept until the run ends; a dead
+// evaluator's lost episode (exit 3, the lost line and record);
 // `mcil results --png` running evaluator/plots.py (and its errors without Python or the script).
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -15,6 +16,7 @@
 #include <set>
 #include <sstream>
 #include <thread>
+#include <vector>
 
 #include "common/atomic_file.h"
 #include "evaluator/results.h"
@@ -268,6 +270,39 @@ TEST(EvalCli, AResultsWriteErrorIsReportedNamingTheFile) {
   EXPECT_EQ(r.rc, 1) << r.out;
   EXPECT_NE(r.out.find("cannot write the results file /dev/full: No space left on device"), std::string::npos)
       << r.out;
+}
+
+// a dead evaluator loses only its in-flight episode: MCIL_EVAL_TEST_DIE_AT_EPISODE=1 SIGKILLs
+// evaluator 1 as it starts episode 1, before it finished any, so a replacement runs its 3 and 5;
+// the run exits 3 with one lost line, its summary counts the loss and `mcil results` reports it.
+// Mutations caught: lost episodes not written, the death not counted, exit 0 after a death, no
+// replacement forked (3 and 5 lost too), the lost episode rerun.
+TEST(EvalCli, ADeadEvaluatorLosesOnlyItsInFlightEpisode) {
+  const std::string res = tmp("died.jsonl");
+  const CmdOut r = mcil::testing::run_shell(
+      "MCIL_EVAL_TEST_DIE_AT_EPISODE=1 " + std::string(MCIL_BINARY_DIR) +
+      "/mcil eval --method scripted --evaluators 2 --episodes-per-task 3 --tasks open_drawer,push_red --results " + res);
+  EXPECT_EQ(r.rc, 3) << r.out;
+  EXPECT_NE(r.out.find("killed by signal 9; lost episode 1, 2 to reassign"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("5 episodes in "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(" over 2 evaluators; 1 lost, 1 evaluator deaths\n"), std::string::npos) << r.out;
+  const auto recs = mcil::eval::read_results(res);
+  ASSERT_EQ(recs.size(), 6u) << mcil::read_file(res);
+  std::vector<int> lost;
+  std::set<int> ran;
+  for (const auto& e : recs) {
+    if (e.lost) {
+      lost.push_back(e.episode);
+      continue;
+    }
+    EXPECT_TRUE(ran.insert(e.episode).second) << "episode " << e.episode << " twice";
+    EXPECT_EQ(e.evaluator, e.episode % 2);  // the replacement keeps its evaluator's index
+  }
+  EXPECT_EQ(lost, std::vector<int>{1});
+  EXPECT_EQ(ran, (std::set<int>{0, 2, 3, 4, 5}));
+  const CmdOut t = run("results " + res);
+  EXPECT_EQ(t.rc, 0) << t.out;
+  EXPECT_NE(t.out.find("lost episodes: 1 (evaluator died while running them)\n"), std::string::npos) << t.out;
 }
 
 // `mcil eval` writes its results through a temporary file renamed over the results file at the

@@ -42,7 +42,9 @@ TEST(UseLite, MatchesReferenceEmbeddings) {
   for (const auto& g : golden) {
     enc->encode(g.text, v.data());
     const float c = cosine(v.data(), g.vec.data(), 512);
-    EXPECT_GE(c, 0.999f) << "text: \"" << g.text << "\"";
+    // README's claim. The reference vectors are int8, which alone costs up to 1 - 0.9999921
+    // (golden.json's quant_min_cos): the bound leaves 2e-6 for our arithmetic (it used to be 0.999).
+    EXPECT_GE(c, 0.99999f) << "text: \"" << g.text << "\"";
     if (c < worst) worst = c, worst_text = g.text;
   }
   std::printf("min cosine to reference over %zu sentences: %.6f (\"%.60s\")\n", golden.size(), worst,

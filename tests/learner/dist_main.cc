@@ -1,13 +1,21 @@
 // run under mpirun by dist_test: each rank averages a rank-dependent buffer and checks the
 // result, then checks all_equal/any agree across ranks. exit code 0 means every check passed.
+//
+// usage: dist_main [R]   (R: the expected number of ranks; a different communicator size fails)
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <vector>
 
 #include "learner/dist.h"
 
 int main(int argc, char** argv) {
   mcil::learner::Dist d(&argc, &argv);
+  // mpirun launching R singletons gives R processes of size 1, each of which passes on its own
+  if (argc > 1 && d.size() != std::atoi(argv[1])) {
+    std::printf("communicator has %d rank(s), expected %s (singletons?)\n", d.size(), argv[1]);
+    return 1;
+  }
   const int n = 1000003;  // odd size: no accidental alignment luck
   std::vector<float> g(n);
   for (int i = 0; i < n; ++i) g[i] = static_cast<float>((d.rank() + 1) * (i % 97));

@@ -164,12 +164,16 @@ TEST_F(Learner, BatchesComeFromTheShardsAndAreSeededPerStepAndStream) {
   EXPECT_NE(x.states, y.states) << "another step: other windows";
 }
 
+// catches: mpirun launching singletons, a skipped allreduce, a gradient wrong in one small tensor.
 TEST_F(Learner, TwoRanksWithHalfBatchesMatchOneRankWithTheFullBatch) {
   const std::string step_main = MCIL_BINARY_DIR "/tests/learner/step_main";
   const std::string one = dir("r1"), two = dir("r2");
   std::string out;
-  ASSERT_EQ(sh(step_main + " " + one + " 3", &out), 0) << out;
-  ASSERT_EQ(sh(kMpi + "-np 2 " + step_main + " " + two + " 3", &out), 0) << out;
+  ASSERT_EQ(sh(step_main + " " + one + " 1 3", &out), 0) << out;
+  EXPECT_NE(out.find("rank 0/1:"), std::string::npos) << out;
+  ASSERT_EQ(sh(kMpi + "-np 2 " + step_main + " " + two + " 2 3", &out), 0) << out;
+  EXPECT_NE(out.find("rank 0/2:"), std::string::npos) << out;
+  EXPECT_NE(out.find("rank 1/2:"), std::string::npos) << out;
   auto read = [](const std::string& p) {
     const std::string s = slurp(p);
     std::vector<float> r(s.size() / sizeof(float));
@@ -180,19 +184,43 @@ TEST_F(Learner, TwoRanksWithHalfBatchesMatchOneRankWithTheFullBatch) {
   const std::vector<float> p1 = read(one + ".params"), p2 = read(two + ".params");
   ASSERT_EQ(g1.size(), g2.size());
   ASSERT_GT(g1.size(), 1000u);
-  double gmax = 0, gdiff = 0, pdiff = 0;
+  // the tensors of the flat buffer: name offset size frozen, one line each (step_main.cc)
+  struct Tensor {
+    std::string name;
+    size_t offset = 0, size = 0;
+    int frozen = 0;
+  };
+  std::vector<Tensor> tensors;
+  {
+    std::istringstream in(slurp(one + ".tensors"));
+    for (Tensor t; in >> t.name >> t.offset >> t.size >> t.frozen;) tensors.push_back(t);
+  }
+  ASSERT_GT(tensors.size(), 5u);
+  EXPECT_EQ(slurp(one + ".tensors"), slurp(two + ".tensors"));
+  double gmax = 0, pdiff = 0;
   for (size_t i = 0; i < g1.size(); ++i) {
     gmax = std::max(gmax, double(std::fabs(g1[i])));
-    gdiff = std::max(gdiff, double(std::fabs(g1[i] - g2[i])));
     pdiff = std::max(pdiff, double(std::fabs(p1[i] - p2[i])));
   }
   EXPECT_GT(gmax, 1e-3);
-  // float summation order differs (two halves vs one batch): 1e-4 of the largest gradient entry
-  EXPECT_LT(gdiff, 1e-4 * gmax) << "averaged half-batch gradients differ from the full batch's";
+  // per tensor: float summation order differs (two halves vs one batch), so 1e-4 of that
+  // tensor's largest entry; one global tolerance would miss a tensor with small gradients
+  for (const Tensor& t : tensors) {
+    ASSERT_LE(t.offset + t.size, g1.size()) << t.name;
+    double tmax = 0, tdiff = 0;
+    for (size_t i = t.offset; i < t.offset + t.size; ++i) {
+      tmax = std::max(tmax, double(std::fabs(g1[i])));
+      tdiff = std::max(tdiff, double(std::fabs(g1[i] - g2[i])));
+    }
+    if (!t.frozen) EXPECT_GT(tmax, 0.0) << t.name << " has no gradient: the comparison would be empty";
+    EXPECT_LE(tdiff, 1e-4 * tmax + 1e-9 * gmax)
+        << t.name << ": averaged half-batch gradients differ from the full batch's (max |g1| " << tmax << ")";
+  }
   // 3 Adam steps of lr 2e-4: parameters agree far below one step's size
   EXPECT_LT(pdiff, 2e-5);
 }
 
+// catches: mpirun launching singletons (each would log "1 rank(s)").
 TEST_F(Learner, TwoRanksStayIdenticalAndCheckpoint) {
   std::string out;
   const std::string d = dir("mpi2");

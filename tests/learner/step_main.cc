@@ -2,10 +2,13 @@
 // of B sequences (synthetic play, every window full length so that each half has the same
 // number of valid frames) and the same plan noise, keeps its own B/R rows, and runs `steps`
 // learner::data_parallel_step updates. rank 0 writes the gradient of the first step and the
-// final parameters to <out>.grad / <out>.params (raw float32). the test compares R = 1 with
-// R = 2 (half batches), and checks replicas are identical (exit code 1 otherwise).
+// final parameters to <out>.grad / <out>.params (raw float32), and the tensors of that flat
+// buffer to <out>.tensors (see write_tensors) so the test can compare per tensor. the test
+// compares R = 1 with R = 2 (half batches), and checks replicas are identical (exit code 1
+// otherwise). R is passed explicitly: a communicator of another size (mpirun launching
+// singletons) fails.
 //
-// usage: step_main OUT [steps]
+// usage: step_main OUT R [steps]
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -13,7 +16,9 @@
 
 #include "learner/dist.h"
 #include "learner/learn.h"
+#include "model/model.h"
 #include "model/synthetic.h"
+#include "nn/params.h"
 #include "proto/config.h"
 
 using namespace mcil;
@@ -26,6 +31,22 @@ void write_floats(const std::string& path, const float* x, size_t n) {
     std::exit(2);
   }
   std::fclose(f);
+}
+// one line per tensor: name offset size frozen (frozen: 1 for norm.*, which never get a gradient)
+void write_tensors(const std::string& path, const model::Model& m) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) {
+    std::fprintf(stderr, "cannot write %s\n", path.c_str());
+    std::exit(2);
+  }
+  for (int i = 0; i < m.params().count(); ++i) {
+    const nn::TensorInfo& t = m.params().info(i);
+    std::fprintf(f, "%s %zu %zu %d\n", t.name.c_str(), t.offset, t.size, m.is_frozen(i) ? 1 : 0);
+  }
+  if (std::fclose(f) != 0) {
+    std::fprintf(stderr, "cannot write %s\n", path.c_str());
+    std::exit(2);
+  }
 }
 // rows [r0, r0 + n) of a [B, ...] batch.
 void take_rows(const model::Batch& full, int r0, int n, model::Batch& out) {
@@ -53,13 +74,17 @@ void take_rows(const model::Batch& full, int r0, int n, model::Batch& out) {
 
 int main(int argc, char** argv) {
   learner::Dist dist(&argc, &argv);
-  if (argc < 2) {
-    std::fprintf(stderr, "usage: step_main OUT [steps]\n");
+  if (argc < 3) {
+    std::fprintf(stderr, "usage: step_main OUT R [steps]\n");
     return 2;
   }
   const std::string out = argv[1];
-  const int steps = argc > 2 ? std::atoi(argv[2]) : 3;
+  const int steps = argc > 3 ? std::atoi(argv[3]) : 3;
   const int B = 8, T = 20, R = dist.size();
+  if (R != std::atoi(argv[2])) {
+    std::fprintf(stderr, "communicator has %d rank(s), expected %s (singletons?)\n", R, argv[2]);
+    return 2;
+  }
   if (B % R) {
     std::fprintf(stderr, "B = %d is not divisible by %d ranks\n", B, R);
     return 2;
@@ -101,7 +126,10 @@ int main(int argc, char** argv) {
     if (s == 0 && dist.rank() == 0) write_floats(out + ".grad", m.params().grad(), m.params().size());
     if (!dist.all_equal(learner::param_checksum(m))) ++bad;
   }
-  if (dist.rank() == 0) write_floats(out + ".params", m.params().value(), m.params().size());
+  if (dist.rank() == 0) {
+    write_floats(out + ".params", m.params().value(), m.params().size());
+    write_tensors(out + ".tensors", m);
+  }
   std::printf("rank %d/%d: loss %.6f, %d bad\n", dist.rank(), R, st.loss, bad);
   return bad == 0 ? 0 : 1;
 }

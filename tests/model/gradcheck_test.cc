@@ -1,13 +1,17 @@
 // finite-difference check of the gradient of the WHOLE MCIL loss (every encoder, two layers in
 // every stack, state and pixel perception), in double precision with fixed plan noise.
 //
-// tolerance: per checked entry |fd - analytic| <= 1e-6 + 1e-5 * max(|fd|, |analytic|), with a
-// central difference of step 1e-5 (1e-7 for an entry whose 1e-5 step crosses a ReLU kink).
-// sampled entries per tensor (all of a small tensor's).
+// tolerance, per tensor: each checked entry |fd - analytic| <= 1e-5 * max(|fd|, |analytic|) +
+// 1e-4 * S + 1e-12, S the tensor's largest |fd| over its checked entries (no absolute floor: a
+// tensor whose gradients are all tiny is held to its own scale), and max |analytic| > S / 2 > 0.
+// central differences of step 1e-5 (1e-6 or 1e-7 for an entry whose 1e-5 step crosses a ReLU
+// kink). sampled entries per tensor (all of a small tensor's).
+// catches: one tensor's gradient zeroed or scaled, however small its true gradient.
 #include <gtest/gtest.h>
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -64,6 +68,28 @@ void check_gradients(const ModelDims& d, const std::vector<GoalKind>& kinds, int
   std::vector<double> g(p.grad(), p.grad() + p.size());
 
   const double h = 1e-5;
+  auto central = [&](int id, size_t i, double step) {
+    double* x = p.value(id) + i;
+    const double x0 = *x;
+    *x = x0 + step;
+    const double lp = m.loss_and_grad_eps(f.bp.data(), K, f.ep.data(), nullptr, false);
+    *x = x0 - step;
+    const double lm = m.loss_and_grad_eps(f.bp.data(), K, f.ep.data(), nullptr, false);
+    *x = x0;
+    return (lp - lm) / (2 * step);
+  };
+  struct Entry {
+    size_t i;
+    double fd, an;
+  };
+  auto within = [](const Entry& e, double S) {
+    return std::abs(e.fd - e.an) <= 1e-5 * std::max(std::abs(e.fd), std::abs(e.an)) + 1e-4 * S + 1e-12;
+  };
+  auto scale = [](const std::vector<Entry>& es) {
+    double S = 0;
+    for (const Entry& e : es) S = std::max(S, std::abs(e.fd));
+    return S;
+  };
   nn::Rng pick(7);
   int checked = 0, tensors = 0;
   for (int id = 0; id < p.count(); ++id) {
@@ -73,32 +99,44 @@ void check_gradients(const ModelDims& d, const std::vector<GoalKind>& kinds, int
       continue;
     }
     ++tensors;
-    double max_abs = 0;
+    // every trained tensor reaches the loss (no exclusions): even vision.conv3.b, since a ReLU
+    // sits between conv3 and the spatial softmax, which alone would be blind to a per-channel bias.
     const int n = int(std::min<size_t>(info.size, per_tensor));
+    std::vector<Entry> es;
     for (int j = 0; j < n; ++j) {
       const size_t i = info.size <= size_t(per_tensor) ? size_t(j) : size_t(pick.next_u64() % info.size);
-      double* x = p.value(id) + i;
-      const double x0 = *x, an = g[info.offset + i];
-      auto central = [&](double step) {
-        *x = x0 + step;
-        const double lp = m.loss_and_grad_eps(f.bp.data(), K, f.ep.data(), nullptr, false);
-        *x = x0 - step;
-        const double lm = m.loss_and_grad_eps(f.bp.data(), K, f.ep.data(), nullptr, false);
-        *x = x0;
-        return (lp - lm) / (2 * step);
-      };
-      auto close = [&](double fd, double rel) { return std::abs(fd - an) <= 1e-6 + rel * std::max(std::abs(fd), std::abs(an)); };
-      double fd = central(h);
-      // a step across a ReLU kink (thousands of them in the vision net) spoils one difference:
-      // such an entry is checked again with a 100x smaller step.
-      if (!close(fd, 1e-5)) fd = central(h / 100);
-      max_abs = std::max({max_abs, std::abs(fd), std::abs(an)});
-      EXPECT_TRUE(close(fd, 1e-5))
-          << info.name << "[" << i << "]: finite difference " << fd << " vs analytic " << an;
+      es.push_back({i, central(id, i, h), g[info.offset + i]});
+    }
+    // a step across a ReLU kink (thousands of them in the vision net) spoils one difference: an
+    // entry off tolerance is differenced again with 10x and 100x smaller steps, keeping the one
+    // nearest the analytic value (each is an estimate of the true derivative; smaller steps have
+    // more rounding). S is recomputed after each round, as a spoiled entry may have set it.
+    std::vector<char> retried(es.size(), 0);
+    for (bool again = true; again;) {
+      again = false;
+      const double S = scale(es);
+      for (size_t j = 0; j < es.size(); ++j) {
+        if (retried[j] || within(es[j], S)) continue;
+        retried[j] = 1, again = true;
+        for (double step : {h / 10, h / 100}) {
+          const double fd = central(id, es[j].i, step);
+          if (std::abs(fd - es[j].an) < std::abs(es[j].fd - es[j].an)) es[j].fd = fd;
+        }
+      }
+    }
+    const double S = scale(es);
+    double max_an = 0;
+    for (const Entry& e : es) {
+      max_an = std::max(max_an, std::abs(e.an));
+      EXPECT_TRUE(within(e, S)) << info.name << "[" << e.i << "]: finite difference " << e.fd << " vs analytic "
+                                << e.an << " (tensor scale " << S << ")";
       ++checked;
     }
-    // a tensor whose checked gradients are all zero would pass vacuously
-    EXPECT_GT(max_abs, 1e-9) << info.name << ": every checked gradient entry is zero";
+    // a tensor whose checked gradients are all zero, or whose analytic gradient is zeroed, would
+    // otherwise pass on the absolute terms alone
+    EXPECT_GT(S, 0.0) << info.name << ": every checked finite difference is zero";
+    EXPECT_GT(max_an, 0.5 * S) << info.name << ": analytic gradients up to " << max_an
+                               << " against finite differences up to " << S;
   }
   std::printf("loss %.6f: checked %d entries of %d tensors\n", loss, checked, tensors);
 }

@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <vector>
 
 #include "model/model.h"
@@ -30,35 +32,48 @@ ModelDims small_dims(int vocab) {
   return d;
 }
 
-// mean |bin error| of the acting policy's mode actions against the data, with language goals,
-// on `n` windows of `play`.
-double policy_bin_error(const Model& m, const SyntheticPlay& play, int n, uint64_t seed) {
+// mean |bin error| over the valid frames of the windows `l` of the bins that predict(i, t, bins8)
+// gives for row i at step t (called in order, t = 0 first in each row).
+template <class Predict>
+double mean_bin_error(const Batch& l, Predict predict) {
+  double err = 0;
+  int64_t count = 0;
+  for (int i = 0; i < l.B; ++i)
+    for (int t = 0; t < l.lengths[i]; ++t) {
+      int32_t bins[kActionDim];
+      predict(i, t, bins);
+      const int32_t* a = &l.actions[(size_t(i) * l.T + t) * kActionDim];
+      for (int k = 0; k < kActionDim; ++k) err += std::abs(bins[k] - a[k]);
+      count += kActionDim;
+    }
+  return err / double(count);
+}
+
+// the acting policy's mode actions (mean plans) on the language windows `l`, row i instructed
+// with row goal_row[i]'s tokens.
+double policy_bin_error(const Model& m, const Batch& l, const std::vector<int>& goal_row) {
   PolicyOptions po;
   po.sample_action = false, po.sample_plan = false;
   Policy pol(m, SyntheticPlay::quantizer(m.dims().NB), po);
-  nn::Rng rng(seed);
-  Batch l;
-  play.sample_lang_batch(l, n, rng);
-  double err = 0;
-  int count = 0;
-  for (int i = 0; i < l.B; ++i) {
-    pol.reset();
-    pol.set_goal_tokens(&l.tokens[size_t(i) * 2], 2);
-    for (int t = 0; t < l.lengths[i]; ++t) {
-      float a[kActionDim];
-      const size_t r = size_t(i) * l.T + t;
-      pol.act(&l.states[r * kStateDim], nullptr, nullptr, a);
-      for (int k = 0; k < kActionDim; ++k) err += std::abs(pol.last_bins()[k] - l.actions[r * kActionDim + k]);
-      count += kActionDim;
+  return mean_bin_error(l, [&](int i, int t, int32_t* bins) {
+    if (t == 0) {
+      const int g = goal_row[size_t(i)];
+      pol.reset();
+      pol.set_goal_tokens(&l.tokens[size_t(g) * l.L], l.token_lengths[size_t(g)]);
     }
-  }
-  return err / count;
+    float a[kActionDim];
+    pol.act(&l.states[(size_t(i) * l.T + t) * kStateDim], nullptr, nullptr, a);
+    std::copy_n(pol.last_bins(), kActionDim, bins);
+  });
 }
 
-// 300 steps on a fixed dataset of 16 episodes (6 tasks): the loss (near 8 ln 256 = 44 nats per
-// frame at the start) must fall at least 1.4x (measured: 46 -> 29, 1.6x; the rest of the way,
-// exact bins, takes thousands of steps), and the acting policy's mode actions must be at least
-// 2x closer to the data than before training (measured: 133 -> 11 bins).
+// 600 steps on a fixed dataset of 16 episodes (6 tasks): the loss (near 8 ln 256 = 44 nats per
+// frame at the start) must fall at least 1.4x, and the acting policy's mode actions, on 32
+// language windows, must be at least 2x closer to the data than before training and closer than
+// the best copy and constant predictors (measured 2026-12-25: loss 46 -> 24, policy 44 -> 3.4
+// bins, copy 5.5, constant 42; MLP policy 46 -> 22, 44 -> 2.2. At 300 steps the LSTM policy was
+// at 6.05, short of the copy predictor).
+// catches: a policy that holds (copies) the current pose, or one that learns only the average action.
 void fits_small_synthetic_dataset(bool mlp_policy) {
   SyntheticOptions so;
   so.episodes = 16;
@@ -77,23 +92,66 @@ void fits_small_synthetic_dataset(bool mlp_policy) {
   float mean[kStateDim], sd[kStateDim];
   normalization_from_batches(all, 1, false, mean, sd);
   m.set_normalization(mean, sd);
-  const double err0 = policy_bin_error(m, play, 8, 77);
+
+  Batch ev;  // the evaluation windows (from the episodes trained on, as the baselines see them)
+  nn::Rng ev_rng(77);
+  play.sample_lang_batch(ev, 32, ev_rng);
+  std::vector<int> matched(ev.B), shuffled(ev.B);
+  for (int i = 0; i < ev.B; ++i) {
+    matched[i] = i, shuffled[i] = -1;
+    // the next window of another task (tokens[0] = 1 + task) lends its instruction
+    for (int k = 1; k < ev.B && shuffled[i] < 0; ++k)
+      if (ev.tokens[size_t((i + k) % ev.B) * ev.L] != ev.tokens[size_t(i) * ev.L]) shuffled[i] = (i + k) % ev.B;
+    ASSERT_GE(shuffled[i], 0) << "the evaluation windows must span two tasks";
+  }
+  const double err0 = policy_bin_error(m, ev, matched);
+
+  const int steps = 600;
   double first = 0, last = 0;
-  for (int s = 0; s < 300; ++s) {
+  for (int s = 0; s < steps; ++s) {
     play.sample_goal_batch(g, 16, rng);
     play.sample_lang_batch(l, 16, rng);
     const Batch* bs[2] = {&g, &l};
     const StepResult& r = tr.step(bs, 2);
     ASSERT_TRUE(std::isfinite(r.loss)) << "step " << s;
     if (s < 10) first += r.loss / 10;
-    if (s >= 290) last += r.loss / 10;
+    if (s >= steps - 10) last += r.loss / 10;
   }
-  const double err1 = policy_bin_error(m, play, 8, 77);
-  std::printf("loss %.3f -> %.3f; policy mean |bin error| %.2f -> %.2f\n", first, last, err0, err1);
+  const double err1 = policy_bin_error(m, ev, matched);
+  const double err_wrong_goal = policy_bin_error(m, ev, shuffled);
+
+  // copy: the action is the current pose (state[0,8), on the action grid), quantized as the data.
+  // its error is the distance moved per step (~8 bins for x/y/z, ~25 for the fingers) until the
+  // pose reaches its target.
+  const ActionQuantizer q = SyntheticPlay::quantizer(d.NB);
+  const double err_copy = mean_bin_error(
+      ev, [&](int i, int t, int32_t* bins) { q.quantize(&ev.states[(size_t(i) * ev.T + t) * kStateDim], bins); });
+  // constant: the per-dimension median bin of the evaluated actions (the best constant for |error|)
+  int32_t median[kActionDim];
+  for (int k = 0; k < kActionDim; ++k) {
+    std::vector<int32_t> v;
+    for (int i = 0; i < ev.B; ++i)
+      for (int t = 0; t < ev.lengths[i]; ++t) v.push_back(ev.actions[(size_t(i) * ev.T + t) * kActionDim + k]);
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    median[k] = v[v.size() / 2];
+  }
+  const double err_const = mean_bin_error(ev, [&](int, int, int32_t* bins) { std::copy_n(median, kActionDim, bins); });
+
+  std::printf("loss %.3f -> %.3f; policy mean |bin error| %.2f -> %.2f (another task's instruction %.2f); "
+              "copy %.2f, constant %.2f\n",
+              first, last, err0, err1, err_wrong_goal, err_copy, err_const);
   EXPECT_GT(first, 30.0);
   EXPECT_LT(last, first / 1.4);
   EXPECT_LT(err1, err0 / 2);
-  EXPECT_EQ(tr.steps(), 300);
+  EXPECT_LT(err1, err_copy) << "no better than holding the current pose";
+  EXPECT_LT(err1, err_const) << "no better than a constant action";
+  // another task's instruction is printed, not asserted: on these 16 episodes the state names
+  // the task (the block-field noise tells the episodes apart), so a goal-blind policy can fit
+  // them, and this one nearly is one (measured 2026-12-25: 3.42 -> 3.72 bins with another task's
+  // instruction, 5.59 -> 6.00 on the first step of each window alone; MLP policy 2.20 -> 2.23).
+  // That the policy reads its instruction is shown on real play by `mcil fit-check
+  // --instructions` (docs/learning.md finding 33).
+  EXPECT_EQ(tr.steps(), steps);
   // the normalization is carried in the parameters and not trained
   const auto& p = m.params();
   EXPECT_FLOAT_EQ(p.value(p.id("norm.std"))[3], sd[3]);
@@ -102,7 +160,7 @@ void fits_small_synthetic_dataset(bool mlp_policy) {
 
 TEST_F(ModelTrain, FitsSmallSyntheticDataset) { fits_small_synthetic_dataset(false); }
 
-// model.policy "mlp" (measured: loss 46 -> 27, policy 133 -> 9 bins).
+// model.policy "mlp".
 TEST_F(ModelTrain, MlpPolicyFitsSmallSyntheticDataset) { fits_small_synthetic_dataset(true); }
 
 // an MLP policy has no memory: with a plan from the current observation at every step (replan

@@ -4,7 +4,7 @@
 // every batch received equals the one its (seed, loader, nonce, index) rebuilds; a loader
 // restarted with the same id and seed sends new batches (its restart nonce seeds them), not the
 // ones it sent before; `mcil learn --loaders 2` trains a few steps from two loader processes and
-// finishes.
+// finishes; SIGTERM stops two learner ranks together while one of them waits for its loader.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -20,6 +20,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "model/model.h"
@@ -28,6 +29,7 @@
 #include "proto/config.h"
 #include "replay/batch_builder.h"
 #include "replay/loader.h"
+#include "tests/common/processes.h"
 
 namespace fs = std::filesystem;
 using namespace mcil;
@@ -241,7 +243,10 @@ TEST_F(Loader, TwoLoaderProcessesOneKilledAndRestartedBatchesKeepArrivingIntact)
   // every batch is rebuilt from (seed, loader, restart nonce, index) and compared
   std::map<std::pair<uint32_t, uint64_t>, std::unique_ptr<replay::BatchBuilder>> rebuild;
   std::map<uint32_t, int> count;
-  int mismatches = 0, malformed = 0;
+  // each process sends every dataset's batches with indices 0, 1, 2, ... in order, over one
+  // connection: a duplicate or a gap shows as an index other than the next one expected
+  std::map<std::tuple<uint32_t, uint64_t, std::string>, uint64_t> next_index;
+  int mismatches = 0, malformed = 0, out_of_sequence = 0;
   model::Batch got, want;
   auto receive_until = [&](auto done, Clock::duration limit) {
     const auto until = Clock::now() + limit;
@@ -249,6 +254,13 @@ TEST_F(Loader, TwoLoaderProcessesOneKilledAndRestartedBatchesKeepArrivingIntact)
       const net::BatchView* v = rx.next("", 100);
       if (!v) continue;
       ++count[v->loader_id];
+      uint64_t& expected = next_index[{v->loader_id, v->loader_nonce, std::string(v->dataset)}];
+      if (v->batch_index != expected) {
+        ++out_of_sequence;
+        ADD_FAILURE() << "loader " << v->loader_id << " (nonce " << v->loader_nonce << ") sent " << v->dataset
+                      << " batch " << v->batch_index << " where " << expected << " was next";
+      }
+      expected = v->batch_index + 1;
       if (!replay::batch_from_view(*v, got).empty()) {
         ++malformed;
         continue;
@@ -283,6 +295,11 @@ TEST_F(Loader, TwoLoaderProcessesOneKilledAndRestartedBatchesKeepArrivingIntact)
                                                                            << slurp(log1);
   EXPECT_EQ(mismatches, 0);
   EXPECT_EQ(malformed, 0);
+  EXPECT_EQ(out_of_sequence, 0);
+  std::set<uint64_t> nonces_of_1;
+  for (const auto& [key, n] : next_index)
+    if (std::get<0>(key) == 1) nonces_of_1.insert(std::get<1>(key));
+  EXPECT_EQ(nonces_of_1.size(), 2u) << "loader 1 before and after its restart, each with its own sequence";
   EXPECT_EQ(rx.drops().total(), 0u);
 
   // SIGTERM: a clean exit with a summary line
@@ -400,6 +417,73 @@ TEST_F(Loader, LearnFromTwoLoadersFinishes) {
                &out),
             0);
   EXPECT_NE(out.find("net.learner_ranks"), std::string::npos) << out;
+}
+
+// SIGTERM to a two-rank learner while rank 1 waits for batches (its only loader SIGSTOPped) and
+// rank 0, fed by its own loader, has gone on to the next step: both ranks stop together with a
+// final checkpoint, exit 0, within seconds. This used to hang: rank 1 left the loop while waiting
+// and sat in the closing barrier, rank 0 sat in the step's gradient allreduce.
+TEST_F(Loader, SigtermStopsTwoRanksWhileOneWaitsForItsLoader) {
+  const std::string ep = endpoint("ranks");
+  const std::string ck = (root_ / "ck-ranks").string();
+  const std::string log0 = (root_ / "r0.log").string(), log1 = (root_ / "r1.log").string(),
+                    llog = (root_ / "ranks.log").string();
+  // each loader sees one rank: loader 1 rank 0's endpoint, loader 2 rank 1's
+  const pid_t a = spawn(loader_cmd(ep, 1, "--set net.learner_ranks=1"), log0);
+  const pid_t b = spawn(loader_cmd(ep, 2, "--set net.learner_ranks=1 --set net.batch_endpoint=" + net::rank_endpoint(ep, 1)),
+                        log1);
+  const pid_t learner =
+      spawn("env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
+            "mpirun --oversubscribe -np 2 " +
+                kMcil + " learn --loaders 1 --play " + play() + " --annotations " + ann() + " --checkpoint-dir " + ck +
+                " --steps 1000000 --checkpoint-every 1000000 --log-every 2 --threads 1" + set_flags(ep) +
+                " --set net.learner_ranks=2",
+            llog);
+  const auto stop_all = [&] {
+    for (pid_t p : mcil::testing::pids_with_arg(ck, "learn")) kill(p, SIGKILL);
+    kill_and_reap(learner);
+    kill(b, SIGCONT);
+    kill_and_reap(a);
+    kill_and_reap(b);
+  };
+  // training runs (a metrics row of step 4), then rank 1 starves: its loader stopped, it logs that
+  // it has waited 10 s
+  const auto until = Clock::now() + 120s;
+  int early = 0;
+  bool exited = false;
+  while (slurp(ck + "/metrics.tsv").find("\n4\t") == std::string::npos && Clock::now() < until &&
+         !(exited = waitpid(learner, &early, WNOHANG) == learner))
+    std::this_thread::sleep_for(50ms);
+  if (slurp(ck + "/metrics.tsv").find("\n4\t") == std::string::npos) {
+    stop_all();
+    FAIL() << "the two ranks did not reach step 4" << (exited ? " (mpirun exited)" : "") << ":\n" << slurp(llog);
+  }
+  kill(b, SIGSTOP);
+  const size_t stopped_at = slurp(llog).size();
+  const auto starving = [&] { return slurp(llog).find("no batch of", stopped_at) != std::string::npos; };
+  while (!starving() && Clock::now() < until + 60s) std::this_thread::sleep_for(50ms);
+  const std::vector<pid_t> ranks = mcil::testing::pids_with_arg(ck, "learn");
+  if (!starving() || ranks.size() != 3) {  // mpirun and its 2 ranks
+    stop_all();
+    FAIL() << "rank 1 did not wait for its loader, or not 2 ranks (" << ranks.size() - 1 << "):\n" << slurp(llog);
+  }
+  // as a scheduler stops a job step: SIGTERM to every task (not to mpirun, which would kill the
+  // ranks a moment after passing it on)
+  for (pid_t p : ranks)
+    if (p != learner) kill(p, SIGTERM);
+  const int rc = wait_for(learner, 30000ms);
+  const std::string text = slurp(llog);
+  stop_all();
+  ASSERT_EQ(rc, 0) << (rc < 0 ? "the ranks hung after SIGTERM" : "exit status") << ":\n" << text;
+  EXPECT_NE(text.find("stop signal"), std::string::npos) << text;
+  const size_t at = text.find("final checkpoint: ");
+  ASSERT_NE(at, std::string::npos) << text;
+  const size_t step_at = text.find("(step ", at);
+  ASSERT_NE(step_at, std::string::npos) << text;
+  EXPECT_GE(std::stoll(text.substr(step_at + 6)), 4) << text;
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(ck)) files += e.path().extension() == ".ckpt";
+  EXPECT_EQ(files, 1) << "the stop checkpoint alone (--checkpoint-every is past the run)";
 }
 
 }  // namespace

@@ -376,19 +376,21 @@ int cmd_learn(int argc, char** argv) {
     } else {
       starved = !feed->fill(batches.data(), [&] { return g_stop_signal != 0 || budget_spent(); });
     }
+    step_data_wait_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_data).count();
     // stop on a signal (any rank's), when the wall-time budget is spent, or when rank 0 cannot
     // write the metrics file. Every rank agrees here, before the step's collectives: a rank that
     // stopped on its own while waiting for loaders would leave the others in the allreduce.
-    if (dist.any(starved || g_stop_signal != 0 || budget_spent() || !metrics_error.empty())) {
+    const bool signalled = g_stop_signal != 0, spent = budget_spent();
+    if (dist.any(starved || signalled || spent || !metrics_error.empty())) {
+      // why, over all ranks (a signal or the budget may reach another rank first; a rank starves
+      // only on a signal or the budget)
+      const bool any_signal = dist.any(signalled), any_metrics = dist.any(!metrics_error.empty()),
+                 any_starved = dist.any(starved);
       if (rank == 0)
-        MCIL_LOG(info) << (g_stop_signal            ? "stop signal"
-                           : !metrics_error.empty() ? "metrics write error"
-                           : budget_spent()         ? "time budget"
-                                                    : "another rank's stop")
-                       << (starved ? " while waiting for loaders" : "") << ": stopped at step " << step;
+        MCIL_LOG(info) << (any_signal ? "stop signal" : any_metrics ? "metrics write error" : "time budget")
+                       << (any_starved ? " while waiting for loaders" : "") << ": stopped at step " << step;
       break;
     }
-    step_data_wait_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_data).count();
     data_wait_since_log += step_data_wait_s;
     // with a wall-time budget, the step it will stop at (from this process's speed so far, every
     // 100 steps, rank 0's estimate for all): the lr decay ends there. never rises once lowered.
@@ -489,7 +491,7 @@ int cmd_learn(int argc, char** argv) {
     }
     if (step % tc.checkpoint_every() == 0) save();
   }
-  if (last_written != step) save();  // the stop checkpoint
+  if (last_written != step || last_ckpt.empty()) save();  // the stop checkpoint (step 0 if stopped before any)
   if (pub) pub->after_step(step, acting, true);  // the final parameters, for live evaluators
   if (metrics) {
     if (metrics_error.empty()) metrics_error = metrics_write_error(metrics, metrics_path);

@@ -7,6 +7,7 @@
 // finishes; SIGTERM stops two learner ranks together while one of them waits for its loader.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -59,6 +60,7 @@ int sh(const std::string& cmd, std::string* out = nullptr) {
 pid_t spawn(const std::string& cmd, const std::string& log) {
   const pid_t pid = fork();
   if (pid == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // nothing outlives a test process killed at its timeout
     const std::string line = "exec " + cmd + " > " + log + " 2>&1";
     execl("/bin/sh", "sh", "-c", line.c_str(), static_cast<char*>(nullptr));
     _exit(127);
@@ -439,20 +441,21 @@ TEST_F(Loader, SigtermStopsTwoRanksWhileOneWaitsForItsLoader) {
                 " --steps 1000000 --checkpoint-every 1000000 --log-every 2 --threads 1" + set_flags(ep) +
                 " --set net.learner_ranks=2",
             llog);
+  bool reaped = false;  // mpirun waited for: its pid may be another process's by now
   const auto stop_all = [&] {
     for (pid_t p : mcil::testing::pids_with_arg(ck, "learn")) kill(p, SIGKILL);
-    kill_and_reap(learner);
+    if (!reaped) kill_and_reap(learner);
     kill(b, SIGCONT);
     kill_and_reap(a);
     kill_and_reap(b);
   };
   // training runs (a metrics row of step 4), then rank 1 starves: its loader stopped, it logs that
   // it has waited 10 s
-  const auto until = Clock::now() + 120s;
+  const auto until = Clock::now() + 90s;
   int early = 0;
   bool exited = false;
   while (slurp(ck + "/metrics.tsv").find("\n4\t") == std::string::npos && Clock::now() < until &&
-         !(exited = waitpid(learner, &early, WNOHANG) == learner))
+         !(exited = reaped = waitpid(learner, &early, WNOHANG) == learner))
     std::this_thread::sleep_for(50ms);
   if (slurp(ck + "/metrics.tsv").find("\n4\t") == std::string::npos) {
     stop_all();
@@ -461,17 +464,19 @@ TEST_F(Loader, SigtermStopsTwoRanksWhileOneWaitsForItsLoader) {
   kill(b, SIGSTOP);
   const size_t stopped_at = slurp(llog).size();
   const auto starving = [&] { return slurp(llog).find("no batch of", stopped_at) != std::string::npos; };
-  while (!starving() && Clock::now() < until + 60s) std::this_thread::sleep_for(50ms);
+  while (!starving() && Clock::now() < until + 30s) std::this_thread::sleep_for(50ms);
   const std::vector<pid_t> ranks = mcil::testing::pids_with_arg(ck, "learn");
   if (!starving() || ranks.size() != 3) {  // mpirun and its 2 ranks
     stop_all();
-    FAIL() << "rank 1 did not wait for its loader, or not 2 ranks (" << ranks.size() - 1 << "):\n" << slurp(llog);
+    FAIL() << "rank 1 did not wait for its loader, or not mpirun and 2 ranks (" << ranks.size() << " processes):\n"
+           << slurp(llog);
   }
   // as a scheduler stops a job step: SIGTERM to every task (not to mpirun, which would kill the
   // ranks a moment after passing it on)
   for (pid_t p : ranks)
     if (p != learner) kill(p, SIGTERM);
   const int rc = wait_for(learner, 30000ms);
+  reaped = rc >= 0;
   const std::string text = slurp(llog);
   stop_all();
   ASSERT_EQ(rc, 0) << (rc < 0 ? "the ranks hung after SIGTERM" : "exit status") << ":\n" << text;

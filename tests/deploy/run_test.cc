@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "replay/annotations.h"
+#include "tests/common/processes.h"
 
 namespace {
 
@@ -294,21 +295,6 @@ pid_t spawn_run(const std::vector<std::string>& args, const std::string& log) {
   return pid;
 }
 
-// processes whose command line (NUL-separated arguments) contains `needle` and the argument
-// `arg` (e.g. "learn"), other than `self`.
-int processes_with_arg(const std::string& needle, const std::string& arg, pid_t self) {
-  int n = 0;
-  const std::string word = std::string(1, '\0') + arg + std::string(1, '\0');
-  for (const auto& e : fs::directory_iterator("/proc")) {
-    const std::string name = e.path().filename().string();
-    if (name.find_first_not_of("0123456789") != std::string::npos || std::stoi(name) == self) continue;
-    std::ifstream in(e.path() / "cmdline", std::ios::binary);
-    std::string cmd((std::istreambuf_iterator<char>(in)), {});
-    n += cmd.find(needle) != std::string::npos && cmd.find(word) != std::string::npos;
-  }
-  return n;
-}
-
 std::string slurp(const std::string& path) {
   std::ifstream in(path);
   return std::string((std::istreambuf_iterator<char>(in)), {});
@@ -331,7 +317,7 @@ TEST(Run, SigkillLeavesNoChildRunning) {
   ASSERT_GT(pid, 0);
   // the run, two loaders, the live evaluator, the dashboard and (started last) the learner
   const auto t0 = std::chrono::steady_clock::now();
-  while ((processes_with_arg(d, "learn", ::getpid()) == 0 || processes_mentioning(d, ::getpid()) < 6) &&
+  while ((mcil::testing::pids_with_arg(d, "learn").empty() || processes_mentioning(d, ::getpid()) < 6) &&
          std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180))
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   std::this_thread::sleep_for(std::chrono::seconds(1));  // the children past their start-up

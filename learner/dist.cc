@@ -3,6 +3,7 @@
 #include <mpi.h>
 
 #include <climits>
+#include <cstdlib>
 #include <stdexcept>
 #include <string>
 
@@ -30,6 +31,11 @@ Dist::Dist(int* argc, char*** argv) {
 
 Dist::~Dist() {
   if (owns_) MPI_Finalize();
+}
+
+void Dist::abort(int code) const {
+  MPI_Abort(MPI_COMM_WORLD, code);
+  std::_Exit(code);  // MPI_Abort does not return; in case an implementation does
 }
 
 void Dist::allreduce_mean(float* buf, size_t n) const {

@@ -29,6 +29,9 @@ class Dist {
   // any rank's flag set -> true on all (e.g. "stop now", "loss was not finite").
   bool any(bool flag) const;
   void barrier() const;
+  // ends every rank of the job now (MPI_Abort): for a failure on one rank only, which would
+  // leave the others waiting in a collective (and this one in MPI_Finalize, waiting for them).
+  [[noreturn]] void abort(int code) const;
 
  private:
   int rank_ = 0, size_ = 1;

@@ -103,6 +103,12 @@ void install_stop_handlers() {
   sigaction(SIGINT, &sa, nullptr);
 }
 
+// what every rank throws together (on_all_ranks): each then leaves through MPI_Finalize, which
+// needs them all. Anything else thrown on one rank aborts the job (cmd_learn).
+struct RanksFailed : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
 // runs `fn` on every rank; if it throws on any rank, every rank throws (no rank is left
 // waiting in a collective). the failing rank's own message is kept.
 template <class Fn>
@@ -114,7 +120,7 @@ void on_all_ranks(const Dist& dist, const char* what, Fn&& fn) {
     err = e.what();
   }
   if (dist.any(!err.empty()))
-    throw std::runtime_error(err.empty() ? std::string(what) + " failed on another rank (see its log)" : err);
+    throw RanksFailed(err.empty() ? std::string(what) + " failed on another rank (see its log)" : err);
 }
 
 // test-only fault injection: MCIL_LEARN_TEST_NAN_AT_STEP=N makes rank 0's loss NaN at step N
@@ -123,6 +129,13 @@ int64_t nan_injection_step() {
   const char* s = std::getenv("MCIL_LEARN_TEST_NAN_AT_STEP");
   return s && *s ? std::atoll(s) : -1;
 }
+// test-only fault injection: MCIL_LEARN_TEST_THROW_AT_STEP=N makes the last rank throw after
+// step N, as a failure of one rank alone would (tests/learner checks that the job ends, not hangs).
+int64_t throw_injection_step() {
+  const char* s = std::getenv("MCIL_LEARN_TEST_THROW_AT_STEP");
+  return s && *s ? std::atoll(s) : -1;
+}
+
 // test-only: MCIL_LEARN_TEST_STEP_DELAY_MS=N sleeps N ms per step, so that a test can kill a
 // tiny run between two checkpoints.
 int step_delay_ms() {
@@ -143,6 +156,20 @@ std::string metrics_write_error(std::FILE* f, const std::string& path) {
 
 namespace mcil {
 using namespace mcil::learner;
+
+namespace {
+// the flags of `mcil learn` that are not config fields, parsed before MPI starts (an error in
+// them is one process's, not a rank's)
+struct LearnRun {
+  int64_t log_every, check_every;
+  int keep;
+  std::string metrics_path;
+  int threads;  // OpenMP threads per rank, 0: cores / ranks
+  int loaders;  // 0: batches built in-process
+  bool resume;
+};
+int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& run);
+}  // namespace
 
 // `mcil learn`: data-parallel MCIL training from the play shards and the annotation file.
 int cmd_learn(int argc, char** argv) {
@@ -183,13 +210,39 @@ int cmd_learn(int argc, char** argv) {
   const std::string dir = tc.checkpoint_dir();
   const std::string metrics_path =
       f.str("metrics").empty() ? (std::filesystem::path(dir) / "metrics.tsv").string() : f.str("metrics");
+  const int64_t threads = f.i64("threads"), loaders = f.i64("loaders");
+  if (threads < 0 || threads > 4096) throw FlagError("--threads must be in 0..4096");
+  if (loaders < 0 || loaders > 4096) throw FlagError("--loaders must be in 0..4096");
 
   Dist dist(nullptr, nullptr);
+  try {
+    return train_on_ranks(dist, cfg,
+                          {log_every, check_every, keep, metrics_path, int(threads), int(loaders), f.on("resume")});
+  } catch (const RanksFailed&) {
+    throw;  // every rank is here: MPI_Finalize (the Dist destructor) returns
+  } catch (const std::exception& e) {
+    if (dist.size() == 1) throw;
+    // the other ranks wait in a collective and MPI_Finalize would wait for them: end them all
+    std::fprintf(stderr, "mcil learn: error on rank %d: %s; aborting every rank\n", dist.rank(), e.what());
+    std::fflush(stderr);
+    dist.abort(1);
+  }
+}
+
+namespace {
+
+// the training itself, on every rank (cmd_learn has parsed the flags and the config)
+int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& run) {
+  const proto::TrainConfig& tc = cfg.train();
+  const std::string& dir = tc.checkpoint_dir();
+  const int64_t log_every = run.log_every, check_every = run.check_every;
+  const int keep = run.keep;
+  const std::string& metrics_path = run.metrics_path;
   const int rank = dist.rank(), R = dist.size();
   set_log_tag(R > 1 ? "learner-" + std::to_string(rank) : "learner");
   install_stop_handlers();
   {
-    const int threads = f.i64("threads") > 0 ? int(f.i64("threads")) : std::max(1, omp_get_num_procs() / R);
+    const int threads = run.threads > 0 ? run.threads : std::max(1, omp_get_num_procs() / R);
     omp_set_num_threads(threads);
   }
 
@@ -217,8 +270,7 @@ int cmd_learn(int argc, char** argv) {
   });
   // with --loaders, batches come over the network (replay/loader.h); the builder above still
   // names the datasets and gives the normalization statistics.
-  const int loaders = int(f.i64("loaders"));
-  if (loaders < 0) throw FlagError("--loaders must be >= 0");
+  const int loaders = run.loaders;
   std::unique_ptr<replay::LoaderFeed> feed;
   on_all_ranks(dist, "loader endpoint", [&] {
     if (loaders == 0) return;
@@ -244,7 +296,7 @@ int cmd_learn(int argc, char** argv) {
   on_all_ranks(dist, "resume", [&] {
     if (rank != 0) return;
     const std::vector<std::string> existing = list_checkpoints(dir);
-    if (f.on("resume")) {
+    if (run.resume) {
       // the checkpoint's config against this run's (learner/checkpoints.h: a change that matters,
       // a shape change included, is refused naming the field; steps, budget, paths may change)
       std::optional<Resumed> r;
@@ -281,7 +333,7 @@ int cmd_learn(int argc, char** argv) {
     dist.broadcast(st, sizeof st, 0);
     step = st[0];
     adam->set_t(st[1]);
-    if (!dist.all_equal(param_checksum(*m))) throw std::runtime_error("ranks disagree on the initial parameters");
+    if (!dist.all_equal(param_checksum(*m))) throw RanksFailed("ranks disagree on the initial parameters");
   }
 
   // rank 0 keeps the running average of the parameters (train.ema_decay), from the resumed
@@ -337,7 +389,7 @@ int cmd_learn(int argc, char** argv) {
   for (int k = 0; k < K; ++k) bp[k] = &batches[k];
   StepStats stats;
   nn::Rng plan_rng;
-  const int64_t nan_at = nan_injection_step();
+  const int64_t nan_at = nan_injection_step(), throw_at = throw_injection_step();
   const int delay_ms = step_delay_ms();
   std::string last_ckpt = list_checkpoints(dir).empty() ? "" : list_checkpoints(dir).front();
   int64_t last_written = step;
@@ -435,9 +487,11 @@ int cmd_learn(int argc, char** argv) {
     for (int k = 0; k < K; ++k) mean_terms[k * 2] += stats.terms[k].nll, mean_terms[k * 2 + 1] += stats.terms[k].kl;
     smooth_loss += stats.loss;
     if (pub) pub->after_step(step, acting);
+    if (step == throw_at && rank == R - 1)
+      throw std::runtime_error("test fault after step " + std::to_string(step) + " (MCIL_LEARN_TEST_THROW_AT_STEP)");
 
     if (step % check_every == 0 && !dist.all_equal(param_checksum(*m)))
-      throw std::runtime_error("replicas diverged: parameter checksums differ across ranks at step " +
+      throw RanksFailed("replicas diverged: parameter checksums differ across ranks at step " +
                                std::to_string(step));
     const auto now = std::chrono::steady_clock::now();
     const double elapsed_min = std::chrono::duration<double>(now - t_start).count() / 60.0;
@@ -516,5 +570,7 @@ int cmd_learn(int argc, char** argv) {
   }
   return 0;
 }
+
+}  // namespace
 
 }  // namespace mcil

@@ -3,7 +3,9 @@
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/wire_format_lite.h>
 
+#include <chrono>
 #include <cstring>
+#include <iterator>
 
 #include "common/log.h"
 #include "net/socket_util.h"
@@ -41,6 +43,8 @@ ParamsPublisher::ParamsPublisher(const proto::Config& cfg, std::string sender, s
 ParamsPublisher::~ParamsPublisher() {
   stop_ = true;
   if (thread_.joinable()) thread_.join();
+  // what the thread sent last (the final parameters) goes out before the socket closes
+  xpub_.set(zmq::sockopt::linger, kFinalLingerMs);
 }
 
 void ParamsPublisher::publish(int64_t step, uint64_t layout_hash, std::span<const float> params) {
@@ -67,11 +71,20 @@ void ParamsPublisher::publish(int64_t step, uint64_t layout_hash, std::span<cons
 }
 
 void ParamsPublisher::run() {
+  using Clock = std::chrono::steady_clock;
+  // sndhwm drops a publication for a subscriber whose pipe is still full, and that can be the
+  // newest, which nothing would send again: the latest goes out once more at each of these
+  // delays after it was first sent, unless a newer one has gone out (subscribers skip what they
+  // already have, by sender and seq, before parsing).
+  constexpr std::chrono::milliseconds kResendAfter[] = {std::chrono::milliseconds(1000), std::chrono::milliseconds(4000)};
   std::optional<zmq::message_t> latest;
+  Clock::time_point latest_sent_at;
+  size_t resends_done = std::size(kResendAfter);
   zmq::pollitem_t items[2] = {{xpub_.handle(), 0, ZMQ_POLLIN, 0}, {kick_rx_.handle(), 0, ZMQ_POLLIN, 0}};
-  while (!stop_) {
-    poll_items(items, 2, 50);  // the timeout only bounds shutdown
-    bool resend = false;
+  while (true) {
+    const bool stopping = stop_;  // this round still sends what publish() handed over last
+    poll_items(items, 2, 50);  // the timeout bounds shutdown and the re-sends' lateness
+    bool resend = false, fresh = false;
     zmq::message_t sub;
     while (kick_rx_.recv(sub, zmq::recv_flags::dontwait)) {
     }
@@ -86,14 +99,25 @@ void ParamsPublisher::run() {
       if (pending_) {
         latest = std::move(pending_);
         pending_.reset();
-        resend = true;
+        fresh = true;
       }
     }
-    if (resend && latest) {
+    const Clock::time_point now = Clock::now();
+    if (fresh) {
+      latest_sent_at = now;
+      resends_done = 0;
+    } else if (resends_done < std::size(kResendAfter) && now - latest_sent_at >= kResendAfter[resends_done]) {
+      ++resends_done;
+      resend = true;
+    }
+    if ((fresh || resend) && latest) {
       zmq::message_t copy;
       copy.copy(*latest);  // shares the buffer (reference counted), no 100 MB copy
       if (xpub_.send(copy, zmq::send_flags::dontwait)) ++sent_;
     }
+    // stopping, the last publication (the final parameters: nothing newer will come) still
+    // waits for its first re-send if anyone subscribed; then the thread ends
+    if (stopping && !(joins_ > 0 && latest && resends_done == 0)) break;
   }
 }
 
@@ -117,6 +141,9 @@ const ParamsView* ParamsSubscriber::next(int timeout_ms) {
       EnvelopeView env;
       std::string what;
       Drop d = read_envelope(bytes_of(m), hash_, proto::PARAMS, &env, &what);
+      // a re-send (for a late joiner, or the publisher's delayed ones) repeats the last
+      // publication: skip what we already returned, before parsing its floats again.
+      if (d == Drop::kNone && have_last_ && env.seq == last_seq_ && env.sender == last_sender_) continue;
       if (d == Drop::kNone && !scratch_.ParseFromArray(env.payload.data(), static_cast<int>(env.payload.size()))) {
         d = Drop::kPayload;
         what = "PARAMS from '" + cut_text(env.sender, kMaxNameBytes) + "' does not parse";
@@ -135,8 +162,6 @@ const ParamsView* ParamsSubscriber::next(int timeout_ms) {
         drops_.add(d, what);
         continue;
       }
-      // a re-send for a late joiner repeats the last publication: skip what we already returned.
-      if (have_last_ && env.seq == last_seq_ && env.sender == last_sender_) continue;
       have_last_ = true;
       last_seq_ = env.seq;
       last_sender_ = env.sender;

@@ -3,7 +3,9 @@
 // The publisher binds an XPUB on net.params_endpoint; evaluators connect a SUB with ZMQ_CONFLATE
 // (only the newest message is kept). A background thread sends each publication and re-sends
 // the latest one whenever a new subscriber joins, so a late evaluator gets parameters at once
-// instead of waiting train.publish_every steps.
+// instead of waiting train.publish_every steps, and 1 s and 4 s after it went out unless a newer
+// one has, for a subscriber whose full pipe dropped it. The destructor waits for the first of
+// these (at most 1 s), so the final parameters go out twice too.
 #pragma once
 #include <atomic>
 #include <condition_variable>
@@ -31,7 +33,7 @@ class ParamsPublisher {
   // copies `params` ([count] floats) into one message and hands it to the sending thread; returns
   // without waiting for the network. A publication not yet sent is replaced by a newer one.
   void publish(int64_t step, uint64_t layout_hash, std::span<const float> params);
-  uint64_t sent() const { return sent_.load(); }    // publications put on the wire
+  uint64_t sent() const { return sent_.load(); }    // sends put on the wire, re-sends included
   uint64_t joins() const { return joins_.load(); }  // subscriptions seen (late joiners)
   uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with keys not admitted
   uint64_t auth_refused_keys() const { return curve_.refused_keys(); }  // distinct such keys
@@ -39,6 +41,8 @@ class ParamsPublisher {
 
  private:
   void run();
+  // at destruction, how long ZeroMQ may still spend sending what is queued
+  static constexpr int kFinalLingerMs = 2000;
 
   std::string endpoint_;
   EnvelopeHeader header_;

@@ -25,6 +25,7 @@
 #include "proto/config.h"
 #include "replay/shard.h"
 #include "sim/env.h"
+#include "tests/common/processes.h"
 
 namespace fs = std::filesystem;
 using namespace mcil;
@@ -229,6 +230,22 @@ TEST_F(Learner, TwoRanksStayIdenticalAndCheckpoint) {
   const auto ck = learner::list_checkpoints(d);
   ASSERT_FALSE(ck.empty());
   EXPECT_EQ(load(ck.front()).step, 12);
+}
+
+// an error on one rank alone (here injected on rank 1 after step 6) ends the whole job with the
+// message, within seconds. It used to hang: rank 1 unwound into MPI_Finalize, which waits for
+// every rank, while rank 0 waited for rank 1 in the next step's collective.
+TEST_F(Learner, AnErrorOnOneRankEndsEveryRankWithItsMessage) {
+  std::string out;
+  const std::string d = dir("one-rank-fails");
+  const int rc = sh("timeout -s KILL 60 env MCIL_LEARN_TEST_THROW_AT_STEP=6 " + kMpi + "-np 2 " + learn(d, 100000), &out);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // mpirun's ranks, if any, gone by now
+  const std::vector<pid_t> left = mcil::testing::pids_with_arg(d, "learn");
+  for (pid_t p : left) kill(p, SIGKILL);
+  ASSERT_NE(rc, 137) << "the ranks hung after one failed (killed after 60 s):\n" << out;
+  EXPECT_NE(rc, 0) << out;
+  EXPECT_TRUE(left.empty()) << left.size() << " rank(s) left running";
+  EXPECT_NE(out.find("error on rank 1: test fault after step 6"), std::string::npos) << out;
 }
 
 TEST_F(Learner, SigkillThenResumeGivesTheUninterruptedParameters) {

@@ -321,6 +321,58 @@ TEST(Params, SlowSubscriberSeesTheNewest) {
   EXPECT_EQ(sub.next(200), nullptr) << "nothing after the newest";
 }
 
+// a subscriber that stops reading (a stopped or starved evaluator) while the learner publishes:
+// its pipe fills, the publisher's sndhwm drops what does not fit, the newest among them. Once it
+// reads again it must still get the newest, from the publisher's delayed re-send.
+TEST(Params, SubscriberThatStoppedReadingGetsTheNewestOnceItReads) {
+  auto cfg = test_config("stalled");
+  // a ZeroMQ heartbeat timeout would drop the stalled connection and its reconnect would be sent
+  // the latest as a joiner: keep the connection, as a stall shorter than the timeout does
+  cfg.mutable_net()->set_peer_timeout_ms(60000);
+  ParamsPublisher pub(cfg);
+  zmq::context_t ctx(1);
+  zmq::socket_t stalled(ctx, zmq::socket_type::sub);  // not conflated, one message of room
+  set_common_options(stalled, cfg.net());
+  stalled.set(zmq::sockopt::rcvhwm, 1);
+  stalled.set(zmq::sockopt::subscribe, "");
+  curve_client(stalled, cfg.net(), Channel::kParams);
+  connect_or_throw(stalled, cfg.net().params_endpoint(), "stalled subscriber");
+  const auto join_until = std::chrono::steady_clock::now() + 10s;
+  while (pub.joins() == 0 && std::chrono::steady_clock::now() < join_until) std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(pub.joins(), 1u) << "the subscriber did not join within 10 s";
+  // 8 MB each: more than the socket buffers hold, so three or four of the ten fill every queue
+  std::vector<float> p(2 << 20, 1.f);
+  constexpr int kPublications = 10;
+  // each publication is handed to the sending thread only after the one before went out (sent()
+  // counts re-sends too, but none is due within the loop's first second)
+  for (int s = 1; s <= kPublications; ++s) {
+    const uint64_t before = pub.sent();
+    pub.publish(s, 1, p);
+    const auto until = std::chrono::steady_clock::now() + 10s;
+    while (pub.sent() == before && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(1ms);
+    ASSERT_GT(pub.sent(), before) << "publication " << s << " did not go out within 10 s";
+  }
+  std::vector<int64_t> got;
+  const auto until = std::chrono::steady_clock::now() + 15s;
+  proto::Params params;
+  while ((got.empty() || got.back() != kPublications) && std::chrono::steady_clock::now() < until) {
+    zmq::message_t m;
+    if (!stalled.recv(m, zmq::recv_flags::dontwait)) {
+      std::this_thread::sleep_for(5ms);
+      continue;
+    }
+    EnvelopeView env;
+    std::string what;
+    ASSERT_EQ(read_envelope(bytes_of(m), config_hash(cfg), proto::PARAMS, &env, &what), Drop::kNone) << what;
+    ASSERT_TRUE(params.ParseFromArray(env.payload.data(), static_cast<int>(env.payload.size())));
+    got.push_back(params.step());
+  }
+  ASSERT_FALSE(got.empty()) << "the stalled subscriber got nothing";
+  EXPECT_LT(got.size(), size_t(kPublications)) << "nothing was dropped: the queues held all ten, the test shows nothing";
+  EXPECT_EQ(got.back(), kPublications) << "the newest publication never reached it; it got " << got.size()
+                                       << ", the last step " << got.back();
+}
+
 TEST(Telemetry, LateDashboardGetsMetricsResultsAndHealth) {
   const auto cfg = test_config("telemetry");
   TelemetryPublisher learner(cfg, Stream::kMetrics, "learner", 0);

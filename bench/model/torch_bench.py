@@ -19,7 +19,7 @@ import torch_reference as ref  # noqa: E402
 
 SIZES = {
     # configs/cpu.pbtxt and configs/paper.pbtxt (model + train.batch_sequences, window_max 32)
-    "cpu": dict(mlp_hidden=256, rnn_hidden=256, plan_dim=32, posterior_layers=1, prior_layers=2, policy_layers=1,
+    "cpu": dict(mlp_hidden=512, rnn_hidden=256, plan_dim=32, posterior_layers=1, prior_layers=3, policy_layers=1,
                 vocab_size=512, B=32),
     "paper": dict(mlp_hidden=2048, rnn_hidden=2048, plan_dim=256, posterior_layers=2, prior_layers=4,
                   policy_layers=2, vocab_size=8000, B=64),

@@ -239,8 +239,12 @@ TEST_F(Learner, AnErrorOnOneRankEndsEveryRankWithItsMessage) {
   std::string out;
   const std::string d = dir("one-rank-fails");
   const int rc = sh("timeout -s KILL 60 env MCIL_LEARN_TEST_THROW_AT_STEP=6 " + kMpi + "-np 2 " + learn(d, 100000), &out);
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // mpirun's ranks, if any, gone by now
-  const std::vector<pid_t> left = mcil::testing::pids_with_arg(d, "learn");
+  // mpirun has exited; its ranks, if any are left, get 5 s to go
+  std::vector<pid_t> left = mcil::testing::pids_with_arg(d, "learn");
+  for (int i = 0; i < 100 && !left.empty(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    left = mcil::testing::pids_with_arg(d, "learn");
+  }
   for (pid_t p : left) kill(p, SIGKILL);
   ASSERT_NE(rc, 137) << "the ranks hung after one failed (killed after 60 s):\n" << out;
   EXPECT_NE(rc, 0) << out;

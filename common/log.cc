@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <ctime>
 #include <mutex>
+#include <string>
 
 namespace mcil {
 
@@ -33,6 +34,27 @@ void log_line(std::string_view level, std::string_view msg) {
   std::lock_guard<std::mutex> l(mu());
   std::fprintf(stderr, "[%s] [%s] %.*s%s%.*s\n", ts, tag().c_str(), static_cast<int>(level == "info" ? 0 : level.size()),
                level.data(), level == "info" ? "" : ": ", static_cast<int>(msg.size()), msg.data());
+}
+
+bool LogLimiter::allow(Clock::time_point now) {
+  if (used_ == 0 || now - window_ >= std::chrono::minutes(1)) {
+    window_ = now;
+    used_ = 0;
+  }
+  if (used_ < per_minute_) {
+    ++used_;
+    return true;
+  }
+  ++held_;
+  return false;
+}
+
+std::string LogLimiter::held_back() {
+  if (held_ == 0) return "";
+  std::string s = " (" + std::to_string(held_) + " more such line(s) not logged: at most " + std::to_string(per_minute_) +
+                  " a minute)";
+  held_ = 0;
+  return s;
 }
 
 }  // namespace mcil

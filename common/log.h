@@ -1,5 +1,7 @@
 // one-line logs to stderr: "[time] [component] message". thread-safe.
 #pragma once
+#include <chrono>
+#include <cstdint>
 #include <sstream>
 #include <string>
 #include <string_view>
@@ -24,6 +26,24 @@ class LogStream {
  private:
   std::string_view level_;
   std::ostringstream os_;
+};
+
+// at most `per_minute` lines of one kind a minute, so that a peer cannot flood the log (one line
+// per reconnect, say). Not thread-safe: one per thread that logs them.
+class LogLimiter {
+ public:
+  using Clock = std::chrono::steady_clock;
+  explicit LogLimiter(int per_minute) : per_minute_(per_minute) {}
+  // true: log this line, ending it with held_back(); false: it is counted as held back.
+  bool allow(Clock::time_point now = Clock::now());
+  // "" or " (N more such line(s) not logged: at most M a minute)"; then the count starts again.
+  std::string held_back();
+
+ private:
+  int per_minute_;
+  int used_ = 0;
+  uint64_t held_ = 0;
+  Clock::time_point window_{};
 };
 
 }  // namespace mcil

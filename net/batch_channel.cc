@@ -254,7 +254,7 @@ BatchReceiver::BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions
       datasets_(opt.datasets.empty() ? dataset_names(cfg) : opt.datasets),
       limits_(batch_limits(cfg)),
       hash_(config_hash(cfg)),
-      curve_(ctx_, cfg.net(), {Channel::kBatch}),
+      gate_(ctx_, cfg.net(), {Channel::kBatch}),
       router_(ctx_, zmq::socket_type::router),
       drops_("learner rank " + std::to_string(rank) + " batches"),
       health_(cfg.net().peer_timeout_ms()),
@@ -272,7 +272,7 @@ BatchReceiver::BatchReceiver(const proto::Config& cfg, int rank, ReceiverOptions
   router_.set(zmq::sockopt::rcvhwm, cfg.net().batch_credits() * static_cast<int>(datasets_.size()) + 64);
   // nothing legitimate here is larger than a batch: ZeroMQ refuses (and disconnects) well past it
   router_.set(zmq::sockopt::maxmsgsize, zmq_max_message(max_batch_));
-  curve_.apply(router_, Channel::kBatch);  // admits loader keys only
+  gate_.apply(router_, Channel::kBatch);  // admits loader keys only
   bind_or_throw(router_, endpoint_, "batch receiver");
   endpoint_ = router_.get(zmq::sockopt::last_endpoint);  // the real port when bound to tcp://host:*
   stash_.resize(datasets_.size());
@@ -367,8 +367,10 @@ bool BatchReceiver::recv_one() {
   const bool new_name = health_.heard(sender, now);
   if (route == routes_.end()) {
     // a loader we have not granted yet (new, restarted, or we restarted): full credit.
-    MCIL_LOG(info) << "learner rank " << rank_ << ": " << sender << (new_name ? " connected" : " reconnected")
-                   << ", granting " << cfg_.net().batch_credits() << " credits per dataset";
+    if (connection_log_.allow(now))
+      MCIL_LOG(info) << "learner rank " << rank_ << ": " << sender << (new_name ? " connected" : " reconnected")
+                     << ", granting " << cfg_.net().batch_credits() << " credits per dataset"
+                     << connection_log_.held_back();
     Route r;
     r.last = now;
     r.credit.assign(datasets_.size(), 0);
@@ -478,9 +480,10 @@ void BatchReceiver::note_nonce(const std::string& sender, uint64_t nonce, int64_
     if (!p.host.empty()) s += " on " + p.host;
     return s;
   };
-  if (ev == NonceTable::Event::kRestart)
+  if (ev == NonceTable::Event::kRestart && connection_log_.allow(now))
     MCIL_LOG(info) << "learner rank " << rank_ << ": " << sender << " restarted (" << who(self) << "; before: "
-                   << who(other) << "): a new process, whose batches come from a new sampling stream";
+                   << who(other) << "): a new process, whose batches come from a new sampling stream"
+                   << connection_log_.held_back();
   else if (ev == NonceTable::Event::kDuplicate)
     MCIL_LOG(warn) << "learner rank " << rank_ << ": two processes send as " << sender << " at once (" << who(other)
                    << ", and " << who(self) << "): give every loader its own --loader-id (their batches are "

@@ -19,6 +19,7 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "common/log.h"
 #include "net/curve.h"
 #include "net/health.h"
 #include "net/wire.h"
@@ -125,8 +126,9 @@ class BatchReceiver {
   std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }  // loaders as last heard
   int alive_loaders() const { return health_.alive_count(); }
   size_t stashed() const;  // received, not yet taken (bounded by loaders x datasets x credits)
-  uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with keys not admitted
-  uint64_t auth_refused_keys() const { return curve_.refused_keys(); }  // distinct such keys
+  uint64_t auth_refused() const { return gate_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t auth_refused_keys() const { return gate_.refused_keys(); }  // distinct such keys
+  const ServerGate& gate() const { return gate_; }  // its connection counts and refusals
   // a known sender name heard with a new restart nonce (a restarted loader; logged at info).
   uint64_t restarts() const { return nonces_.restarts(); }
   // pairs of processes found alive together under one sender name (two loaders with one id;
@@ -165,13 +167,15 @@ class BatchReceiver {
   BatchLimits limits_;
   uint64_t hash_;
   zmq::context_t ctx_{1};
-  CurveServer curve_;  // before router_: its ZAP handler must outlive the socket
+  ServerGate gate_;  // before router_: its ZAP handler must outlive the socket
   zmq::socket_t router_;
   EnvelopeHeader header_;
   proto::Credit credit_;
   DropCounter drops_;
   PeerTable health_;
   NonceTable nonces_;
+  // connect, reconnect and restart lines: 30 a minute, so connection churn cannot flood the log
+  LogLimiter connection_log_{30};
   size_t max_batch_ = 0;                                                               // max_batch_bytes(cfg_)
   std::map<std::string, Route, std::less<>> routes_;                                  // routing ids that got credit
   std::vector<std::deque<Item>> stash_;                                               // per dataset, in arrival order

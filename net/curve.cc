@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <cctype>
+#include <cstring>
 #include <filesystem>
 #include <iterator>
 #include <system_error>
@@ -86,86 +87,167 @@ std::set<std::string> role_keys(const fs::path& dir, const std::string& role) {
 
 const ChannelRoles& channel_roles(Channel c) { return kChannels[static_cast<int>(c)]; }
 
-CurveServer::CurveServer(zmq::context_t& ctx, const proto::NetConfig& n, std::initializer_list<Channel> channels) {
-  if (n.curve_key_dir().empty()) return;
-  const auto dir = dir_of(n);
+ServerGate::ServerGate(zmq::context_t& ctx, const proto::NetConfig& n, std::initializer_list<Channel> channels)
+    : ctx_(ctx), curve_(!n.curve_key_dir().empty()), max_connections_(n.max_connections()) {
   for (Channel c : channels) {
-    const ChannelRoles& r = channel_roles(c);
     Served& s = served_[static_cast<int>(c)];
-    s.secret = read_key(dir / (std::string(r.server) + ".secret"));
-    s.allowed = role_keys(dir, r.client);
     s.on = true;
+    if (!curve_) continue;
+    const ChannelRoles& r = channel_roles(c);
+    s.secret = read_key(dir_of(n) / (std::string(r.server) + ".secret"));
+    s.allowed = role_keys(dir_of(n), r.client);
   }
   // the ZAP endpoint must exist before a CURVE socket of this context binds, or libzmq admits all.
   zap_ = zmq::socket_t(ctx, zmq::socket_type::rep);
   zap_.set(zmq::sockopt::linger, 0);
   zap_.bind("inproc://zeromq.zap.01");
-  enabled_ = true;
   thread_ = std::thread([this] { run(); });
 }
 
-CurveServer::~CurveServer() {
+ServerGate::~ServerGate() {
   stop_ = true;
   if (thread_.joinable()) thread_.join();
 }
 
-void CurveServer::apply(zmq::socket_t& s, Channel c) const {
-  if (!enabled_) return;
-  const Served& sv = served_[static_cast<int>(c)];
+void ServerGate::apply(zmq::socket_t& s, Channel c) {
+  const int ci = static_cast<int>(c);
+  const Served& sv = served_[ci];
   if (!sv.on)
-    throw NetError(std::string("CURVE: the ") + channel_roles(c).name +
-                   " socket's keys were not loaded (a CurveServer made for other sockets)");
-  s.set(zmq::sockopt::curve_server, 1);
-  s.set(zmq::sockopt::curve_secretkey, sv.secret);
+    throw NetError(std::string("the ") + channel_roles(c).name +
+                   " socket is not one of this gate's (a ServerGate made for other sockets)");
+  // the domain makes libzmq ask the ZAP handler for every handshake, the NULL mechanism's too.
   s.set(zmq::sockopt::zap_domain, channel_roles(c).domain);
+  s.set(zmq::sockopt::handshake_ivl, kHandshakeMs);
+  if (curve_) {
+    s.set(zmq::sockopt::curve_server, 1);
+    s.set(zmq::sockopt::curve_secretkey, sv.secret);
+  }
+  const std::string ep = std::string("inproc://mcil-gate-monitor-") + channel_roles(c).name;
+  if (zmq_socket_monitor(s.handle(), ep.c_str(), ZMQ_EVENT_ACCEPTED | ZMQ_EVENT_DISCONNECTED) != 0)
+    throw NetError("cannot monitor the " + std::string(channel_roles(c).name) + " socket's connections: " +
+                   zmq_strerror(zmq_errno()));
+  Monitor m{c, zmq::socket_t(ctx_, zmq::socket_type::pair)};
+  m.pair.set(zmq::sockopt::linger, 0);
+  m.pair.set(zmq::sockopt::rcvhwm, 0);  // no event is dropped: a lost disconnect would leak a place
+  m.pair.connect(ep);
+  std::lock_guard<std::mutex> l(mu_);
+  added_.push_back(std::move(m));
 }
 
-void CurveServer::run() {
-  zmq::pollitem_t item{zap_.handle(), 0, ZMQ_POLLIN, 0};
+// takes every connection event queued so far. A connection's ACCEPTED event is sent before its
+// handshake starts, so a ZAP request that follows a drain finds its connection's fd recorded.
+void ServerGate::drain_monitors() {
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    for (Monitor& m : added_) monitors_.push_back(std::move(m));
+    added_.clear();
+  }
+  const auto now = Clock::now();
+  for (Monitor& m : monitors_) {
+    const int ci = static_cast<int>(m.channel);
+    std::vector<zmq::message_t> ev;
+    while (true) {
+      ev.clear();
+      if (!zmq::recv_multipart(m.pair, std::back_inserter(ev), zmq::recv_flags::dontwait)) break;
+      if (ev.empty() || ev[0].size() != 6) continue;
+      uint16_t event;
+      uint32_t fd;  // the connection's fd, for both events
+      std::memcpy(&event, ev[0].data(), 2);
+      std::memcpy(&fd, static_cast<const char*>(ev[0].data()) + 2, 4);
+      if (event == ZMQ_EVENT_ACCEPTED) open_[ci][static_cast<int>(fd)] = now;
+      if (event == ZMQ_EVENT_DISCONNECTED) open_[ci].erase(static_cast<int>(fd));
+    }
+    admitted_count_[ci] = admitted(ci, now);
+  }
+}
+
+size_t ServerGate::admitted(int ci, Clock::time_point now) {
+  const auto counted_after = std::chrono::milliseconds(kCountedAfterMs);
+  auto& recent = admissions_[ci];
+  while (!recent.empty() && now - recent.front() > counted_after) recent.pop_front();
+  size_t old = 0;
+  for (const auto& [fd, since] : open_[ci]) old += now - since > counted_after;
+  return old + recent.size();
+}
+
+std::pair<const char*, std::string> ServerGate::decide(const std::vector<zmq::message_t>& req) {
+  // ZAP 1.0 request: version, request id, domain, address, identity, mechanism, credentials...
+  if (req.size() < 6) return {"400", "malformed ZAP request"};
+  int ci = -1;
+  for (int c = 0; c < kChannelCount; ++c)
+    if (served_[c].on && req[2].to_string_view() == kChannels[c].domain) ci = c;
+  if (ci < 0) {
+    ++refused_;
+    if (logged_.size() < 1000 && logged_.insert("domain " + req[2].to_string()).second)
+      MCIL_LOG(warn) << "refused a client from " << req[3].to_string_view() << " on ZAP domain '"
+                     << cut_text(req[2].to_string(), 64) << "', which no socket here serves";
+    return {"400", "unknown ZAP domain"};
+  }
+  const ChannelRoles& roles = kChannels[ci];
+  const std::string_view mechanism = req[5].to_string_view();
+  if (curve_) {
+    if (mechanism != "CURVE" || req.size() < 7 || req[6].size() != 32) return {"400", "malformed ZAP request"};
+    char z85[41] = {0};
+    zmq_z85_encode(z85, static_cast<const uint8_t*>(req[6].data()), 32);
+    if (served_[ci].allowed.count(z85) == 0) {
+      ++refused_;
+      // say so once per key (at most 1000 keys): a client may be refused many times.
+      if (logged_.size() < 1000 && logged_.insert(z85).second) {
+        ++refused_keys_;
+        MCIL_LOG(warn) << "CURVE: refused a client of the " << roles.name << " socket from "
+                       << req[3].to_string_view() << " with key " << z85 << ": only " << roles.client
+                       << " keys are admitted there (a " << roles.client << " key of its own goes in net.curve_key_dir/"
+                       << roles.client << ".<name>.pub)";
+      }
+      return {"400", std::string("client key is not a ") + roles.client + " key"};
+    }
+  } else if (mechanism != "NULL") {
+    return {"400", "malformed ZAP request"};
+  }
+  drain_monitors();
+  const auto now = Clock::now();
+  const size_t in = admitted(ci, now);
+  if (in >= static_cast<size_t>(max_connections_)) {
+    ++over_cap_;
+    ++cap_unlogged_;
+    if (now >= next_cap_log_) {
+      MCIL_LOG(warn) << "refused " << cap_unlogged_ << " handshake(s) on the " << roles.name << " socket (the latest from "
+                     << req[3].to_string_view() << "): " << in << " connections are in, net.max_connections is "
+                     << max_connections_ << " (a refused client tries again every ~" << kHandshakeMs / 1000
+                     << " s; at most one such line a minute)";
+      cap_unlogged_ = 0;
+      next_cap_log_ = now + std::chrono::minutes(1);
+    }
+    return {"300", "too many connections"};
+  }
+  admissions_[ci].push_back(now);
+  admitted_count_[ci] = in + 1;
+  return {"200", "OK"};
+}
+
+void ServerGate::run() {
   std::vector<zmq::message_t> req;
   while (!stop_) {
+    // the monitors are drained on every wake-up too, so a quiet gate's counts stay current.
+    zmq::pollitem_t item{zap_.handle(), 0, ZMQ_POLLIN, 0};
     poll_items(&item, 1, 50);
+    drain_monitors();
     if (!(item.revents & ZMQ_POLLIN)) continue;
     req.clear();
     if (!zmq::recv_multipart(zap_, std::back_inserter(req), zmq::recv_flags::dontwait)) continue;
-    // ZAP 1.0 request: version, request id, domain, address, identity, mechanism, credentials...
-    bool ok = false;
-    std::string why = "malformed ZAP request";
-    if (req.size() >= 7 && req[5].to_string_view() == "CURVE" && req[6].size() == 32) {
-      const Served* sv = nullptr;
-      const ChannelRoles* roles = nullptr;
-      for (int c = 0; c < kChannelCount; ++c)
-        if (served_[c].on && req[2].to_string_view() == kChannels[c].domain) {
-          sv = &served_[c];
-          roles = &kChannels[c];
-        }
-      char z85[41] = {0};
-      zmq_z85_encode(z85, static_cast<const uint8_t*>(req[6].data()), 32);
-      ok = sv && sv->allowed.count(z85) > 0;
-      if (!ok) {
-        ++refused_;
-        why = sv ? std::string("client key is not a ") + roles->client + " key" : "unknown ZAP domain";
-        // a refused client retries its handshake forever: say so once per key (at most 1000 keys).
-        if (logged_.size() < 1000 && logged_.insert(z85).second) {
-          ++refused_keys_;
-          if (sv)
-            MCIL_LOG(warn) << "CURVE: refused a client of the " << roles->name << " socket from "
-                           << req[3].to_string_view() << " with key " << z85 << ": only " << roles->client
-                           << " keys are admitted there (a " << roles->client
-                           << " key of its own goes in net.curve_key_dir/" << roles->client << ".<name>.pub)";
-          else
-            MCIL_LOG(warn) << "CURVE: refused a client from " << req[3].to_string_view() << " on ZAP domain '"
-                           << req[2].to_string_view() << "', which no socket here serves";
-        }
-      }
-    }
+    const auto [status, why] = decide(req);
     const std::string id = req.size() >= 2 ? req[1].to_string() : "";
     zap_.send(zmq::str_buffer("1.0"), zmq::send_flags::sndmore);
     zap_.send(zmq::buffer(id), zmq::send_flags::sndmore);
-    zap_.send(zmq::buffer(std::string(ok ? "200" : "400")), zmq::send_flags::sndmore);
-    zap_.send(zmq::buffer(std::string(ok ? "OK" : why)), zmq::send_flags::sndmore);
+    zap_.send(zmq::buffer(std::string(status)), zmq::send_flags::sndmore);
+    zap_.send(zmq::buffer(why), zmq::send_flags::sndmore);
     zap_.send(zmq::str_buffer(""), zmq::send_flags::sndmore);
     zap_.send(zmq::str_buffer(""));
+  }
+  monitors_.clear();
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    added_.clear();
   }
   zap_.close();
 }

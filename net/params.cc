@@ -19,7 +19,7 @@ using pb::io::CodedOutputStream;
 
 ParamsPublisher::ParamsPublisher(const proto::Config& cfg, std::string sender, std::string endpoint)
     : endpoint_(endpoint.empty() ? cfg.net().params_endpoint() : std::move(endpoint)),
-      curve_(ctx_, cfg.net(), {Channel::kParams}),
+      gate_(ctx_, cfg.net(), {Channel::kParams}),
       xpub_(ctx_, zmq::socket_type::xpub) {
   header_.config_hash = config_hash(cfg);
   header_.sender = std::move(sender);
@@ -28,7 +28,7 @@ ParamsPublisher::ParamsPublisher(const proto::Config& cfg, std::string sender, s
   xpub_.set(zmq::sockopt::xpub_verbose, 1);
   // a slow evaluator drops publications instead of growing our memory (they are latest-wins).
   xpub_.set(zmq::sockopt::sndhwm, 2);
-  curve_.apply(xpub_, Channel::kParams);  // admits evaluator keys only
+  gate_.apply(xpub_, Channel::kParams);  // admits evaluator keys only
   bind_or_throw(xpub_, endpoint_, "params publisher");
   kick_rx_ = zmq::socket_t(ctx_, zmq::socket_type::pair);
   kick_tx_ = zmq::socket_t(ctx_, zmq::socket_type::pair);

@@ -35,8 +35,9 @@ class ParamsPublisher {
   void publish(int64_t step, uint64_t layout_hash, std::span<const float> params);
   uint64_t sent() const { return sent_.load(); }    // sends put on the wire, re-sends included
   uint64_t joins() const { return joins_.load(); }  // subscriptions seen (late joiners)
-  uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with keys not admitted
-  uint64_t auth_refused_keys() const { return curve_.refused_keys(); }  // distinct such keys
+  uint64_t auth_refused() const { return gate_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t auth_refused_keys() const { return gate_.refused_keys(); }  // distinct such keys
+  const ServerGate& gate() const { return gate_; }  // its connection counts and refusals
   const std::string& endpoint() const { return endpoint_; }
 
  private:
@@ -47,7 +48,7 @@ class ParamsPublisher {
   std::string endpoint_;
   EnvelopeHeader header_;
   zmq::context_t ctx_{1};
-  CurveServer curve_;
+  ServerGate gate_;
   zmq::socket_t xpub_;
   zmq::socket_t kick_tx_, kick_rx_;  // inproc pair: publish() wakes the sending thread at once
   std::thread thread_;

@@ -171,7 +171,7 @@ void TelemetryPublisher::beat_loop() {
 TelemetryCollector::TelemetryCollector(const proto::Config& cfg, std::string metrics_endpoint,
                                        std::string results_endpoint)
     : hash_(config_hash(cfg)),
-      curve_(ctx_, cfg.net(), {Channel::kMetrics, Channel::kResults}),
+      gate_(ctx_, cfg.net(), {Channel::kMetrics, Channel::kResults}),
       metrics_(ctx_, zmq::socket_type::sub),
       results_(ctx_, zmq::socket_type::sub),
       drops_("telemetry collector"),
@@ -184,8 +184,8 @@ TelemetryCollector::TelemetryCollector(const proto::Config& cfg, std::string met
     s->set(zmq::sockopt::maxmsgsize, zmq_max_message(kMaxControlBytes));
     s->set(zmq::sockopt::subscribe, "");
   }
-  curve_.apply(metrics_, Channel::kMetrics);
-  curve_.apply(results_, Channel::kResults);
+  gate_.apply(metrics_, Channel::kMetrics);
+  gate_.apply(results_, Channel::kResults);
   bind_or_throw(metrics_, metrics_endpoint.empty() ? cfg.net().metrics_endpoint() : metrics_endpoint,
                 "telemetry collector (metrics)");
   bind_or_throw(results_, results_endpoint.empty() ? cfg.net().results_endpoint() : results_endpoint,

@@ -106,8 +106,9 @@ class TelemetryCollector {
   std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }
   int alive() const { return health_.alive_count(); }
   const DropCounter& drops() const { return drops_; }
-  uint64_t auth_refused() const { return curve_.refused(); }  // CURVE handshakes with keys not admitted
-  uint64_t auth_refused_keys() const { return curve_.refused_keys(); }  // distinct such keys
+  uint64_t auth_refused() const { return gate_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t auth_refused_keys() const { return gate_.refused_keys(); }  // distinct such keys
+  const ServerGate& gate() const { return gate_; }  // its connection counts and refusals
 
  private:
   // parses `m`, received on `stream`'s socket, into t_; false (counted in drops_) if refused.
@@ -115,7 +116,7 @@ class TelemetryCollector {
 
   uint64_t hash_;
   zmq::context_t ctx_{1};
-  CurveServer curve_;            // before the sockets: its ZAP handler must outlive them
+  ServerGate gate_;            // before the sockets: its ZAP handler must outlive them
   zmq::socket_t metrics_, results_;
   int next_socket_ = 0;          // which socket is read first next time (neither starves the other)
   Telemetry t_;

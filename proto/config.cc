@@ -379,6 +379,7 @@ void validate_config(const proto::Config& c) {
   if (n.batch_credits() < 1 || n.batch_credits() > 1024) bad("net.batch_credits", "must be in 1..1024");
   if (n.heartbeat_ms() < 10 || n.heartbeat_ms() > 60000) bad("net.heartbeat_ms", "must be in 10..60000");
   if (n.peer_timeout_ms() <= n.heartbeat_ms()) bad("net.peer_timeout_ms", "must be larger than net.heartbeat_ms");
+  if (n.max_connections() < 1 || n.max_connections() > 65536) bad("net.max_connections", "must be in 1..65536");
   if (n.max_message_mb() < 1 || n.max_message_mb() > 2047) bad("net.max_message_mb", "must be in 1..2047 (messages are parsed with 31-bit sizes)");
   const auto& e = c.eval();
   if (e.evaluators() <= 0 || e.evaluators() > 256) bad("eval.evaluators", "must be in 1..256");

@@ -310,6 +310,25 @@ TEST_F(Live, EvaluatorsFollowTheLearnerSurviveAKillAndALateJoinerTakesAShare) {
   EXPECT_NE(slurp(path("eval-c.log")).find("params step"), std::string::npos);
 }
 
+// a full disk under the results file (a link to /dev/full): the first failed append stops the
+// round's workers and the evaluator exits 1 naming the file, while the learner trains on.
+TEST_F(Live, AFailedResultsAppendStopsTheEvaluatorNamingTheFile) {
+  const std::string res = path("full-results.jsonl");
+  fs::create_symlink("/dev/full", res);
+  const pid_t learner =
+      start(learn(path("full-ckpt"), 100000, 20, 1000), path("full-learn.log"), "MCIL_LEARN_TEST_STEP_DELAY_MS=20");
+  const pid_t ev = start(live_eval(0, res), path("full-eval.log"));
+  const int rc = wait_exit(ev, 90);
+  const std::string log = slurp(path("full-eval.log"));
+  EXPECT_EQ(rc, 1) << log;
+  EXPECT_NE(log.find("cannot append to the results file " + res + ": No space left on device"), std::string::npos)
+      << log;
+  EXPECT_NE(log.find("live evaluator stopped"), std::string::npos) << log;
+  EXPECT_TRUE(alive(learner)) << slurp(path("full-learn.log")).substr(0, 3000);
+  ::kill(learner, SIGTERM);
+  EXPECT_EQ(wait_exit(learner, 30), 0) << slurp(path("full-learn.log")).substr(0, 3000);
+}
+
 TEST_F(Live, BadLiveFlagsAreRefused) {
   std::string out;
   EXPECT_NE(sh(kMcil + " eval --live --checkpoint x.ckpt", &out), 0);

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -459,6 +460,57 @@ TEST(Limits, TenThousandSenderNamesLeaveThePeerTableAtItsCap) {
   EXPECT_EQ(take_from(rx, "play_goal", 1, 5), 5) << "the genuine loader should keep delivering";
   stop = true;
   loader.join();
+}
+
+// the batch socket at net.max_connections 2: of four clients two are heard, the other two are
+// refused at their handshakes (over_cap counts them; libzmq retries them every ~5 s), one of them
+// gets in once an admitted client has closed (counted free up to kCountedAfterMs later) and the
+// fourth does not; with every client closed the socket counts no connection.
+TEST(Limits, ConnectionsPastTheCapAreRefusedUntilOneCloses) {
+  auto cfg = test_config("cap", {"net.max_connections=2"});
+  cfg.mutable_net()->set_peer_timeout_ms(60000);  // nobody becomes replaceable while the test runs
+  BatchReceiver rx(cfg, 0);
+  zmq::context_t ctx(1);
+  std::vector<zmq::socket_t> clients;
+  for (int i = 0; i < 4; ++i) clients.push_back(raw_socket(ctx, zmq::socket_type::dealer, rx.endpoint()));
+  auto beat = [&] {  // a heartbeat from every open client (queued while refused), then the rank reads
+    for (size_t i = 0; i < clients.size(); ++i)
+      if (clients[i])
+        (void)clients[i].send(zmq::buffer(heartbeat(cfg, "client-" + std::to_string(i), 100 + i)),
+                              zmq::send_flags::dontwait);
+    rx.poll(20);
+  };
+  auto heard = [&] {
+    std::set<std::string> s;
+    for (const auto& p : rx.peers()) s.insert(p.sender());
+    return s;
+  };
+  const auto retries = std::chrono::milliseconds(4 * ServerGate::kCountedAfterMs);  // a few retries' time
+  auto until = Clock::now() + retries;
+  while ((heard().size() < 2 || rx.gate().over_cap() < 2) && Clock::now() < until) beat();
+  for (int i = 0; i < 100; ++i) beat();  // two seconds more: nobody else gets in
+  const std::set<std::string> first = heard();
+  ASSERT_EQ(first.size(), 2u);
+  EXPECT_GE(rx.gate().over_cap(), 2u) << "both other clients should have been refused";
+  EXPECT_EQ(rx.gate().refused(), 0u) << "no key was refused: CURVE is off";
+  EXPECT_EQ(rx.gate().connections(Channel::kBatch), 2u);
+
+  clients[std::stoi(first.begin()->substr(7))].close();
+  const uint64_t refused_before = rx.gate().over_cap();
+  until = Clock::now() + retries;
+  while (heard().size() < 3 && Clock::now() < until) beat();
+  const std::set<std::string> second = heard();
+  EXPECT_EQ(second.size(), 3u) << "no waiting client took the closed one's place";
+  for (const std::string& name : first) EXPECT_EQ(second.count(name), 1u) << name;
+  until = Clock::now() + std::chrono::milliseconds(ServerGate::kCountedAfterMs);
+  while (Clock::now() < until) beat();  // the fourth client retries at least once more
+  EXPECT_EQ(heard().size(), 3u) << "the fourth client got in past the cap";
+  EXPECT_GT(rx.gate().over_cap(), refused_before) << "the fourth client stopped retrying";
+
+  for (auto& c : clients) c.close();
+  until = Clock::now() + retries;
+  while (rx.gate().connections(Channel::kBatch) > 0 && Clock::now() < until) rx.poll(20);
+  EXPECT_EQ(rx.gate().connections(Channel::kBatch), 0u) << "closed connections still counted";
 }
 
 // a flood at one learner rank: 2,000 valid batches past the connection's credit, 200 oversized

@@ -71,6 +71,8 @@ TEST(Config, BadValuesAreNamed) {
   expect_error({"eval.weights=mean"}, "eval.weights");
   expect_error({"model.obs=lidar"}, "model.obs");
   expect_error({"net.batch_endpoint=localhost"}, "net.batch_endpoint");
+  expect_error({"net.max_connections=0"}, "net.max_connections");
+  expect_error({"net.max_connections=70000"}, "net.max_connections");
   expect_error({"sim.pixels=maybe"}, "sim.pixels");
   expect_error({"model=3"}, "model");
   expect_error({"nonsense"}, "nonsense");

@@ -20,6 +20,7 @@
 
 #include "replay/annotations.h"
 #include "tests/common/processes.h"
+#include "tests/common/run_mcil.h"
 
 namespace {
 
@@ -185,7 +186,8 @@ TEST(Run, RefusesPlayCollectedWithOtherSettings) {
                           " --set collect.hours=0.01 --set collect.play_speed=1.5 --set replay.play_dir=" + d +
                           "/play --set replay.annotations=" + d + "/ann.bin --dir " + d + "/run" + joined(endpoint_sets(d)) +
                           " > " + d + "/log.txt 2>&1";
-  EXPECT_NE(std::system(cmd.c_str()), 0);
+  // exit 1 (collect's refusal, reported by run), not a crash: a signal reads as 128 + it
+  EXPECT_EQ(mcil::testing::run_shell(cmd).rc, 1);
   std::ifstream log(d + "/log.txt");
   std::string text((std::istreambuf_iterator<char>(log)), {});
   EXPECT_NE(text.find("collected with other settings"), std::string::npos) << text;
@@ -503,10 +505,16 @@ TEST(Run, RestrictedCollectsPlayAndDemonstrationsAnnotatesTrainsAndEvaluates) {
   fs::remove_all(dir);
 }
 
+// each refused with exit 1 and its reason (a crash by a signal would read as 128 + it).
 TEST(Run, BadFlagsAreRefused) {
-  EXPECT_NE(std::system(MCIL_BINARY_DIR "/mcil run --minutes -1 > /dev/null 2>&1"), 0);
-  EXPECT_NE(std::system(MCIL_BINARY_DIR "/mcil run --ranks 0 > /dev/null 2>&1"), 0);
-  EXPECT_NE(std::system(MCIL_BINARY_DIR "/mcil run --set model.nope=1 > /dev/null 2>&1"), 0);
+  const std::pair<const char*, const char*> cases[] = {{"run --minutes -1", "--minutes must be positive"},
+                                                       {"run --ranks 0", "--ranks must be in 1..64"},
+                                                       {"run --set model.nope=1", "model.nope"}};
+  for (const auto& [args, reason] : cases) {
+    const auto r = mcil::testing::run_mcil(args);
+    EXPECT_EQ(r.rc, 1) << args << ": " << r.out;
+    EXPECT_NE(r.out.find(reason), std::string::npos) << args << ": " << r.out;
+  }
 }
 
 }  // namespace

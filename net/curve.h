@@ -88,7 +88,6 @@ class ServerGate {
   // timeout, a monitor of its connections, and CURVE server options when keys are set. Throws
   // NetError for a channel not given to the constructor. Owner thread only.
   void apply(zmq::socket_t& s, Channel c);
-  bool curve() const { return curve_; }
   uint64_t refused() const { return refused_.load(); }            // handshakes from keys not admitted
   uint64_t refused_keys() const { return refused_keys_.load(); }  // distinct such keys (at most 1000 counted)
   uint64_t over_cap() const { return over_cap_.load(); }          // handshakes refused past net.max_connections

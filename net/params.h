@@ -37,7 +37,6 @@ class ParamsPublisher {
   uint64_t joins() const { return joins_.load(); }  // subscriptions seen (late joiners)
   uint64_t auth_refused() const { return gate_.refused(); }  // CURVE handshakes with keys not admitted
   uint64_t auth_refused_keys() const { return gate_.refused_keys(); }  // distinct such keys
-  const ServerGate& gate() const { return gate_; }  // its connection counts and refusals
   const std::string& endpoint() const { return endpoint_; }
 
  private:

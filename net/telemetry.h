@@ -108,7 +108,6 @@ class TelemetryCollector {
   const DropCounter& drops() const { return drops_; }
   uint64_t auth_refused() const { return gate_.refused(); }  // CURVE handshakes with keys not admitted
   uint64_t auth_refused_keys() const { return gate_.refused_keys(); }  // distinct such keys
-  const ServerGate& gate() const { return gate_; }  // its connection counts and refusals
 
  private:
   // parses `m`, received on `stream`'s socket, into t_; false (counted in drops_) if refused.

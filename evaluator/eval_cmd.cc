@@ -482,8 +482,12 @@ int cmd_results(int argc, char** argv) {
         "gives one PNG each, named <png without .png>-step<S>.png, or <png without .png>-<I>.png (I: the "
         "checkpoint's index in the file, from 0) when two share a step; FILE may be a pipe (/dev/stdin)");
   f.add_bool("standard", "print the standard benchmark's table (per eval seed and pooled, Wilson intervals)");
+  f.add_bool("stages",
+             "after each table, the paper's chains by stage: per task, success as the first stage and at a later "
+             "stage and the sequences it ended; per length, the sequences by stages done");
   if (!f.parse(argc, argv)) return 0;
-  if (f.positional().size() != 1) throw FlagError("usage: mcil results FILE [--png out.png] [--standard]");
+  if (f.positional().size() != 1) throw FlagError("usage: mcil results FILE [--png out.png] [--standard] [--stages]");
+  if (f.on("standard") && f.on("stages")) throw FlagError("--stages goes with the per-checkpoint table, not --standard");
   if (f.on("standard")) {
     int lost = 0;
     const auto rows = eval::standard_rows(eval::read_results(f.positional()[0]), &lost);
@@ -514,6 +518,7 @@ int cmd_results(int argc, char** argv) {
   for (size_t i = 0; i < summaries.size(); ++i) {
     if (i) std::printf("\n");
     std::printf("%s", eval::format_table(summaries[i]).c_str());
+    if (f.on("stages")) std::printf("%s", eval::format_chain_stages(summaries[i]).c_str());
     if (png.empty()) continue;
     if (summaries.size() == 1) {
       draw_tasks_chart(chart_input, png, nullptr, 0);

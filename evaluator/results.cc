@@ -278,6 +278,28 @@ double ChainCell::mean() const {
   return s / static_cast<double>(scores.size());
 }
 
+namespace {
+// a chain by the paper's protocol, stage by stage up to its first failure (the episode ended there)
+void add_stages(const EpisodeRecord& r, Summary& s) {
+  const size_t N = r.tasks.size();
+  size_t done = 0;
+  while (done < N) {
+    StageCell& c = s.chain_stages[r.tasks[done]];
+    const bool ok = r.success[done];
+    (done == 0 ? c.first_n : c.later_n) += 1;
+    (done == 0 ? c.first_ok : c.later_ok) += ok ? 1 : 0;
+    if (!ok) {
+      ++c.ended;
+      break;
+    }
+    ++done;
+  }
+  auto& counts = s.stages_done[static_cast<int>(N)];
+  counts.resize(N + 1);
+  ++counts[done];
+}
+}  // namespace
+
 std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs) {
   std::vector<Summary> out;
   auto find = [&](const EpisodeRecord& r) -> Summary& {
@@ -313,6 +335,7 @@ std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs) {
       c.stages_ok += ok;
       c.stages += static_cast<int>(r.success.size());
       c.scores.push_back(static_cast<double>(ok) / static_cast<double>(r.success.size()));
+      if (r.chain_protocol == "paper") add_stages(r, s);
     }
   }
   return out;
@@ -387,6 +410,38 @@ std::string format_table(const Summary& s) {
     o << buf;
   }
   if (s.lost) o << "lost episodes: " << s.lost << " (evaluator died while running them)\n";
+  return o.str();
+}
+
+std::string format_chain_stages(const Summary& s) {
+  if (s.chains.empty()) return "";
+  std::ostringstream o;
+  char buf[256];
+  o << "chain stages by task (the paper's protocol, Chain-";
+  for (auto it = s.chains.begin(); it != s.chains.end(); ++it) o << (it == s.chains.begin() ? "" : "/") << it->first;
+  o << " pooled): success as the first stage, at a later stage (the stages before it done), and the sequences "
+       "it ended\n";
+  std::snprintf(buf, sizeof buf, "%-16s %21s %21s %6s\n", "task", "first stage", "later stage", "ended");
+  o << buf;
+  auto cell = [](int ok, int n) {
+    char c[32];
+    if (n == 0) return std::string("-");
+    std::snprintf(c, sizeof c, "%5.1f%% %5d/%-5d", 100.0 * ok / n, ok, n);
+    return std::string(c);
+  };
+  for (int t = 0; t < sim::kNumTasks; ++t) {
+    const auto it = s.chain_stages.find(std::string(sim::task_name(static_cast<sim::Task>(t))));
+    if (it == s.chain_stages.end()) continue;
+    const StageCell& c = it->second;
+    std::snprintf(buf, sizeof buf, "%-16s %21s %21s %6d\n", it->first.c_str(), cell(c.first_ok, c.first_n).c_str(),
+                  cell(c.later_ok, c.later_n).c_str(), c.ended);
+    o << buf;
+  }
+  for (const auto& [len, counts] : s.stages_done) {
+    o << "Chain-" << len << " sequences by stages done:";
+    for (size_t k = 0; k < counts.size(); ++k) o << (k ? ", " : " ") << k << ": " << counts[k];
+    o << "\n";
+  }
   return o.str();
 }
 

@@ -104,6 +104,12 @@ struct ChainCell {
   int stages_ok = 0, stages = 0;
   double mean() const;
 };
+// a task as a stage of the paper's chains (every length pooled): as the first stage (from the
+// neutral start) and at a later stage (reached: every stage before it done), and how many
+// sequences it ended (their first failed stage).
+struct StageCell {
+  int first_ok = 0, first_n = 0, later_ok = 0, later_n = 0, ended = 0;
+};
 // one table per (method, param_step, param_version, starts), in the order first seen.
 struct Summary {
   std::string method, param_version;
@@ -112,6 +118,8 @@ struct Summary {
   std::map<std::string, TaskCell> tasks;  // by task name
   std::map<int, ChainCell> chains;        // by length, the paper's protocol
   std::map<int, ChainCell> chains_continue;  // by length, the continue protocol (not the paper's)
+  std::map<std::string, StageCell> chain_stages;  // by task name, the paper's protocol
+  std::map<int, std::vector<int>> stages_done;    // by length: sequences that did 0, 1, .., N stages
   int lost = 0;
 };
 std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs);
@@ -119,6 +127,10 @@ std::vector<Summary> summarize(const std::vector<EpisodeRecord>& recs);
 // the paper-style table: per-task success % (k/n) [95% CI], Multi-18 average, Chain-N scores;
 // beside each task, the other tasks its failed episodes did most often ("failed: grasp_lift 12").
 std::string format_table(const Summary& s);
+// the paper's chains by stage (`mcil results --stages`): per task, success as the first stage and
+// at a later stage and the sequences it ended; per length, how many sequences did 0..N stages.
+// empty when `s` has no chains by the paper's protocol.
+std::string format_chain_stages(const Summary& s);
 // charts (per-task bars, Chain-N, learning curves) are drawn by evaluator/plots.py (matplotlib);
 // `mcil results --png` runs it.
 

@@ -12,13 +12,29 @@
 namespace mcil::actors {
 namespace {
 
-// the starts of `mcil skills --seed 1`: start i of task k uses seed 1 * 1000003 + k * 10007 + i
-// (actors/skills_cmd.cc). sim/README.md reports 100.0% of its 900 starts (50 per task) at
-// collect.play_speed 1 and at 2 (the default), docs/learning.md finding 26 360/360 of the first
-// 20 per task at 1, 1.5 and 2; README: "18 skills at 100% over 50 starts each".
+// the starts of `mcil skills --seed S`: start i of task k uses seed S * 1000003 + k * 10007 + i
+// (actors/skills_cmd.cc). sim/README.md reports 100.0% of seed 1's 900 starts (50 per task) at
+// collect.play_speed 1 and at 2 (the default), and of seed 2's at speed 1, where at speed 2 one
+// sweep start fails (kKnownFailures); docs/learning.md finding 26 360/360 of the first 20 per task
+// at 1, 1.5 and 2; README: "18 skills at 100% over 50 starts each".
 constexpr int kTableStarts = 50;
-uint64_t table_start(sim::Task task, int i) {
-  return 1ull * 1000003ull + static_cast<uint64_t>(task) * 10007ull + static_cast<uint64_t>(i);
+uint64_t table_start(uint64_t table_seed, sim::Task task, int i) {
+  return table_seed * 1000003ull + static_cast<uint64_t>(task) * 10007ull + static_cast<uint64_t>(i);
+}
+
+// the one start of both tables at both speeds that fails (sweep, table seed 2, speed 2; found
+// 2026-12-25, sim/README.md). a known failure that starts to succeed fails the test too, so that
+// the docs are updated.
+struct KnownFailure {
+  sim::Task task;
+  float speed;
+  uint64_t seed;
+};
+constexpr KnownFailure kKnownFailures[] = {{sim::Task::kSweep, 2.0f, 2150124}};
+bool known_failure(sim::Task task, float speed, uint64_t seed) {
+  for (const KnownFailure& k : kKnownFailures)
+    if (k.task == task && k.speed == speed && k.seed == seed) return true;
+  return false;
 }
 
 class SkillTest : public ::testing::TestWithParam<int> {};
@@ -30,19 +46,25 @@ TEST_P(SkillTest, SolvesItsTaskFromValidStarts) {
   proto::SimConfig cfg;  // the defaults are the cpu config's sim settings `mcil skills` ran with
   sim::Env env(sim::Scene::load(cfg), cfg);
   std::vector<float> states, actions;
-  for (const float speed : {1.0f, 2.0f}) {
-    int ok = 0;
-    std::string failed;
-    for (int i = 0; i < kTableStarts; ++i) {
-      const uint64_t seed = table_start(task, i);
-      const bool s = run_demo(env, task, seed, states, actions, speed);
-      ok += s;
-      if (!s) failed += " " + std::to_string(seed);
-      EXPECT_EQ(states.size() / sim::kStateDim, actions.size() / sim::kActionDim);
-      EXPECT_GT(actions.size(), 0u);
-      EXPECT_LE(actions.size() / sim::kActionDim, 300u);
+  for (const uint64_t table_seed : {1ull, 2ull}) {
+    for (const float speed : {1.0f, 2.0f}) {
+      int ok = 0, expected = kTableStarts;
+      std::string failed;
+      for (int i = 0; i < kTableStarts; ++i) {
+        const uint64_t seed = table_start(table_seed, task, i);
+        const bool s = run_demo(env, task, seed, states, actions, speed);
+        const bool known = known_failure(task, speed, seed);
+        expected -= known ? 1 : 0;
+        if (known) EXPECT_FALSE(s) << "the known failure from seed " << seed << " succeeds now: update sim/README.md";
+        ok += s && !known;
+        if (!s && !known) failed += " " + std::to_string(seed);
+        EXPECT_EQ(states.size() / sim::kStateDim, actions.size() / sim::kActionDim);
+        EXPECT_GT(actions.size(), 0u);
+        EXPECT_LE(actions.size() / sim::kActionDim, 300u);
+      }
+      EXPECT_EQ(ok, expected) << sim::task_name(task) << " (table seed " << table_seed << ") at speed " << speed
+                                  << " failed from seed(s)" << failed;
     }
-    EXPECT_EQ(ok, kTableStarts) << sim::task_name(task) << " at speed " << speed << " failed from seed(s)" << failed;
   }
 }
 
@@ -97,11 +119,11 @@ TEST(Skills, FasterTempoShortensTheLongTasksAndStillSolvesThem) {
   for (sim::Task task : {sim::Task::kGraspLift, sim::Task::kPutInShelf, sim::Task::kSweep, sim::Task::kPullOutShelf}) {
     size_t steps_1 = 0, steps_fast = 0;
     int ok_fast = 0;
-    // starts of the table, which docs/learning.md finding 26 measured at 1.5 too (all succeed)
+    // starts of the seed-1 table, which docs/learning.md finding 26 measured at 1.5 too (all succeed)
     for (int k = 0; k < 4; ++k) {
-      run_demo(env, task, table_start(task, k), states, actions, 1.0f);
+      run_demo(env, task, table_start(1, task, k), states, actions, 1.0f);
       steps_1 += actions.size() / sim::kActionDim;
-      ok_fast += run_demo(env, task, table_start(task, k), states, actions, 1.5f);
+      ok_fast += run_demo(env, task, table_start(1, task, k), states, actions, 1.5f);
       steps_fast += actions.size() / sim::kActionDim;
     }
     EXPECT_EQ(ok_fast, 4) << sim::task_name(task) << ": every start succeeds at speed 1.5 too";

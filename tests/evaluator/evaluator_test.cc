@@ -420,6 +420,41 @@ TEST(Runner, FailedStageRecordsWhatWasDoneInstead) {
     EXPECT_THROW(record_from_json(head + bad, "f:1"), std::runtime_error) << bad;
 }
 
+// `mcil results --stages`: a chain by the paper's protocol counts each stage up to its first
+// failure (the episode ended there); the continue protocol's chains and Multi-18 do not count.
+TEST(Results, ChainStagesCountEachTaskUpToTheFirstFailure) {
+  auto chain = [](const std::string& tasks, const std::string& success, const char* protocol) {
+    return record_from_json(R"({"format":1,"episode":0,"method":"lang","kind":"chain","chain_protocol":")" +
+                                std::string(protocol) + R"(","tasks":[)" + tasks + R"(],"success":[)" + success + "]}",
+                            "t:1");
+  };
+  std::vector<EpisodeRecord> recs = {
+      chain(R"("open_drawer","push_red","close_drawer")", "true,false,false", "paper"),
+      chain(R"("push_red","open_drawer")", "false,false", "paper"),
+      chain(R"("push_red","open_drawer")", "true,true", "paper"),
+      chain(R"("open_drawer","push_red")", "false,true", "continue"),
+      record_from_json(R"({"format":1,"episode":1,"method":"lang","kind":"multi","tasks":["push_red"],)"
+                       R"("success":[false]})",
+                       "t:2")};
+  const auto sum = summarize(recs);
+  ASSERT_EQ(sum.size(), 1u);
+  const auto& st = sum[0].chain_stages;
+  ASSERT_EQ(st.size(), 2u) << "close_drawer was never reached";
+  const StageCell drawer = st.at("open_drawer"), red = st.at("push_red");
+  EXPECT_EQ(std::vector<int>({drawer.first_ok, drawer.first_n, drawer.later_ok, drawer.later_n, drawer.ended}),
+            std::vector<int>({1, 1, 1, 1, 0}));
+  EXPECT_EQ(std::vector<int>({red.first_ok, red.first_n, red.later_ok, red.later_n, red.ended}),
+            std::vector<int>({1, 2, 0, 1, 2}));
+  EXPECT_EQ(sum[0].stages_done.at(2), std::vector<int>({1, 0, 1}));
+  EXPECT_EQ(sum[0].stages_done.at(3), std::vector<int>({0, 1, 0, 0}));
+  const std::string t = format_chain_stages(sum[0]);
+  EXPECT_NE(t.find("Chain-2/3 pooled"), std::string::npos) << t;
+  EXPECT_NE(t.find("push_red             50.0%     1/2          0.0%     0/1          2"), std::string::npos) << t;
+  EXPECT_NE(t.find("Chain-2 sequences by stages done: 0: 1, 1: 0, 2: 1"), std::string::npos) << t;
+  EXPECT_NE(t.find("Chain-3 sequences by stages done: 0: 0, 1: 1, 2: 0, 3: 0"), std::string::npos) << t;
+  EXPECT_EQ(format_chain_stages(summarize({recs.back()})[0]), "") << "no chains: nothing to print";
+}
+
 // an untrained checkpoint, its scene and env, and one test-instruction episode per task
 struct Untrained {
   TrainedModel tm = load_trained_model(write_untrained("untrained.ckpt"));

@@ -221,8 +221,8 @@ def table1(cells):
             "10 episodes per task and seed, Chain-N by the paper's protocol), 95% intervals (Wilson over "
             "episodes; Chain-N a bootstrap over sequences) of each training seed, bold the mean over seeds. "
             "The paper: its Table 1's state-input rows, ± its confidence interval over 3 training seeds; its "
-            "models are the 2048-unit LMP on the 7-hour play set, ours the `cpu` config's 256 units on 4 hours "
-            "of scripted play, 36,000 steps.\n\n")
+            "models are the 2048-unit LMP on the 7-hour play set, ours the `cpu` config's (goal encoders "
+            "and prior 512 units wide, 256-unit LSTMs) on 4 hours of scripted play, 36,000 steps.\n\n")
     text += table(["method (config)", "training seeds", "Multi-18, ours", "Multi-18, paper (states)",
                    "Chain-4, ours", "Chain-4, paper (states)"], rows)
     text += "\nEvery row of the standard benchmark, mean over the training seeds run:\n\n"

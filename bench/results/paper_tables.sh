@@ -58,12 +58,12 @@ add_cell() {
   results+=("$6") bases+=("$7") logs+=("$8") minutes+=("$9") commands+=("${10}")
 }
 
-# the run directory of a method's seed; the cpu seeds are the runs already in docs/runs/README.md
+# the run directory of a method's seed; the cpu seeds are the default's runs in docs/runs/README.md
+# (pr512-S: README Results)
 run_dir() {
   local method=$1 seed=$2
   case "$method/$seed" in
-    cpu/1) echo runs/st36 ;;
-    cpu/*) echo "runs/s36-$seed" ;;
+    cpu/*) echo "runs/pr512-$seed" ;;
     *) echo "runs/${method}36-$seed" ;;
   esac
 }
@@ -86,11 +86,9 @@ add_train() {
   cmd="./deploy/run-local.sh"
   [ "$method" = cpu ] || cmd="$cmd --config $method"
   cmd="$cmd --dir $dir --dashboard plain"
-  if [ "$method" = cpu ] && [ "$seed" = 1 ]; then
-    cmd="$cmd --minutes 55 --set train.steps=36000"  # runs/st36's command (36,000 is the default now)
-  elif [ "$method" != cpu ]; then
-    cmd="$cmd --minutes $NEW_RUN_MINUTES"
-  fi
+  # every method to the same 36,000 steps: the default's 45-minute budget stopped pr512-1 and
+  # pr512-2 at 35,746 and 35,304 steps, which this command resumes to 36,000 and scores again
+  cmd="$cmd --minutes $NEW_RUN_MINUTES"
   local sf
   sf=$(seed_flags "$seed" "$demos")
   [ -n "$sf" ] && cmd="$cmd $sf"
@@ -123,7 +121,7 @@ for n in 250 1000 5000 10000; do
   add_cell "lang/$tag" lang "LangLfP" 1 "$n" "$dir/results.summary.json" "" "$dir/run.log" 50 \
     "./deploy/run-local.sh --dir $dir --dashboard plain --minutes $NEW_RUN_MINUTES --set train.max_annotations=$n"
 done
-# "all" annotated windows is table1/cpu/s1 (runs/st36): the page takes it from there.
+# "all" annotated windows is table1/cpu/s1 (runs/pr512-1): the page takes it from there.
 # each after_task episode first runs another task's scripted skill (up to 300 steps) in the evaluator
 add_multi18 starts langbc "LangBC" 1 test after_task starts-after_task 6
 add_multi18 starts cpu "LangLfP" 1 test after_task starts-after_task 6

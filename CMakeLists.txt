@@ -26,6 +26,18 @@ if(MCIL_NATIVE)
 endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# CI builds with warnings as errors (.ci/run: MCIL_WERROR=1 deploy/test.sh); off by default, so a
+# newer compiler's new warning does not stop a user's build.
+option(MCIL_WERROR "treat compiler warnings as errors" OFF)
+if(MCIL_WERROR)
+  add_compile_options(-Werror)
+  # GCC 12's own AVX-512 intrinsics (`__m512 __Y = __Y;` in _mm512_undefined_ps)
+  # trip -Wuninitialized and -Wmaybe-uninitialized when Eigen's GEMM packing inlines them under
+  # -march=native on an AVX-512 machine: printed, not errors, with GCC 12.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    add_compile_options(-Wno-error=uninitialized -Wno-error=maybe-uninitialized)
+  endif()
+endif()
 # every Eigen user (nn/, lang/use/, ...) instantiates Eigen's products with the same stack limit,
 # so single-threaded products keep their blocks on the stack (no malloc in a training step).
 add_compile_definitions(EIGEN_STACK_ALLOCATION_LIMIT=2097152)

@@ -102,8 +102,8 @@ void PlayAgent::act(const float* s, float* a) {
   std::copy(s, s + kProprioDim, a);  // nothing wanted to move: hold still this step
 }
 
-bool run_demo(Env& env, Task task, uint64_t seed, std::vector<float>& states, std::vector<float>& actions,
-              float speed, const std::function<void(float*)>& perturb) {
+bool run_demo(Env& env, Task task, uint64_t seed, std::vector<float>& states, std::vector<float>& actions, float speed,
+              const std::function<void(float*)>& perturb) {
   constexpr int max_steps = 300;
   Rng rng(seed);
   float start[kStateDim], s[kStateDim], a[kActionDim];

@@ -42,7 +42,7 @@ int cmd_skills(int argc, char** argv) {
     double steps = 0;
     for (int64_t i = 0; i < starts; ++i) {
       ok += actors::run_demo(env, t, base + static_cast<uint64_t>(t) * 10007ull + i, states, actions,
-                            cfg.collect().play_speed());
+                             cfg.collect().play_speed());
       steps += static_cast<double>(actions.size() / sim::kActionDim);
     }
     total_ok += ok;

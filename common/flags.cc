@@ -108,14 +108,17 @@ bool Flags::given(const std::string& name) const { return values_.count(name) > 
 
 std::string Flags::help() const {
   std::ostringstream os;
-  os << "usage: mcil " << command_ << " [flags]" << "\n\n" << summary_ << "\n\nflags:\n";
+  os << "usage: mcil " << command_ << " [flags]"
+     << "\n\n"
+     << summary_ << "\n\nflags:\n";
   for (const auto& n : order_) {
     const Spec& s = specs_.at(n);
     os << "  --" << n << (s.is_bool ? "" : " VALUE") << "\n      " << s.help;
     if (!s.is_bool && !s.def.empty()) os << " (default: " << s.def << ")";
     os << "\n";
   }
-  if (config_flags_) os << "  --set path.to.field=value\n      override a config field (repeatable), e.g. --set model.rnn_hidden=512\n";
+  if (config_flags_)
+    os << "  --set path.to.field=value\n      override a config field (repeatable), e.g. --set model.rnn_hidden=512\n";
   return os.str();
 }
 

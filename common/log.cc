@@ -32,8 +32,9 @@ void log_line(std::string_view level, std::string_view msg) {
   char ts[32];
   std::strftime(ts, sizeof ts, "%H:%M:%S", &tm);
   std::lock_guard<std::mutex> l(mu());
-  std::fprintf(stderr, "[%s] [%s] %.*s%s%.*s\n", ts, tag().c_str(), static_cast<int>(level == "info" ? 0 : level.size()),
-               level.data(), level == "info" ? "" : ": ", static_cast<int>(msg.size()), msg.data());
+  std::fprintf(stderr, "[%s] [%s] %.*s%s%.*s\n", ts, tag().c_str(),
+               static_cast<int>(level == "info" ? 0 : level.size()), level.data(), level == "info" ? "" : ": ",
+               static_cast<int>(msg.size()), msg.data());
 }
 
 bool LogLimiter::allow(Clock::time_point now) {
@@ -51,8 +52,8 @@ bool LogLimiter::allow(Clock::time_point now) {
 
 std::string LogLimiter::held_back() {
   if (held_ == 0) return "";
-  std::string s = " (" + std::to_string(held_) + " more such line(s) not logged: at most " + std::to_string(per_minute_) +
-                  " a minute)";
+  std::string s = " (" + std::to_string(held_) + " more such line(s) not logged: at most " +
+                  std::to_string(per_minute_) + " a minute)";
   held_ = 0;
   return s;
 }

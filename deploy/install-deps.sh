@@ -15,6 +15,7 @@ PKGS=(
   ffmpeg  # mcil render/interact --video (MP4, libx264) and ffprobe for their tests
   python3-torch libopenblas0-openmp
   python3-yaml python3-matplotlib shellcheck
+  clang-format  # deploy/check-format.sh (CI): the tree in .clang-format's style
   pybind11-dev python3-dev python3-numpy python3-pytest
   ca-certificates openssl  # deploy/fetch-encoder.sh: npm over https, the integrity check
 )

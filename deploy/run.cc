@@ -31,8 +31,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <csignal>
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <string>
@@ -40,13 +40,13 @@
 
 #include "common/flags.h"
 #include "common/log.h"
-#include "learner/checkpoints.h"
 #include "lang/annotator.h"
+#include "learner/checkpoints.h"
 #include "net/curve.h"
+#include "proto/config.h"
 #include "replay/annotations.h"
 #include "replay/batch_builder.h"
 #include "replay/shard.h"
-#include "proto/config.h"
 
 namespace mcil {
 
@@ -215,9 +215,9 @@ void set_aside_stale_annotations(const proto::Config& cfg, const std::string& pl
     fs::rename(ann, aside);
   } else if (have_min != want_min || have_max != want_max) {
     const std::string aside = ann + ".frames" + std::to_string(have_min) + "-" + std::to_string(have_max);
-    MCIL_LOG(warn) << "run: " << ann << " holds windows of " << have_min << ".." << have_max << " frames, this config needs "
-                   << want_min << ".." << want_max << " (train.window_min/max x model.control_stride); moved it to "
-                   << aside << " and annotating anew";
+    MCIL_LOG(warn) << "run: " << ann << " holds windows of " << have_min << ".." << have_max
+                   << " frames, this config needs " << want_min << ".." << want_max
+                   << " (train.window_min/max x model.control_stride); moved it to " << aside << " and annotating anew";
     fs::rename(ann, aside);
   }
 }
@@ -268,8 +268,10 @@ int cmd_run(int argc, char** argv) {
   // LangBC's config says "demos" for a plain `mcil collect`, Restricted LangLfP needs both kinds).
   const replay::DataNeeds needs = replay::data_needs(cfg);
   if (needs.play && needs.demos && same_dir(play, demos))
-    throw ConfigError("run: config " + cfg.name() + " trains on play and on demonstrations, but replay.play_dir and "
-                      "replay.demo_dir are the same directory (" + play + "); give each its own");
+    throw ConfigError("run: config " + cfg.name() +
+                      " trains on play and on demonstrations, but replay.play_dir and "
+                      "replay.demo_dir are the same directory (" +
+                      play + "); give each its own");
   {
     std::string what;
     auto add = [&](const std::string& s) { what += (what.empty() ? "" : ", ") + s; };
@@ -380,17 +382,17 @@ int cmd_run(int argc, char** argv) {
     const std::string ranks_set = "net.learner_ranks=" + std::to_string(ranks);
     learn.insert(learn.end(), {"--loaders", std::to_string(n), "--set", ranks_set});
     for (int k = 0; k < n; ++k) {
-      std::vector<std::string> loader = with_common({exe, "loader", "--loader-id", std::to_string(k), "--set", ranks_set});
+      std::vector<std::string> loader =
+          with_common({exe, "loader", "--loader-id", std::to_string(k), "--set", ranks_set});
       loader.insert(loader.end(), data_flags.begin(), data_flags.end());
       loader_pids.push_back(spawn_logged(loader, logs.empty() ? "" : logs + "loader-" + std::to_string(k) + ".log"));
     }
   }
   std::vector<pid_t> side_pids;  // live evaluators, then the dashboard
   for (int e = 0; e < live_evaluators; ++e) {
-    std::vector<std::string> ev =
-        with_common({exe, "eval", "--live", "--id", std::to_string(e), "--evaluators", "1", "--episodes-per-task",
-                     f.str("live-episodes-per-task"), "--every-steps", f.str("live-every-steps"), "--results",
-                     dir + "/live-results.jsonl"});
+    std::vector<std::string> ev = with_common({exe, "eval", "--live", "--id", std::to_string(e), "--evaluators", "1",
+                                               "--episodes-per-task", f.str("live-episodes-per-task"), "--every-steps",
+                                               f.str("live-every-steps"), "--results", dir + "/live-results.jsonl"});
     ev.insert(ev.begin(), {"nice", "-n", "10"});  // training keeps the cores it needs; evaluation takes the rest
     side_pids.push_back(spawn_logged(ev, logs.empty() ? "" : logs + "eval-live-" + std::to_string(e) + ".log"));
   }
@@ -416,7 +418,8 @@ int cmd_run(int argc, char** argv) {
   // --method auto (eval's default): the method the checkpoint's model was trained for
   // (eval::default_method): lang for cpu, langbc, restricted and mcil (a scratch language encoder),
   // pretrained for transfer, goal_state for lfp (no language encoder at all).
-  std::vector<std::string> eval = with_common({exe, "eval", "--checkpoint", ckpts.front(), "--results", dir + "/results.jsonl"});
+  std::vector<std::string> eval =
+      with_common({exe, "eval", "--checkpoint", ckpts.front(), "--results", dir + "/results.jsonl"});
   if (!f.str("episodes-per-task").empty())
     eval.insert(eval.end(), {"--episodes-per-task", f.str("episodes-per-task")});
   else

@@ -38,9 +38,10 @@ std::vector<StandardRow> standard_rows(const std::vector<EpisodeRecord>& recs, i
   int n_lost = 0;
   for (const auto& r : recs)
     if (r.starts != "neutral")
-      throw std::runtime_error("the standard table is of neutral starts; these results hold episodes with "
-                               "\"starts\": \"" + r.starts + "\" (mcil eval --starts " + r.starts +
-                               "): table them with mcil results FILE, without --standard");
+      throw std::runtime_error(
+          "the standard table is of neutral starts; these results hold episodes with "
+          "\"starts\": \"" +
+          r.starts + "\" (mcil eval --starts " + r.starts + "): table them with mcil results FILE, without --standard");
   for (const auto& r : recs)
     if (r.method != recs[0].method || r.param_step != recs[0].param_step || r.param_version != recs[0].param_version)
       throw std::runtime_error("the standard table is of one checkpoint; these results hold " + recs[0].method + " " +

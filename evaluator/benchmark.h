@@ -35,10 +35,10 @@ std::vector<EpisodeSpec> standard_work_list(bool with_people);
 // one row of the table: successes / trials per eval seed and pooled (Multi-18: episodes; Chain-N:
 // stages).
 struct StandardRow {
-  std::string name;  // "Multi-18 (test)", "Multi-18 (people)", "Chain-2", ...
+  std::string name;                                  // "Multi-18 (test)", "Multi-18 (people)", "Chain-2", ...
   std::map<uint64_t, std::pair<int, int>> per_seed;  // eval seed -> (ok, n)
   int ok = 0, n = 0;
-  int sequences = 0;                   // chains: sequences per seed
+  int sequences = 0;                    // chains: sequences per seed
   std::vector<double> sequence_scores;  // chains: done / N of every sequence, all seeds
   double rate() const { return n ? static_cast<double>(ok) / n : 0.0; }
   Interval interval95() const;  // Wilson over episodes, or a bootstrap over sequences for chains

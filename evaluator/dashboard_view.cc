@@ -607,8 +607,7 @@ void plot(TextGrid& g, int x, int y, int w, int h, const Series& s, int64_t x1) 
 
 // the Multi-18 success of each version in one row under the plot, in its columns (by step over
 // [0, x1]), on the sparkline ramp from 0% '_' to 100% '#'.
-void success_row(TextGrid& g, int x, int y, int w, const std::vector<std::pair<int64_t, double>>& curve,
-                 int64_t x1) {
+void success_row(TextGrid& g, int x, int y, int w, const std::vector<std::pair<int64_t, double>>& curve, int64_t x1) {
   static const char kRamp[] = "_.,:-=+*#";
   constexpr int kLevels = sizeof kRamp - 1;
   const int pw = w - kLabel;

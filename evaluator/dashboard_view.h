@@ -123,8 +123,8 @@ class DashboardModel {
 
   // what histories brought (the plain mode's "history:" line).
   struct HistoryStats {
-    uint64_t metrics = 0, points = 0;  // MetricHistory messages, their points
-    uint64_t versions = 0, skipped = 0;  // ResultHistory messages counted, and not (results here already)
+    uint64_t metrics = 0, points = 0;             // MetricHistory messages, their points
+    uint64_t versions = 0, skipped = 0;           // ResultHistory messages counted, and not (results here already)
     int64_t first_step = -1, first_version = -1;  // the earliest of each (-1: none)
     uint64_t messages() const { return metrics + versions + skipped; }
   };

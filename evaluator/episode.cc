@@ -226,8 +226,7 @@ class PolicyAgent : public Agent {
       : tm_(tm),
         method_(method),
         emb_(emb),
-        policy_(*tm.model,
-                model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
+        policy_(*tm.model, model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
                 policy_options(tm.cfg)) {
     const auto& d = tm.model->dims();
     auto need = [&](model::GoalKind k, const char* what) {

@@ -63,11 +63,11 @@ StartScheme start_scheme_from_name(const std::string&);
 struct EpisodeSpec {
   int index = 0;  // position in the work list
   EpisodeKind kind = EpisodeKind::kMulti;
-  std::vector<sim::Task> tasks;           // 1 for Multi-18, N for Chain-N
-  std::vector<std::string> instructions;  // one per stage
-  uint64_t seed = 0;                      // start state and agent sampling
-  std::string instruction_set;            // Instructions::source the instructions came from
-  uint64_t eval_seed = 0;                 // the benchmark seed that made this episode
+  std::vector<sim::Task> tasks;                // 1 for Multi-18, N for Chain-N
+  std::vector<std::string> instructions;       // one per stage
+  uint64_t seed = 0;                           // start state and agent sampling
+  std::string instruction_set;                 // Instructions::source the instructions came from
+  uint64_t eval_seed = 0;                      // the benchmark seed that made this episode
   StartScheme starts = StartScheme::kNeutral;  // see start_episode
   float skill_speed = 1.0f;  // kAfterTask: the scripted skills' tempo (collect.play_speed of the model's data)
 };

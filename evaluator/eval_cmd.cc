@@ -249,14 +249,17 @@ int cmd_eval(int argc, char** argv) {
   const bool live = f.on("live");
   if (live) {
     if (!f.str("checkpoint").empty() || !f.str("untrained").empty())
-      throw FlagError("--live takes its parameters from the learner (net.params_endpoint), not --checkpoint/--untrained");
-    if (mname == "scripted") throw FlagError("--live evaluates the learner's policy; --method scripted has no parameters");
+      throw FlagError(
+          "--live takes its parameters from the learner (net.params_endpoint), not --checkpoint/--untrained");
+    if (mname == "scripted")
+      throw FlagError("--live evaluates the learner's policy; --method scripted has no parameters");
     if (f.i64("id") < 0 || f.i64("rounds") < 0 || f.i64("every-steps") < 0)
       throw FlagError("--id, --rounds and --every-steps must be >= 0");
     tm = eval::live_model(cli_cfg);
     if (ec.weights() != "average")
       MCIL_LOG(warn) << "--live acts with what the learner publishes (its running average with train.ema_decay > 0, "
-                        "else its parameters): eval.weights=" << ec.weights() << " applies to --checkpoint only";
+                        "else its parameters): eval.weights="
+                     << ec.weights() << " applies to --checkpoint only";
     method = mname == "auto" ? eval::default_method(tm.model->dims()) : eval::method_from_name(mname);
     MCIL_LOG(info) << "live: a " << tm.model->params().size() << "-parameter model of config " << cli_cfg.name()
                    << ", method " << eval::method_name(method);
@@ -306,8 +309,9 @@ int cmd_eval(int argc, char** argv) {
   }();
   const bool after_task = starts == eval::StartScheme::kAfterTask;
   if (after_task && standard)
-    throw FlagError("--starts after_task: the standard benchmark starts every episode neutral; run its Multi-18 "
-                    "episodes with --episodes-per-task 10 --seed S (S = 100, 303, 404, 505, 606) instead");
+    throw FlagError(
+        "--starts after_task: the standard benchmark starts every episode neutral; run its Multi-18 "
+        "episodes with --episodes-per-task 10 --seed S (S = 100, 303, 404, 505, 606) instead");
   if (after_task && live) throw FlagError("--starts after_task: live rounds start neutral, as the run's curve");
   const bool language = method == eval::Method::kLang || method == eval::Method::kPretrained;
   std::vector<eval::EpisodeSpec> work = standard ? eval::standard_work_list(language) : [&] {
@@ -383,8 +387,8 @@ int cmd_eval(int argc, char** argv) {
   }
   // a checkpoint with a running average is two models: its results say which one acted
   const std::string version = method == eval::Method::kScripted ? "scripted"
-                              : tm.has_average ? tm.path + (tm.averaged ? " (average)" : " (trained)")
-                                               : tm.path;
+                              : tm.has_average                  ? tm.path + (tm.averaged ? " (average)" : " (trained)")
+                                                                : tm.path;
   std::vector<eval::EpisodeRecord> recs;
   // the results go through a temporary file in the results file's directory, renamed over it at
   // the end (eval::ResultsWriter): an existing file is not emptied before this run has its
@@ -487,7 +491,8 @@ int cmd_results(int argc, char** argv) {
              "stage and the sequences it ended; per length, the sequences by stages done");
   if (!f.parse(argc, argv)) return 0;
   if (f.positional().size() != 1) throw FlagError("usage: mcil results FILE [--png out.png] [--standard] [--stages]");
-  if (f.on("standard") && f.on("stages")) throw FlagError("--stages goes with the per-checkpoint table, not --standard");
+  if (f.on("standard") && f.on("stages"))
+    throw FlagError("--stages goes with the per-checkpoint table, not --standard");
   if (f.on("standard")) {
     int lost = 0;
     const auto rows = eval::standard_rows(eval::read_results(f.positional()[0]), &lost);

@@ -5,8 +5,8 @@
 // first state with the window's last state as goal, run for 2x the window length; the distance
 // of gripper, block and articulations to the goal before and after. --instructions checks the
 // checkpoint's first language dataset instead: does the action NLL depend on the instruction?
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <functional>
 #include <memory>
@@ -19,10 +19,10 @@
 #include "common/flags.h"
 #include "common/log.h"
 #include "evaluator/trained_model.h"
-#include "replay/batch_builder.h"
 #include "model/policy.h"
 #include "nn/layers.h"
 #include "proto/config.h"
+#include "replay/batch_builder.h"
 #include "sim/env.h"
 
 namespace mcil {
@@ -61,8 +61,10 @@ int check_instructions(eval::TrainedModel& tm, proto::Config cfg, int B, uint64_
     have += (have.empty() ? "" : ", ") + d.name() + " (goal " + d.goal() + ")";
   }
   if (!found)
-    throw std::invalid_argument(tm.path + " has no language dataset (goal lang_scratch or lang_pretrained) for --instructions; "
-                                "its train.datasets: " + (have.empty() ? std::string("none") : have));
+    throw std::invalid_argument(tm.path +
+                                " has no language dataset (goal lang_scratch or lang_pretrained) for --instructions; "
+                                "its train.datasets: " +
+                                (have.empty() ? std::string("none") : have));
   const proto::DatasetConfig dc = *found;  // copied: clear_datasets() frees it
   const std::string windows = replay::dataset_windows(dc);
   cfg.mutable_train()->clear_datasets();
@@ -98,7 +100,8 @@ int check_instructions(eval::TrainedModel& tm, proto::Config cfg, int B, uint64_
     if (by_task) {
       for (int b = 0; b < B; ++b) key[b] = t.task_ids[b];
     } else {
-      MCIL_LOG(warn) << "dataset " << dc.name() << " built with goal task_id drew other windows: rows told apart by instruction";
+      MCIL_LOG(warn) << "dataset " << dc.name()
+                     << " built with goal task_id drew other windows: rows told apart by instruction";
     }
   }
   const bool scratch = batch.goal == model::GoalKind::kLangScratch;
@@ -109,7 +112,8 @@ int check_instructions(eval::TrainedModel& tm, proto::Config cfg, int B, uint64_
         return batch.token_lengths[a] == batch.token_lengths[c] &&
                std::equal(&batch.tokens[size_t(a) * L], &batch.tokens[size_t(a) * L] + batch.token_lengths[a],
                           &batch.tokens[size_t(c) * L]);
-      return std::equal(&batch.lang_embed[size_t(a) * D], &batch.lang_embed[size_t(a) * D] + D, &batch.lang_embed[size_t(c) * D]);
+      return std::equal(&batch.lang_embed[size_t(a) * D], &batch.lang_embed[size_t(a) * D] + D,
+                        &batch.lang_embed[size_t(c) * D]);
     };
     for (int b = 0; b < B; ++b) {
       key[b] = b;
@@ -157,10 +161,13 @@ int check_instructions(eval::TrainedModel& tm, proto::Config cfg, int B, uint64_
   std::printf("instructions: dataset %s (goal %s, windows %s from %s), %d windows (seed %llu)\n", dc.name().c_str(),
               dc.goal().c_str(), windows.c_str(), from.c_str(), B, static_cast<unsigned long long>(seed));
   if (by_task)
-    std::printf("swapped: each row gets the instruction of a row of another task where possible: %d/%d rows do\n", moved, B);
+    std::printf("swapped: each row gets the instruction of a row of another task where possible: %d/%d rows do\n",
+                moved, B);
   else
-    std::printf("swapped: no per-row task for %s windows, rows told apart by instruction: %d/%d rows get a different "
-                "instruction (possibly of the same task)\n", windows.c_str(), moved, B);
+    std::printf(
+        "swapped: no per-row task for %s windows, rows told apart by instruction: %d/%d rows get a different "
+        "instruction (possibly of the same task)\n",
+        windows.c_str(), moved, B);
   std::printf("  %-26s %-23s    %s\n", "action nll per frame", "posterior mean plan", "prior mean plan");
   std::printf("  %-26s %7s %7s %7s    %7s %7s %7s\n", "", "own", "swapped", "change", "own", "swapped", "change");
   auto row = [](const char* what, const PlanNll& o, const PlanNll& s) {
@@ -171,9 +178,10 @@ int check_instructions(eval::TrainedModel& tm, proto::Config cfg, int B, uint64_
   };
   row("whole windows", own, swp);
   row("first 4 steps", own_f, swp_f);
-  std::printf("how to read: if the prior NLL barely changes when instructions are swapped (first 4 steps above all, "
-              "where only the instruction tells the task), the policy and prior do not use the instruction; if the "
-              "posterior NLL is far below the prior NLL, the posterior's plan carries what the instruction should.\n");
+  std::printf(
+      "how to read: if the prior NLL barely changes when instructions are swapped (first 4 steps above all, "
+      "where only the instruction tells the task), the policy and prior do not use the instruction; if the "
+      "posterior NLL is far below the prior NLL, the posterior's plan carries what the instruction should.\n");
   return 0;
 }
 }  // namespace
@@ -187,8 +195,9 @@ int cmd_fit_check(int argc, char** argv) {
   f.add("replan", "", "replan every k steps (default eval.replan_every)");
   f.add_bool("sample", "sample plans and actions (default: prior mean and mixture mode)");
   f.add_bool("reset-on-replan", "zero the policy LSTM at every replan");
-  f.add_bool("instructions", "instead: the plan NLLs of the checkpoint's first language dataset with its own and with "
-                             "swapped instructions (whole windows and their first 4 steps)");
+  f.add_bool("instructions",
+             "instead: the plan NLLs of the checkpoint's first language dataset with its own and with "
+             "swapped instructions (whole windows and their first 4 steps)");
   if (!f.parse(argc, argv)) return 0;
   eval::TrainedModel tm = eval::load_trained_model(f.str("checkpoint"));
   proto::Config cfg = tm.cfg;
@@ -249,9 +258,10 @@ int cmd_fit_check(int argc, char** argv) {
         for (int j = 0; j < 8; ++j) nll_dim[j] -= lp[j], sum -= lp[j];
         nll_frame.push_back(sum);
       }
-      for (int j = 0; j < 8; ++j) err[j] += std::fabs(a[j] - truth[j]), hold[j] += std::fabs(st[t * 19 + j] - truth[j]),
-        dmax[j] = std::max(dmax[j], double(std::fabs(st[t * 19 + j] - truth[j]))),
-        dev[j].push_back(std::fabs(st[t * 19 + j] - truth[j]));
+      for (int j = 0; j < 8; ++j)
+        err[j] += std::fabs(a[j] - truth[j]), hold[j] += std::fabs(st[t * 19 + j] - truth[j]),
+            dmax[j] = std::max(dmax[j], double(std::fabs(st[t * 19 + j] - truth[j]))),
+            dev[j].push_back(std::fabs(st[t * 19 + j] - truth[j]));
       if (t > 0)
         for (int j = 0; j < 8; ++j)
           vel_d[j].push_back(truth[j] - st[t * 19 + j]), vel_v[j].push_back(st[t * 19 + j] - st[(t - 1) * 19 + j]);
@@ -280,17 +290,20 @@ int cmd_fit_check(int argc, char** argv) {
     model::LossTerms post, prior;
     tm.model->plan_loss(batch, false, &post);
     tm.model->plan_loss(batch, true, &prior);
-    std::printf("action nll per frame with the posterior's mean plan %.3f, with the prior's mean plan %.3f "
-                "(KL %.2f nats per window)\n",
-                post.nll, prior.nll, post.kl);
+    std::printf(
+        "action nll per frame with the posterior's mean plan %.3f, with the prior's mean plan %.3f "
+        "(KL %.2f nats per window)\n",
+        post.nll, prior.nll, post.kl);
   }
-  std::printf("teacher-forced mean |action error| per dim (policy / hold-still / constant-velocity baselines), %ld frames:\n",
-              frames);
+  std::printf(
+      "teacher-forced mean |action error| per dim (policy / hold-still / constant-velocity baselines), %ld frames:\n",
+      frames);
   const char* names[8] = {"x", "y", "z", "roll", "pitch", "yaw", "f1", "f2"};
   for (int j = 0; j < 8; ++j) {
     std::sort(dev[j].begin(), dev[j].end());
     double dv = 0, vv = 0, ve = 0;
-    for (size_t i = 0; i < vel_d[j].size(); ++i) dv += double(vel_d[j][i]) * vel_v[j][i], vv += double(vel_v[j][i]) * vel_v[j][i];
+    for (size_t i = 0; i < vel_d[j].size(); ++i)
+      dv += double(vel_d[j][i]) * vel_v[j][i], vv += double(vel_v[j][i]) * vel_v[j][i];
     const double c = vv > 0 ? dv / vv : 0;
     for (size_t i = 0; i < vel_d[j].size(); ++i) ve += std::fabs(vel_d[j][i] - c * vel_v[j][i]);
     std::printf("  %-5s %.4f / %.4f / %.4f (c %.2f)   |action - pose| p99 %.4f p99.9 %.4f max %.4f\n", names[j],
@@ -308,9 +321,10 @@ int cmd_fit_check(int argc, char** argv) {
     std::printf("; total %.2f; the worst 1%% of frames (%zu) carry %.1f%% of it (worst frame %.1f)\n", tot / frames, k,
                 tot > 0 ? 100.0 * top / tot : 0.0, nll_frame.empty() ? 0.0 : nll_frame[0]);
   }
-  std::printf("closed loop over %d windows (2x window length): goal distance start %.4f -> end %.4f (best %.4f); "
-              "%d/%d end closer than they started\n",
-              B, d0 / B, d1 / B, dmin / B, closer, B);
+  std::printf(
+      "closed loop over %d windows (2x window length): goal distance start %.4f -> end %.4f (best %.4f); "
+      "%d/%d end closer than they started\n",
+      B, d0 / B, d1 / B, dmin / B, closer, B);
   return 0;
 }
 

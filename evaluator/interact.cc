@@ -164,9 +164,7 @@ class Recording {
   Recording(const std::string& path, int size, int fps, bool captions)
       : video_(path, size, size, collect::VideoOptions{fps}), subs_(fps), captions_(captions) {}
   void instruction(const std::string& text) { caption_ = {"> " + text, ""}; }
-  void event(std::string_view task) {
-    caption_[1] += (caption_[1].empty() ? "done: " : ", ") + std::string(task);
-  }
+  void event(std::string_view task) { caption_[1] += (caption_[1].empty() ? "done: " : ", ") + std::string(task); }
   void reset() { caption_ = {"", ""}; }  // a new scene: the old instruction is over
   void frame(const uint8_t* rgb) {
     video_.add(rgb);
@@ -197,8 +195,7 @@ int cmd_interact(int argc, char** argv) {
   f.add("steps", "240", "control steps per instruction (30 Hz: 240 = 8 s); on a terminal a new line interrupts");
   f.add("frames", "", "save PNG frames into this directory");
   f.add("frame-every", "10", "save one frame every N control steps");
-  f.add("frame-size", "0",
-        "frame and video side in pixels for state models (0: 200); pixel models use their own size");
+  f.add("frame-size", "0", "frame and video side in pixels for state models (0: 200); pixel models use their own size");
   f.add("video", "",
         "write an MP4 of every control step (sim.control_hz frames/s), with the instruction and its oracle events as "
         "SubRip subtitles beside it (FILE with .srt for its extension; mpv and VLC show them); needs ffmpeg "
@@ -207,7 +204,8 @@ int cmd_interact(int argc, char** argv) {
   f.add("seed", "1", "scene and policy sampling seed");
   f.add("max-bytes", "1000", "longer instructions are cut to this many bytes");
   f.add_bool("quiet", "no prompt and no per-instruction summary (events are still printed)");
-  f.add("trace", "0", "print the scene state every N control steps (gripper, fingers, block, door, drawer, buttons; 0: off)");
+  f.add("trace", "0",
+        "print the scene state every N control steps (gripper, fingers, block, door, drawer, buttons; 0: off)");
   if (!f.parse(argc, argv)) return 0;
   if (f.str("checkpoint").empty())
     throw FlagError("--checkpoint is required (`mcil eval --untrained PATH` writes one)");
@@ -249,8 +247,7 @@ int cmd_interact(int argc, char** argv) {
   std::unique_ptr<Recording> rec;  // started before any step: a missing ffmpeg stops the command here
   if (!video.empty() && !f.on("no-captions") && collect::subtitles_path(video) == video)
     throw FlagError("--video " + video + " ends in .srt, the name of its subtitles: give it .mp4");
-  if (!video.empty())
-    rec = std::make_unique<Recording>(video, env.image_size(), sc.control_hz(), !f.on("no-captions"));
+  if (!video.empty()) rec = std::make_unique<Recording>(video, env.image_size(), sc.control_hz(), !f.on("no-captions"));
 
   eval::EmbeddingTable emb;
   std::unique_ptr<CachedSentenceEncoder> enc;
@@ -382,10 +379,12 @@ int cmd_interact(int argc, char** argv) {
       if (total_steps % every == 0) save_frame();
       if (rec) rec->frame(env.pixels());
       if (trace > 0 && (t + 1) % trace == 0)
-        std::printf("  step %4lld  gripper %+.3f %+.3f %+.3f  rpy %+.2f %+.2f %+.2f  fingers %.3f %.3f  block %+.3f %+.3f %+.3f  "
-                    "door %.3f drawer %.3f buttons %.3f %.3f %.3f\n",
-                    static_cast<long long>(t + 1), s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[14],
-                    s[15], s[16], s[17], s[18]);
+        std::printf(
+            "  step %4lld  gripper %+.3f %+.3f %+.3f  rpy %+.2f %+.2f %+.2f  fingers %.3f %.3f  block %+.3f %+.3f "
+            "%+.3f  "
+            "door %.3f drawer %.3f buttons %.3f %.3f %.3f\n",
+            static_cast<long long>(t + 1), s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[14],
+            s[15], s[16], s[17], s[18]);
       // on a terminal the next typed line takes over at once
       if (tty && reader.next(&pending, 0, &truncated) == eval::LineReader::Got::kLine) {
         have_pending = true;

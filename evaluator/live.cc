@@ -228,8 +228,8 @@ int run_live(TrainedModel& tm, Method method, const std::vector<EpisodeSpec>& wo
                  std::to_string(c.stages) + " stages";
     }
     std::printf("live evaluator %u: params step %lld: %zu episodes here in %.1f s (%d run by others, %zu lost%s)%s\n",
-                opt.id, static_cast<long long>(v->step), recs.size() - rep.lost.size(), secs, skipped,
-                rep.lost.size(), rep.cancelled ? ", stopped" : "", score.c_str());
+                opt.id, static_cast<long long>(v->step), recs.size() - rep.lost.size(), secs, skipped, rep.lost.size(),
+                rep.cancelled ? ", stopped" : "", score.c_str());
     std::fflush(stdout);
     if (rep.cancelled) break;
   }

@@ -28,13 +28,13 @@ namespace mcil::eval {
 TrainedModel live_model(const proto::Config& cfg);
 
 struct LiveOptions {
-  int evaluators = 1;       // worker processes of this live evaluator (its fork pool)
-  uint32_t id = 0;          // telemetry sender "evaluator-<id>"; results carry evaluator id + worker
-  int rounds = 0;           // stop after this many rounds (0: until SIGTERM/SIGINT)
+  int evaluators = 1;  // worker processes of this live evaluator (its fork pool)
+  uint32_t id = 0;     // telemetry sender "evaluator-<id>"; results carry evaluator id + worker
+  int rounds = 0;      // stop after this many rounds (0: until SIGTERM/SIGINT)
   // a version less than this many steps past the last one this process evaluated is skipped
   // (0: every version): the evaluator then sleeps instead of taking the learner's cores.
   int64_t every_steps = 0;
-  std::string results;      // shared results file (appended to)
+  std::string results;                            // shared results file (appended to)
   std::string params_endpoint, results_endpoint;  // empty: net.params_endpoint / net.results_endpoint
 };
 

@@ -59,7 +59,9 @@ int cmd_overfit(int argc, char** argv) {
   f.add("print-every", "100", "print every N steps");
   f.add("seed", "7", "window sample seed");
   f.add("threads", "0", "OpenMP threads (0: OMP_NUM_THREADS or all cores)");
-  f.add("dump", "", "write the fixed batch here (int32 B, T; float states [B,T,19]; int32 actions [B,T,8]; int32 lengths [B]; float goals [B,19]) and stop");
+  f.add("dump", "",
+        "write the fixed batch here (int32 B, T; float states [B,T,19]; int32 actions [B,T,8]; int32 lengths [B]; "
+        "float goals [B,19]) and stop");
   f.add_bool("fresh", "draw new windows every step (ordinary training) instead of one fixed batch");
   if (!f.parse(argc, argv)) return 0;
   proto::Config cfg = load_config(f.str("config"), f.overrides());
@@ -130,7 +132,8 @@ int cmd_overfit(int argc, char** argv) {
     put(batch.lengths.data(), 4 * size_t(batch.B));
     put(batch.goal_states.data(), 4 * size_t(batch.B) * model::kStateDim);
     write_file_atomic(f.str("dump"), bytes);  // throws naming the path
-    std::printf("wrote %s; hold-still |bin error| x %.2f y %.2f z %.2f\n", f.str("dump").c_str(), hold[0], hold[1], hold[2]);
+    std::printf("wrote %s; hold-still |bin error| x %.2f y %.2f z %.2f\n", f.str("dump").c_str(), hold[0], hold[1],
+                hold[2]);
     return 0;
   }
 
@@ -149,7 +152,8 @@ int cmd_overfit(int argc, char** argv) {
     if (s == 1 || s % every == 0 || s == steps) {
       const auto sh = grad_shares(m);  // clipping scales every tensor alike: the shares hold
       std::printf("%6lld %9.3f %9.3f %8.3f %11.1f ", (long long)s, r.loss, r.terms[0].nll, r.terms[0].kl, r.grad_norm);
-      for (int i = 0; i < 3 && i < int(sh.size()); ++i) std::printf(" %s %.0f%%", sh[i].second.c_str(), 100 * sh[i].first);
+      for (int i = 0; i < 3 && i < int(sh.size()); ++i)
+        std::printf(" %s %.0f%%", sh[i].second.c_str(), 100 * sh[i].first);
       std::printf("\n");
       std::fflush(stdout);
     }

@@ -20,8 +20,8 @@ using MakeWorker = std::function<std::function<std::string(int item)>(int evalua
 
 struct ParallelReport {
   int done = 0;
-  std::vector<int> lost;  // items not run (in flight when their evaluator died, or never started)
-  int deaths = 0;         // evaluator processes that ended abnormally
+  std::vector<int> lost;     // items not run (in flight when their evaluator died, or never started)
+  int deaths = 0;            // evaluator processes that ended abnormally
   bool cancelled = false;    // `cancelled()` returned true: every evaluator was killed
   std::vector<int> not_run;  // items never started because of the cancel (in-flight ones are in `lost`)
 };

@@ -43,7 +43,8 @@ std::string record_to_json(const EpisodeRecord& r) {
     j["success"] = r.success;
     j["valid"] = r.valid;
     j["steps"] = r.steps;
-    const bool any_other = std::any_of(r.other_done.begin(), r.other_done.end(), [](const auto& v) { return !v.empty(); });
+    const bool any_other =
+        std::any_of(r.other_done.begin(), r.other_done.end(), [](const auto& v) { return !v.empty(); });
     if (any_other) j["other_done"] = r.other_done;
   }
   return j.dump();
@@ -77,10 +78,10 @@ EpisodeRecord record_from_json(const std::string& line, const std::string& origi
     r.instruction_set = j.value("instruction_set", std::string());
     r.eval_seed = j.value("eval_seed", uint64_t{0});
     r.starts = j.value("starts", std::string("neutral"));  // older files, and neutral starts: no field
-    start_scheme_from_name(r.starts);                       // throws for another value
+    start_scheme_from_name(r.starts);                      // throws for another value
     if (r.kind == EpisodeKind::kChain) {
       r.chain_protocol = j.value("chain_protocol", std::string("continue"));  // older files: continue
-      chain_protocol_from_name(r.chain_protocol);                            // throws for another value
+      chain_protocol_from_name(r.chain_protocol);                             // throws for another value
     }
     if (!r.lost) {
       r.success = j.at("success").get<std::vector<bool>>();
@@ -185,7 +186,8 @@ ResultsWriter::ResultsWriter(const std::string& path, bool append) : path_(path)
     if (!ec) path_ = target.string();
   }
   const bool exists = fs::exists(path_, ec);
-  if (descriptor || (exists && !fs::is_regular_file(path_, ec))) {  // a pipe or device: nothing to keep, nothing to rename over
+  if (descriptor ||
+      (exists && !fs::is_regular_file(path_, ec))) {  // a pipe or device: nothing to keep, nothing to rename over
     f_ = std::fopen(path_.c_str(), append ? "a" : "w");
     if (!f_) fail("open", errno);
     return;
@@ -377,8 +379,8 @@ std::string format_table(const Summary& s) {
   const auto tasks = ordered_tasks(s);
   for (const auto& [name, c] : tasks) {
     const Interval ci = wilson95(c.ok, c.n);
-    std::snprintf(buf, sizeof buf, "%-16s %7.1f%% %4d/%-4d [%5.1f, %5.1f]", name.c_str(), 100.0 * c.ok / c.n, c.ok,
-                  c.n, 100 * ci.lo, 100 * ci.hi);
+    std::snprintf(buf, sizeof buf, "%-16s %7.1f%% %4d/%-4d [%5.1f, %5.1f]", name.c_str(), 100.0 * c.ok / c.n, c.ok, c.n,
+                  100 * ci.lo, 100 * ci.hi);
     o << buf << failed_did_note(c) << "\n";
     ok += c.ok;
     n += c.n;
@@ -405,8 +407,8 @@ std::string format_table(const Summary& s) {
   if (!s.chains_continue.empty())
     o << "chains by the continue protocol (stages after a timeout still attempted: NOT the paper's Chain-N):\n";
   for (const auto& [len, c] : s.chains_continue) {
-    std::snprintf(buf, sizeof buf, "Chain-%d-continue %6.1f%% %9zu %17s %d/%d\n", len, 100 * c.mean(),
-                  c.scores.size(), "", c.stages_ok, c.stages);
+    std::snprintf(buf, sizeof buf, "Chain-%d-continue %6.1f%% %9zu %17s %d/%d\n", len, 100 * c.mean(), c.scores.size(),
+                  "", c.stages_ok, c.stages);
     o << buf;
   }
   if (s.lost) o << "lost episodes: " << s.lost << " (evaluator died while running them)\n";

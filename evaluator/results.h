@@ -36,7 +36,7 @@ struct EpisodeRecord {
   int episode = 0, evaluator = 0;
   bool lost = false;
   std::string chain_protocol = "paper";  // chains only: chain_protocol_name()
-  std::string instruction_set;  // EpisodeSpec::instruction_set ("" if not recorded)
+  std::string instruction_set;           // EpisodeSpec::instruction_set ("" if not recorded)
   uint64_t eval_seed = 0;
   std::string starts = "neutral";  // start_scheme_name(EpisodeSpec::starts); written only when not neutral
 };
@@ -114,10 +114,10 @@ struct StageCell {
 struct Summary {
   std::string method, param_version;
   int64_t param_step = 0;
-  std::string starts = "neutral";  // EpisodeRecord::starts
-  std::map<std::string, TaskCell> tasks;  // by task name
-  std::map<int, ChainCell> chains;        // by length, the paper's protocol
-  std::map<int, ChainCell> chains_continue;  // by length, the continue protocol (not the paper's)
+  std::string starts = "neutral";                 // EpisodeRecord::starts
+  std::map<std::string, TaskCell> tasks;          // by task name
+  std::map<int, ChainCell> chains;                // by length, the paper's protocol
+  std::map<int, ChainCell> chains_continue;       // by length, the continue protocol (not the paper's)
   std::map<std::string, StageCell> chain_stages;  // by task name, the paper's protocol
   std::map<int, std::vector<int>> stages_done;    // by length: sequences that did 0, 1, .., N stages
   int lost = 0;

@@ -49,7 +49,8 @@ proto::CheckpointHeader read_header(const std::string& path) {
 Weights weights_from_name(const std::string& name) {
   if (name == "average") return Weights::kAverage;
   if (name == "trained") return Weights::kTrained;
-  throw std::invalid_argument("eval.weights is \"" + name + "\": \"average\" (the running average, where the "
+  throw std::invalid_argument("eval.weights is \"" + name +
+                              "\": \"average\" (the running average, where the "
                               "checkpoint has one) or \"trained\"");
 }
 

@@ -35,8 +35,8 @@ struct TrainedModel {
   std::optional<lang::Tokenizer> tokenizer;  // present when the file carries one
   int64_t step = 0;                          // training step of the checkpoint
   std::string path;
-  bool has_average = false;                  // the file holds a running average (train.ema_decay)
-  bool averaged = false;                     // the parameters are that average
+  bool has_average = false;  // the file holds a running average (train.ema_decay)
+  bool averaged = false;     // the parameters are that average
 };
 
 // which of a checkpoint's parameters act (eval.weights): its running average where it has one

@@ -76,8 +76,9 @@ std::string_view gripper_fact(const float* a, const float* b) {
 
 // the keys next to each letter on a QWERTY keyboard (same row, and the rows above and below).
 std::string_view key_neighbours(char c) {
-  static constexpr std::string_view kNear[26] = {  // a .. z
-      "qwsz", "vngh", "xvdf", "sferxc", "wrsd", "dgrtcv", "fhtyvb", "gjyubn", "uojk", "hkuinm", "jliom", "kop", "njk",
+  static constexpr std::string_view kNear[26] = {
+      // a .. z
+      "qwsz", "vngh", "xvdf", "sferxc", "wrsd", "dgrtcv", "fhtyvb", "gjyubn", "uojk", "hkuinm", "jliom", "kop",  "njk",
       "bmhj", "ipkl", "ol",   "wa",     "etdf", "adwezx", "ryfg",   "yihj",   "cbfg", "qeas",   "zcsd",  "tugh", "asx"};
   return c >= 'a' && c <= 'z' ? kNear[c - 'a'] : std::string_view();
 }

@@ -19,8 +19,8 @@ const std::vector<std::string> kPeople[sim::kNumTasks] = {
      "slide the door open, all the way"},
     // close_sliding
     {"ok shut the sliding door", "let's close the door on the cabinet", "Slide that door back to the left.",
-     "the door... close it", "door to the left", "would you mind closing the sliding door",
-     "clsoe the door", "push the cabinet door all the way left", "move the sliding door left until its closed",
+     "the door... close it", "door to the left", "would you mind closing the sliding door", "clsoe the door",
+     "push the cabinet door all the way left", "move the sliding door left until its closed",
      "cabinet door closed please, thanks"},
     // open_drawer
     {"pull the drawer.", "open up the drawer", "Drawer open", "would you pull the drawer out for me",
@@ -32,29 +32,31 @@ const std::vector<std::string> kPeople[sim::kNumTasks] = {
      "slide the drawer back in all the way", "let's close up the drawer"},
     // grasp_flat
     {"pick that block up", "grab that block off the table", "Pick up the little cube", "can you lift that block up",
-     "take hold of the block and lift it", "block: pick it up", "pik up the block", "lift up the cube from the desk a bit",
-     "ok grab the object lying there", "go get the block and hold it up in the air"},
+     "take hold of the block and lift it", "block: pick it up", "pik up the block",
+     "lift up the cube from the desk a bit", "ok grab the object lying there",
+     "go get the block and hold it up in the air"},
     // grasp_lift
     {"take that block out of the drawer", "get the cube out of that drawer and onto the table",
      "Lift the block from the drawer up onto the desk", "the block in the drawer, take it out",
      "can you grab the block from inside the drawer", "pull the object out of the drawer and set it on the desk",
-     "take teh block out of the drawer", "grab the cube thats in the drawer", "ok lets get that block out of the drawer",
-     "fish the block out of the drawer"},
+     "take teh block out of the drawer", "grab the cube thats in the drawer",
+     "ok lets get that block out of the drawer", "fish the block out of the drawer"},
     // grasp_upright
     {"pick up the block that's standing", "grab the cube that is standing up there", "Lift the upright block up high",
      "the block standing on the table, pick it up", "can you grab the block while its upright",
      "take the upright object off the table", "pick up the uprigth block", "ok lift the block standing on its end",
      "grab that standing block and lift it", "get the vertical block off the table"},
     // knock
-    {"knock that block over", "push the standing block so it falls over", "Knock it down!", "make that upright block fall",
-     "can you tip the block onto its side", "ok knock the cube down flat", "knock teh block down",
-     "the standing block, push it over", "lay that block down on its side", "block is standing, knock it over"},
+    {"knock that block over", "push the standing block so it falls over", "Knock it down!",
+     "make that upright block fall", "can you tip the block onto its side", "ok knock the cube down flat",
+     "knock teh block down", "the standing block, push it over", "lay that block down on its side",
+     "block is standing, knock it over"},
     // pull_out_shelf
-    {"take that block out of the shelf", "get the cube out of that cabinet", "Pull the block out of the shelf for me, thanks",
-     "the block in the shelf, take it out", "can you get the block out from the cabinet",
-     "drag the object out of the shelf and onto the table", "pull teh block out of the shelf",
-     "ok lets get the block out of the shelf", "reach in the cabinet and pull the cube out",
-     "take the block out off the shelf"},
+    {"take that block out of the shelf", "get the cube out of that cabinet",
+     "Pull the block out of the shelf for me, thanks", "the block in the shelf, take it out",
+     "can you get the block out from the cabinet", "drag the object out of the shelf and onto the table",
+     "pull teh block out of the shelf", "ok lets get the block out of the shelf",
+     "reach in the cabinet and pull the cube out", "take the block out off the shelf"},
     // put_in_shelf
     {"put that block in the shelf", "place the cube inside of the cabinet", "Put the block up into the shelf please",
      "can you put the block away in that cabinet", "the block goes in the shelf", "ok move that object into the shelf",
@@ -94,10 +96,10 @@ const std::vector<std::string> kPeople[sim::kNumTasks] = {
      "push teh block left", "move the cube over to the left side of the table", "sweep the block leftwards",
      "block to the left"},
     // sweep_right
-    {"push that block to the right", "slide the cube right a bit please", "Sweep the block over to the right hand side!",
-     "can you move that block to the right", "the block, push it right", "ok drag the object over to the right",
-     "push teh block right", "move the cube over to the right side of the table", "sweep the block rightwards",
-     "block to the right"},
+    {"push that block to the right", "slide the cube right a bit please",
+     "Sweep the block over to the right hand side!", "can you move that block to the right", "the block, push it right",
+     "ok drag the object over to the right", "push teh block right",
+     "move the cube over to the right side of the table", "sweep the block rightwards", "block to the right"},
 };
 
 }  // namespace

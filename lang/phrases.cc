@@ -382,8 +382,8 @@ struct Phrasebook::Rules {
   int prefix = -1, suffix = -1, joiner = -1;
   int filler[kNumFillers] = {-1, -1, -1, -1};
   std::vector<std::string> filler_list[kNumFillers];  // every expansion of each, sorted
-  std::unordered_set<std::string> held_out;  // test-only phrasings of every task
-  std::unordered_set<std::string> clauses;   // every phrasing of every label
+  std::unordered_set<std::string> held_out;           // test-only phrasings of every task
+  std::unordered_set<std::string> clauses;            // every phrasing of every label
   std::vector<std::string> prefixes, suffixes;
 };
 

@@ -233,8 +233,10 @@ std::optional<Resumed> load_latest_checkpoint(const std::string& dir, model::Mod
       return r;
     } catch (const nn::CheckpointMismatch& e) {
       if (requested)
-        throw ConfigDiffers("config differs from the checkpoint's: the model this config builds has other tensors "
-                            "than the file (" + std::string(e.what()) + ")");
+        throw ConfigDiffers(
+            "config differs from the checkpoint's: the model this config builds has other tensors "
+            "than the file (" +
+            std::string(e.what()) + ")");
       skip(p, e.what());
     } catch (const std::exception& e) {
       skip(p, e.what());

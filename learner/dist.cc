@@ -11,7 +11,8 @@ namespace mcil::learner {
 
 namespace {
 void check(int rc, const char* what) {
-  if (rc != MPI_SUCCESS) throw std::runtime_error(std::string("MPI ") + what + " failed (code " + std::to_string(rc) + ")");
+  if (rc != MPI_SUCCESS)
+    throw std::runtime_error(std::string("MPI ") + what + " failed (code " + std::to_string(rc) + ")");
 }
 // MPI counts are ints; split large buffers into pieces below INT_MAX elements.
 constexpr size_t kChunk = size_t{1} << 30;

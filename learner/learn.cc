@@ -18,12 +18,12 @@
 #include "common/checksum.h"
 #include "common/flags.h"
 #include "common/log.h"
-#include "replay/batch_builder.h"
-#include "replay/loader.h"
 #include "learner/checkpoints.h"
 #include "learner/publish.h"
 #include "nn/flops.h"
 #include "proto/config.h"
+#include "replay/batch_builder.h"
+#include "replay/loader.h"
 
 namespace mcil::learner {
 
@@ -86,9 +86,7 @@ void update_average(float* avg, const float* params, size_t n, double decay, int
   for (std::ptrdiff_t i = 0; i < len; ++i) avg[i] += w * (params[i] - avg[i]);
 }
 
-uint64_t param_checksum(const model::Model& m) {
-  return crc32(m.params().value(), m.params().size() * sizeof(float));
-}
+uint64_t param_checksum(const model::Model& m) { return crc32(m.params().value(), m.params().size() * sizeof(float)); }
 
 namespace {
 
@@ -261,8 +259,9 @@ int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& r
     if (lang) {
       tok = std::make_unique<lang::Tokenizer>(replay::training_tokenizer(cfg));
       if (tok->vocab_size() > dims.vocab)
-        throw std::invalid_argument("tokenizer has " + std::to_string(tok->vocab_size()) + " ids but the model's vocabulary is " +
-                                    std::to_string(dims.vocab) + " (model.vocab_size / lang.vocab_size)");
+        throw std::invalid_argument("tokenizer has " + std::to_string(tok->vocab_size()) +
+                                    " ids but the model's vocabulary is " + std::to_string(dims.vocab) +
+                                    " (model.vocab_size / lang.vocab_size)");
     }
     data = std::make_unique<replay::BatchBuilder>(cfg, tok.get(), tc.seed(), uint64_t(rank));
     m = std::make_unique<model::Model>(dims, cfg.model().seed());
@@ -275,9 +274,9 @@ int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& r
   on_all_ranks(dist, "loader endpoint", [&] {
     if (loaders == 0) return;
     if (cfg.net().learner_ranks() != R)
-      throw std::invalid_argument("--loaders: net.learner_ranks is " + std::to_string(cfg.net().learner_ranks()) +
-                                  " but there are " + std::to_string(R) +
-                                  " ranks; set --set net.learner_ranks=" + std::to_string(R) + " here and on the loaders");
+      throw std::invalid_argument(
+          "--loaders: net.learner_ranks is " + std::to_string(cfg.net().learner_ranks()) + " but there are " +
+          std::to_string(R) + " ranks; set --set net.learner_ranks=" + std::to_string(R) + " here and on the loaders");
     std::vector<std::string> names;
     for (int k = 0; k < data->num_datasets(); ++k) names.push_back(data->name(k));
     feed = std::make_unique<replay::LoaderFeed>(cfg, rank, names, m->batch_shape(), B);
@@ -415,9 +414,11 @@ int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& r
   };
 
   if (rank == 0)
-    std::printf("%8s %9s %s %9s %10s %8s %8s\n", "step", "loss", "per-dataset nll / kl", "grad_norm", "frames/s", "min", "data_ms");
+    std::printf("%8s %9s %s %9s %10s %8s %8s\n", "step", "loss", "per-dataset nll / kl", "grad_norm", "frames/s", "min",
+                "data_ms");
   const auto budget_spent = [&] {
-    return minutes > 0 && std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count() / 60 >= minutes;
+    return minutes > 0 &&
+           std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count() / 60 >= minutes;
   };
   while (step < tc.steps()) {
     const auto t_data = std::chrono::steady_clock::now();
@@ -439,7 +440,9 @@ int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& r
       const bool any_signal = dist.any(signalled), any_metrics = dist.any(!metrics_error.empty()),
                  any_starved = dist.any(starved);
       if (rank == 0)
-        MCIL_LOG(info) << (any_signal ? "stop signal" : any_metrics ? "metrics write error" : "time budget")
+        MCIL_LOG(info) << (any_signal    ? "stop signal"
+                           : any_metrics ? "metrics write error"
+                                         : "time budget")
                        << (any_starved ? " while waiting for loaders" : "") << ": stopped at step " << step;
       break;
     }
@@ -470,11 +473,12 @@ int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& r
         for (int k = 0; k < K; ++k)
           terms += " " + data->name(k) + ": nll " + std::to_string(stats.terms[k].nll) + " kl " +
                    std::to_string(stats.terms[k].kl) + ";";
-        std::fprintf(stderr,
-                     "mcil learn: non-finite loss or gradient at step %lld (loss %g, grad norm %g;%s); stopping without "
-                     "an update. last good checkpoint: %s\n",
-                     static_cast<long long>(step), stats.loss, stats.grad_norm, terms.c_str(),
-                     last_ckpt.empty() ? "(none yet)" : last_ckpt.c_str());
+        std::fprintf(
+            stderr,
+            "mcil learn: non-finite loss or gradient at step %lld (loss %g, grad norm %g;%s); stopping without "
+            "an update. last good checkpoint: %s\n",
+            static_cast<long long>(step), stats.loss, stats.grad_norm, terms.c_str(),
+            last_ckpt.empty() ? "(none yet)" : last_ckpt.c_str());
       }
       if (metrics) std::fclose(metrics);
       return 3;
@@ -491,8 +495,7 @@ int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& r
       throw std::runtime_error("test fault after step " + std::to_string(step) + " (MCIL_LEARN_TEST_THROW_AT_STEP)");
 
     if (step % check_every == 0 && !dist.all_equal(param_checksum(*m)))
-      throw RanksFailed("replicas diverged: parameter checksums differ across ranks at step " +
-                               std::to_string(step));
+      throw RanksFailed("replicas diverged: parameter checksums differ across ranks at step " + std::to_string(step));
     const auto now = std::chrono::steady_clock::now();
     const double elapsed_min = std::chrono::duration<double>(now - t_start).count() / 60.0;
     if (step % log_every == 0 || step == tc.steps()) {
@@ -546,7 +549,7 @@ int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& r
     if (step % tc.checkpoint_every() == 0) save();
   }
   if (last_written != step || last_ckpt.empty()) save();  // the stop checkpoint (step 0 if stopped before any)
-  if (pub) pub->after_step(step, acting, true);  // the final parameters, for live evaluators
+  if (pub) pub->after_step(step, acting, true);           // the final parameters, for live evaluators
   if (metrics) {
     if (metrics_error.empty()) metrics_error = metrics_write_error(metrics, metrics_path);
     if (std::fclose(metrics) != 0 && metrics_error.empty())
@@ -558,8 +561,8 @@ int train_on_ranks(const Dist& dist, const proto::Config& cfg, const LearnRun& r
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
     const double gflop = 1e-9 * double(nn::gemm_flops() - flops0);
     MCIL_LOG(info) << "rank 0: " << (step - steps_before) << " steps in " << sec / 60 << " min, GEMM "
-                   << gflop / std::max<int64_t>(1, step - steps_before) << " GFLOP/step, " << gflop / std::max(1e-9, sec)
-                   << " GFLOP/s";
+                   << gflop / std::max<int64_t>(1, step - steps_before) << " GFLOP/step, "
+                   << gflop / std::max(1e-9, sec) << " GFLOP/s";
     std::printf("final checkpoint: %s (step %lld)\n", last_ckpt.c_str(), static_cast<long long>(step));
   }
   dist.barrier();

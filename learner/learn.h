@@ -17,11 +17,11 @@
 namespace mcil::learner {
 
 struct StepStats {
-  double loss = 0;                     // MCIL loss, mean over ranks
-  double grad_norm = 0;                // norm of the averaged gradient before clipping
+  double loss = 0;                      // MCIL loss, mean over ranks
+  double grad_norm = 0;                 // norm of the averaged gradient before clipping
   std::vector<model::LossTerms> terms;  // per dataset, nll/kl/loss averaged over ranks, frames summed
-  int64_t frames = 0;                  // valid frames of this step over all ranks and datasets
-  std::vector<double> scratch;         // [K*4 + 2] for the one allreduce of the terms
+  int64_t frames = 0;                   // valid frames of this step over all ranks and datasets
+  std::vector<double> scratch;          // [K*4 + 2] for the one allreduce of the terms
 };
 
 // one data-parallel step over K local batches (one per context dataset). plan noise from `rng`,

@@ -56,7 +56,7 @@ std::vector<MetricsRow> read_rows(std::istream& in, size_t columns, int64_t up_t
 }  // namespace
 
 std::vector<std::pair<std::string, std::vector<net::HistoryPoint>>> read_metrics_history(const std::string& path,
-                                                                                          int64_t up_to_step) {
+                                                                                         int64_t up_to_step) {
   std::ifstream in(path);
   std::string line;
   if (!in || !std::getline(in, line)) return {};
@@ -87,9 +87,9 @@ uint64_t param_layout_hash(const nn::Params& p) {
 proto::Metrics make_metrics(const LogPeriod& l, uint64_t params_published) {
   proto::Metrics m;
   m.set_step(l.step);
-  m.set_unix_ms(std::chrono::duration_cast<std::chrono::milliseconds>(
-                    std::chrono::system_clock::now().time_since_epoch())
-                    .count());
+  m.set_unix_ms(
+      std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+          .count());
   auto add = [&](const std::string& name, double v) {
     auto* mv = m.add_values();
     mv->set_name(name);
@@ -132,8 +132,7 @@ void Publisher::seed_history(const std::string& metrics_path, int64_t up_to_step
     for (const net::HistoryPoint& p : points) telemetry_.seed(name, p);
     n += points.size();
   }
-  if (n)
-    MCIL_LOG(info) << "dashboard history: " << n << " points of " << metrics_path << " up to step " << up_to_step;
+  if (n) MCIL_LOG(info) << "dashboard history: " << n << " points of " << metrics_path << " up to step " << up_to_step;
 }
 
 std::unique_ptr<Publisher> make_publisher(const proto::Config& cfg, const nn::Params& p, int rank) {

@@ -33,7 +33,7 @@ struct LogPeriod {
   double elapsed_s = 0;
   double data_wait_s = -1;  // seconds waited for batches in the period; < 0: not measured (left out)
   std::vector<std::string> datasets;
-  std::vector<double> nll, kl;          // per dataset, means over the period
+  std::vector<double> nll, kl;           // per dataset, means over the period
   std::vector<proto::PeerStatus> peers;  // loader health when batches come over the network
 };
 
@@ -47,7 +47,7 @@ proto::Metrics make_metrics(const LogPeriod& l, uint64_t params_published);
 // below the step of the one before it (logged again after a resume) replaces the rows from its
 // step on; short lines (cut by a crash) are skipped; a missing or foreign file gives nothing.
 std::vector<std::pair<std::string, std::vector<net::HistoryPoint>>> read_metrics_history(const std::string& path,
-                                                                                          int64_t up_to_step);
+                                                                                         int64_t up_to_step);
 
 class Publisher {
  public:

@@ -15,10 +15,14 @@ GoalKind goal_kind_from_string(const std::string& s) {
 
 const char* goal_kind_name(GoalKind k) {
   switch (k) {
-    case GoalKind::kObs: return "obs";
-    case GoalKind::kLangScratch: return "lang_scratch";
-    case GoalKind::kLangPretrained: return "lang_pretrained";
-    case GoalKind::kTaskId: return "task_id";
+    case GoalKind::kObs:
+      return "obs";
+    case GoalKind::kLangScratch:
+      return "lang_scratch";
+    case GoalKind::kLangPretrained:
+      return "lang_pretrained";
+    case GoalKind::kTaskId:
+      return "task_id";
   }
   return "?";
 }
@@ -65,8 +69,8 @@ namespace {
 template <class Shape>
 void need(size_t have, size_t want, const char* field, const Shape& shape) {
   if (have != want)
-    fail(std::string("field '") + field + "' has " + std::to_string(have) + " values, expected " + std::to_string(want) +
-         " (" + std::string(shape()) + ")");
+    fail(std::string("field '") + field + "' has " + std::to_string(have) + " values, expected " +
+         std::to_string(want) + " (" + std::string(shape()) + ")");
 }
 
 bool finite(const std::vector<float>& v) {
@@ -82,7 +86,8 @@ void check_batch(const Batch& b, const BatchShape& s) {
   need(b.lengths.size(), B, "lengths", [] { return "[B]"; });
   for (int i = 0; i < b.B; ++i)
     if (b.lengths[i] < 2 || b.lengths[i] > b.T)
-      fail("lengths[" + std::to_string(i) + "] = " + std::to_string(b.lengths[i]) + " must be in 2..T=" + std::to_string(b.T));
+      fail("lengths[" + std::to_string(i) + "] = " + std::to_string(b.lengths[i]) +
+           " must be in 2..T=" + std::to_string(b.T));
   if (s.pixel_obs) {
     if (b.image_size != s.image_size)
       fail("image_size " + std::to_string(b.image_size) + " differs from the model's " + std::to_string(s.image_size));
@@ -100,8 +105,8 @@ void check_batch(const Batch& b, const BatchShape& s) {
       for (int a = 0; a < kActionDim; ++a) {
         const int32_t k = b.actions[(size_t(i) * b.T + t) * kActionDim + a];
         if (k < 0 || k >= s.action_bins)
-          fail("actions[" + std::to_string(i) + "," + std::to_string(t) + "," + std::to_string(a) + "] = " +
-               std::to_string(k) + " is not a bin in 0.." + std::to_string(s.action_bins - 1));
+          fail("actions[" + std::to_string(i) + "," + std::to_string(t) + "," + std::to_string(a) +
+               "] = " + std::to_string(k) + " is not a bin in 0.." + std::to_string(s.action_bins - 1));
       }
   switch (b.goal) {
     case GoalKind::kObs:
@@ -121,7 +126,8 @@ void check_batch(const Batch& b, const BatchShape& s) {
       for (int i = 0; i < b.B; ++i) {
         const int n = b.token_lengths[i];
         if (n < 1 || n > b.L)
-          fail("token_lengths[" + std::to_string(i) + "] = " + std::to_string(n) + " must be in 1..L=" + std::to_string(b.L));
+          fail("token_lengths[" + std::to_string(i) + "] = " + std::to_string(n) +
+               " must be in 1..L=" + std::to_string(b.L));
         for (int l = 0; l < n; ++l) {
           const int32_t id = b.tokens[size_t(i) * b.L + l];
           if (id < 0 || id >= s.vocab)

@@ -35,24 +35,24 @@ GoalKind goal_kind_from_string(const std::string& s);
 const char* goal_kind_name(GoalKind k);
 
 struct Batch {
-  int B = 0;                            // sequences
-  int T = 0;                            // padded steps
-  int image_size = 0;                   // S for pixel batches (0 for state batches)
-  std::vector<int32_t> lengths;         // [B]
-  std::vector<float> states;            // [B,T,19]      obs "state"
-  std::vector<uint8_t> pixels;          // [B,T,S,S,3]   obs "pixels"
-  std::vector<float> proprio;           // [B,T,8]       obs "pixels"
-  std::vector<int32_t> actions;         // [B,T,8] bins
+  int B = 0;                     // sequences
+  int T = 0;                     // padded steps
+  int image_size = 0;            // S for pixel batches (0 for state batches)
+  std::vector<int32_t> lengths;  // [B]
+  std::vector<float> states;     // [B,T,19]      obs "state"
+  std::vector<uint8_t> pixels;   // [B,T,S,S,3]   obs "pixels"
+  std::vector<float> proprio;    // [B,T,8]       obs "pixels"
+  std::vector<int32_t> actions;  // [B,T,8] bins
 
   GoalKind goal = GoalKind::kObs;
-  std::vector<float> goal_states;       // [B,19]
-  std::vector<uint8_t> goal_pixels;     // [B,S,S,3]
-  std::vector<float> goal_proprio;      // [B,8]
-  int L = 0;                            // padded token count
-  std::vector<int32_t> tokens;          // [B,L]
-  std::vector<int32_t> token_lengths;   // [B]
-  std::vector<float> lang_embed;        // [B,pretrained_dim]
-  std::vector<int32_t> task_ids;        // [B]
+  std::vector<float> goal_states;      // [B,19]
+  std::vector<uint8_t> goal_pixels;    // [B,S,S,3]
+  std::vector<float> goal_proprio;     // [B,8]
+  int L = 0;                           // padded token count
+  std::vector<int32_t> tokens;         // [B,L]
+  std::vector<int32_t> token_lengths;  // [B]
+  std::vector<float> lang_embed;       // [B,pretrained_dim]
+  std::vector<int32_t> task_ids;       // [B]
 
   // resizes the obs/action vectors for B x T (and S for pixels); keeps capacity.
   void resize(int b, int t, bool pixel_obs, int s = 0);
@@ -69,10 +69,10 @@ struct BatchShape {
   bool pixel_obs = false;
   int image_size = 0;
   int action_bins = 256;
-  int vocab = 0;             // token ids must be < vocab
+  int vocab = 0;  // token ids must be < vocab
   int pretrained_dim = 512;
   int num_tasks = 18;
-  int max_T = 32;            // workspace capacity
+  int max_T = 32;  // workspace capacity
   int max_B = 64;
   int max_L = 64;
 };
@@ -99,7 +99,7 @@ struct ActionQuantizer {
   // absolute coding only (throws std::logic_error on a relative quantizer).
   void quantize(const float* a8, int32_t* bins8) const;
   void dequantize(const int32_t* bins8, float* a8) const;
-  float dequantize(int d, double bin) const;                 // the coded value; fractional bins allowed
+  float dequantize(int d, double bin) const;  // the coded value; fractional bins allowed
 };
 
 // the default relative half-ranges (m, m, m, rad, rad, rad, m, m): the 99.9th percentile of

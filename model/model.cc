@@ -87,7 +87,8 @@ ModelDims dims_from_config(const proto::Config& cfg) {
     if (ds.goal() == "image" && !d.pixels)
       throw std::invalid_argument("dataset '" + ds.name() + "': goal \"image\" needs model.obs \"pixels\"");
     if (ds.goal() == "state" && d.pixels)
-      throw std::invalid_argument("dataset '" + ds.name() + "': goal \"state\" needs model.obs \"state\" (use \"image\")");
+      throw std::invalid_argument("dataset '" + ds.name() +
+                                  "': goal \"state\" needs model.obs \"state\" (use \"image\")");
     d.has_goal[static_cast<int>(goal_kind_from_string(ds.goal()))] = true;
   }
   return d;
@@ -227,7 +228,8 @@ ModelT<F>::ModelT(const ModelDims& d, uint64_t seed) : d_(d) {
   if (d.pixels) {
     const int o3 = (((d.image_size - 8) / 4 + 1 - 4) / 2 + 1) - 2;
     if (d.image_size < 36 || o3 < 1)
-      throw std::invalid_argument("image_size " + std::to_string(d.image_size) + " is too small for the vision network (needs >= 36)");
+      throw std::invalid_argument("image_size " + std::to_string(d.image_size) +
+                                  " is too small for the vision network (needs >= 36)");
   }
   if (d.vocab <= 0 && d.has_goal[int(GoalKind::kLangScratch)])
     throw std::invalid_argument("a lang_scratch encoder needs a positive vocabulary size");
@@ -251,7 +253,8 @@ ModelT<F>::ModelT(const ModelDims& d, uint64_t seed) : d_(d) {
     goal_lang_ = add_mlp("goal_lang", d.E, d.Hm, d.goal_layers, d.G);
   }
   if (d.has_goal[int(GoalKind::kLangPretrained)]) goal_pre_ = add_mlp("goal_pre", d.Dpre, d.Hm, d.goal_layers, d.G);
-  if (d.has_goal[int(GoalKind::kTaskId)]) task_embed_ = p_.add("goal_task.embed", {d.num_tasks, d.G}, nn::Init::normal(1.0));
+  if (d.has_goal[int(GoalKind::kTaskId)])
+    task_embed_ = p_.add("goal_task.embed", {d.num_tasks, d.G}, nn::Init::normal(1.0));
   for (int l = 0; l < d.post_layers; ++l) {
     const int C = l == 0 ? S + kActionDim : 2 * d.post_H();
     post_f_.push_back(add_lstm("posterior.l" + std::to_string(l) + ".fwd", C, d.post_H()));
@@ -336,7 +339,7 @@ void ModelT<F>::mlp_backward(const Mlp& m, std::vector<Buf<F>>& acts, std::vecto
       dinp = dx;
     }
     nn::linear_backward<F>(dinp, p_.grad(L.w), p_.grad(L.b), d, i > 0 ? acts[i - 1].data() : x, p_.value(L.w), B, L.in,
-                        L.out);
+                           L.out);
     if (i > 0) relu_mask(dinp, acts[i - 1].data(), size_t(B) * L.in);
     d = dinp;
   }
@@ -376,18 +379,17 @@ void ModelT<F>::vision_forward(Workspace<F>& w, int n, const uint8_t* pixels, co
 }
 
 template <class F>
-void ModelT<F>::vision_backward(Workspace<F>& w, const uint8_t* pixels, const uint8_t* goal_pixels, int n,
-                                int n_goal) {
+void ModelT<F>::vision_backward(Workspace<F>& w, const uint8_t* pixels, const uint8_t* goal_pixels, int n, int n_goal) {
   const int S = d_.S(), NF = n + n_goal;
   for (int i = 0; i < NF; ++i)
     std::copy_n(w.ds_all.data() + size_t(i) * S, kVisionOut, w.dfc2.data() + size_t(i) * kVisionOut);
   zero(w.dfc1, size_t(NF) * kVisionFc1);
   nn::linear_backward<F>(w.dfc1.data(), p_.grad(vfc2_.w), p_.grad(vfc2_.b), w.dfc2.data(), w.fc1.data(),
-                      p_.value(vfc2_.w), NF, kVisionFc1, kVisionOut);
+                         p_.value(vfc2_.w), NF, kVisionFc1, kVisionOut);
   relu_mask(w.dfc1.data(), w.fc1.data(), size_t(NF) * kVisionFc1);
   zero(w.dssm, size_t(NF) * 128);
   nn::linear_backward<F>(w.dssm.data(), p_.grad(vfc1_.w), p_.grad(vfc1_.b), w.dfc1.data(), w.ssm.data(),
-                      p_.value(vfc1_.w), NF, 128, kVisionFc1);
+                         p_.value(vfc1_.w), NF, 128, kVisionFc1);
   const int h = w.conv[2].OH();
   nn::Conv2dShape s2 = w.conv[2];
   s2.B = NF;
@@ -452,8 +454,8 @@ void ModelT<F>::encode_goal(Workspace<F>& w, const Batch& b, const F* sg, F* z) 
       break;
     case GoalKind::kLangScratch:
       if (tok_embed_ < 0) throw std::invalid_argument("this model has no lang_scratch goal encoder");
-      nn::embedding_mean_forward(w.pooled.data(), b.tokens.data(), b.token_lengths.data(), p_.value(tok_embed_), B,
-                                 b.L, d_.vocab, d_.E);
+      nn::embedding_mean_forward(w.pooled.data(), b.tokens.data(), b.token_lengths.data(), p_.value(tok_embed_), B, b.L,
+                                 d_.vocab, d_.E);
       out = mlp_forward(goal_lang_, w.gacts, w.pooled.data(), B);
       break;
     case GoalKind::kLangPretrained:
@@ -494,7 +496,7 @@ void ModelT<F>::policy_step(Workspace<F>& w, int B, const F* x, F* h, F* c, F* m
     F* hl = h + size_t(l) * B * H;
     F* cl = c + size_t(l) * B * H;
     nn::lstm_forward<F>(w.step_out.data(), w.step_hn.data(), w.step_cn.data(), w.pl[l], in, nullptr, hl, cl,
-                     p_.value(L.w_ih), p_.value(L.w_hh), p_.value(L.b), dims);
+                        p_.value(L.w_ih), p_.value(L.w_hh), p_.value(L.b), dims);
     std::copy_n(w.step_hn.data(), size_t(B) * H, hl);
     std::copy_n(w.step_cn.data(), size_t(B) * H, cl);
     in = hl;
@@ -531,7 +533,8 @@ void ModelT<F>::set_velocity(F* s_row, const float* pose, const float* prev_pose
 template <class F>
 double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, const F* eps, double scale, bool grad,
                                            LossTerms* terms) {
-  const int B = b.B, T = b.T, S = d_.S(), G = d_.G, P = d_.P, Hr = d_.Hr, Hq = d_.post_H(), A = kActionDim, M = d_.M, NB = d_.NB;
+  const int B = b.B, T = b.T, S = d_.S(), G = d_.G, P = d_.P, Hr = d_.Hr, Hq = d_.post_H(), A = kActionDim, M = d_.M,
+            NB = d_.NB;
   const int N = B * T;
   const bool obs_goal = b.goal == GoalKind::kObs;
   const int NF = N + (obs_goal ? B : 0);
@@ -599,9 +602,9 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
     w.pf[l].resize(df);
     w.pb[l].resize(db);
     nn::lstm_forward<F>(w.pof[l].data(), last ? w.hnf.data() : nullptr, nullptr, w.pf[l], in, lens, (const F*)nullptr,
-                     (const F*)nullptr, p_.value(Lf.w_ih), p_.value(Lf.w_hh), p_.value(Lf.b), df);
+                        (const F*)nullptr, p_.value(Lf.w_ih), p_.value(Lf.w_hh), p_.value(Lf.b), df);
     nn::lstm_forward<F>(w.pob[l].data(), last ? w.hnb.data() : nullptr, nullptr, w.pb[l], in, lens, (const F*)nullptr,
-                     (const F*)nullptr, p_.value(Lb.w_ih), p_.value(Lb.w_hh), p_.value(Lb.b), db);
+                        (const F*)nullptr, p_.value(Lb.w_ih), p_.value(Lb.w_hh), p_.value(Lb.b), db);
     if (!last) nn::concat_forward<F>(w.pcat[l].data(), {{w.pof[l].data(), Hq}, {w.pob[l].data(), Hq}}, N);
   }
   // forward state after the last valid step, backward state after step 0
@@ -636,9 +639,9 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
       const Lstm& L = policy_[l];
       const nn::LstmDims dims{B, T, L.C, Hr, false};
       w.pl[l].resize(dims);
-      nn::lstm_forward<F>(w.ph[l].data(), (F*)nullptr, (F*)nullptr, w.pl[l], l == 0 ? w.xpol.data() : w.ph[l - 1].data(),
-                       lens, (const F*)nullptr, (const F*)nullptr, p_.value(L.w_ih), p_.value(L.w_hh), p_.value(L.b),
-                       dims);
+      nn::lstm_forward<F>(w.ph[l].data(), (F*)nullptr, (F*)nullptr, w.pl[l],
+                          l == 0 ? w.xpol.data() : w.ph[l - 1].data(), lens, (const F*)nullptr, (const F*)nullptr,
+                          p_.value(L.w_ih), p_.value(L.w_hh), p_.value(L.b), dims);
     }
     nn::linear_forward(w.mix.data(), w.ph[Lp - 1].data(), p_.value(policy_out_.w), p_.value(policy_out_.b), N, Hr, MX);
   }
@@ -684,15 +687,15 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
   } else {
     zero(w.dph[Lp - 1], size_t(N) * Hr);
     nn::linear_backward<F>(w.dph[Lp - 1].data(), p_.grad(policy_out_.w), p_.grad(policy_out_.b), w.dmix.data(),
-                        w.ph[Lp - 1].data(), p_.value(policy_out_.w), N, Hr, MX);
+                           w.ph[Lp - 1].data(), p_.value(policy_out_.w), N, Hr, MX);
     for (int l = Lp - 1; l >= 0; --l) {
       const Lstm& L = policy_[l];
       const nn::LstmDims dims{B, T, L.C, Hr, false};
       F* dx = l > 0 ? w.dph[l - 1].data() : w.dxpol.data();
       std::fill_n(dx, size_t(N) * L.C, F(0));
       nn::lstm_backward<F>(dx, (F*)nullptr, (F*)nullptr, p_.grad(L.w_ih), p_.grad(L.w_hh), p_.grad(L.b), w.pl[l],
-                        w.dph[l].data(), (const F*)nullptr, (const F*)nullptr,
-                        l == 0 ? w.xpol.data() : w.ph[l - 1].data(), lens, p_.value(L.w_ih), p_.value(L.w_hh), dims);
+                           w.dph[l].data(), (const F*)nullptr, (const F*)nullptr,
+                           l == 0 ? w.xpol.data() : w.ph[l - 1].data(), lens, p_.value(L.w_ih), p_.value(L.w_hh), dims);
     }
   }
   nn::concat_backward<F>({{ds, S, 1}, {w.dz.data(), G, T}, {w.dzp.data(), P, T}}, w.dxpol.data(), N);
@@ -712,7 +715,7 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
   nn::gaussian_params_backward(w.drawq.data(), w.dmuq.data(), w.dsdq.data(), w.rawq.data(), B, P);
   zero(w.dhq, size_t(B) * 2 * Hq);
   nn::linear_backward<F>(w.dhq.data(), p_.grad(post_out_.w), p_.grad(post_out_.b), w.drawq.data(), w.hq.data(),
-                      p_.value(post_out_.w), B, 2 * Hq, 2 * P);
+                         p_.value(post_out_.w), B, 2 * Hq, 2 * P);
   F* dhnf = w.hnf.data();  // the forward values are no longer needed: reuse as gradients
   F* dhnb = w.hnb.data();
   zero(w.hnf, size_t(B) * Hq);
@@ -732,11 +735,11 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
       std::fill_n(dx, size_t(N) * (S + A), F(0));
     }
     nn::lstm_backward<F>(dx, (F*)nullptr, (F*)nullptr, p_.grad(Lf.w_ih), p_.grad(Lf.w_hh), p_.grad(Lf.b), w.pf[l],
-                      last ? (const F*)nullptr : w.dpof[l].data(), last ? dhnf : (const F*)nullptr, (const F*)nullptr,
-                      in, lens, p_.value(Lf.w_ih), p_.value(Lf.w_hh), df);
+                         last ? (const F*)nullptr : w.dpof[l].data(), last ? dhnf : (const F*)nullptr,
+                         (const F*)nullptr, in, lens, p_.value(Lf.w_ih), p_.value(Lf.w_hh), df);
     nn::lstm_backward<F>(dx, (F*)nullptr, (F*)nullptr, p_.grad(Lb.w_ih), p_.grad(Lb.w_hh), p_.grad(Lb.b), w.pb[l],
-                      last ? (const F*)nullptr : w.dpob[l].data(), last ? dhnb : (const F*)nullptr, (const F*)nullptr,
-                      in, lens, p_.value(Lb.w_ih), p_.value(Lb.w_hh), db);
+                         last ? (const F*)nullptr : w.dpob[l].data(), last ? dhnb : (const F*)nullptr,
+                         (const F*)nullptr, in, lens, p_.value(Lb.w_ih), p_.value(Lb.w_hh), db);
     if (l > 0) {
       zero(w.dpof[l - 1], size_t(N) * Hq);
       zero(w.dpob[l - 1], size_t(N) * Hq);

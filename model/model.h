@@ -24,8 +24,8 @@ namespace mcil::model {
 
 // everything that fixes tensor shapes, resolved from the config.
 struct ModelDims {
-  bool pixels = false;       // obs "pixels" (else "state")
-  int image_size = 64;       // S x S RGB frames when pixels
+  bool pixels = false;  // obs "pixels" (else "state")
+  int image_size = 64;  // S x S RGB frames when pixels
   int Hm = 256, Hr = 256, Hq = 0, P = 32, G = 32, E = 8, Dpre = 512, M = 10, NB = 256;
   float beta = 0.01f;
   double ls_min = -7.0;  // model.log_scale_min: the mixture components' log-scale floor
@@ -38,9 +38,9 @@ struct ModelDims {
   bool residual = false;
   float res_a[kActionDim] = {}, res_b[kActionDim] = {};
   bool policy_mlp = false;  // model.policy "mlp": a memoryless MLP policy (else the LSTM)
-  bool velocity = false;  // model.velocity_input: 8 pose-velocity floats after the perception
+  bool velocity = false;    // model.velocity_input: 8 pose-velocity floats after the perception
   int S_base() const { return pixels ? 64 + kProprioDim : kStateDim; }
-  int post_H() const { return Hq > 0 ? Hq : Hr; }  // posterior LSTM width per direction (Hq; 0: Hr)
+  int post_H() const { return Hq > 0 ? Hq : Hr; }                    // posterior LSTM width per direction (Hq; 0: Hr)
   int S() const { return S_base() + (velocity ? kProprioDim : 0); }  // perception width
   int norm_dim() const { return pixels ? kProprioDim : kStateDim; }
 };
@@ -98,8 +98,7 @@ class ModelT {
   double loss_and_grad(const Batch* const* batches, int K, nn::Rng& rng, LossTerms* terms);
   // the same with the plan noise given: eps[k] is [B_k, P] (tests and reference comparison).
   // grad = false computes the loss only (and leaves the gradient buffer untouched).
-  double loss_and_grad_eps(const Batch* const* batches, int K, const F* const* eps,
-                           LossTerms* terms, bool grad = true);
+  double loss_and_grad_eps(const Batch* const* batches, int K, const F* const* eps, LossTerms* terms, bool grad = true);
 
   // the loss of one batch (no gradient) with the plan set to the posterior's mean (the training
   // path with eps = 0) or, from_prior, to the prior's mean (what acting does): how much worse the
@@ -109,8 +108,7 @@ class ModelT {
   // ---- pieces shared with the acting Policy (model/policy.h); all read-only on the model.
   // perception of n raw frames into out [n, S]. state: states [n,19]; pixels: pixels
   // [n,S,S,3] + proprio [n,8].
-  void perceive(Workspace<F>& w, int n, const float* states, const uint8_t* pixels,
-                const float* proprio, F* out) const;
+  void perceive(Workspace<F>& w, int n, const float* states, const uint8_t* pixels, const float* proprio, F* out) const;
   // latent goal z [B,G] from the goal fields of `b` (rows 0..B-1); perceived goal frames (kObs)
   // are read from `sg` [B,S].
   void encode_goal(Workspace<F>& w, const Batch& b, const F* sg, F* z) const;
@@ -148,14 +146,12 @@ class ModelT {
   // forward of an MLP over B rows; activations kept in `acts` (one [B, width] per layer).
   const F* mlp_forward(const Mlp& m, std::vector<std::vector<F>>& acts, const F* x, int B) const;
   // backward; dacts is scratch of the same shape; dx (nullable) accumulates.
-  void mlp_backward(const Mlp& m, std::vector<std::vector<F>>& acts, std::vector<std::vector<F>>& dacts,
-                    const F* x, const F* dout, F* dx, int B);
+  void mlp_backward(const Mlp& m, std::vector<std::vector<F>>& acts, std::vector<std::vector<F>>& dacts, const F* x,
+                    const F* dout, F* dx, int B);
 
-  void vision_forward(Workspace<F>& w, int n, const uint8_t* pixels, const uint8_t* goal_pixels,
-                      int n_goal) const;
+  void vision_forward(Workspace<F>& w, int n, const uint8_t* pixels, const uint8_t* goal_pixels, int n_goal) const;
   void vision_backward(Workspace<F>& w, const uint8_t* pixels, const uint8_t* goal_pixels, int n, int n_goal);
-  double dataset_forward_backward(Workspace<F>& w, const Batch& b, const F* eps, double scale,
-                                  bool grad, LossTerms* t);
+  double dataset_forward_backward(Workspace<F>& w, const Batch& b, const F* eps, double scale, bool grad, LossTerms* t);
 
   ModelDims d_;
   bool plan_from_prior_ = false;  // plan_loss(from_prior): z_p = prior mean in the loss-only path
@@ -167,7 +163,7 @@ class ModelT {
   int tok_embed_ = -1, task_embed_ = -1;
   std::vector<Lstm> post_f_, post_b_, policy_;
   Linear post_out_, policy_out_;  // policy_out_: the LSTM policy's head
-  Mlp prior_, policy_mlp_;         // policy_mlp_: the whole policy when dims().policy_mlp
+  Mlp prior_, policy_mlp_;        // policy_mlp_: the whole policy when dims().policy_mlp
   std::unique_ptr<Workspace<F>> train_ws_;
 };
 

@@ -68,7 +68,8 @@ void Policy::set_goal_tokens(const int32_t* ids, int n) {
 
 void Policy::set_goal_embedding(const float* v) {
   const ModelDims& d = m_.dims();
-  if (!d.has_goal[int(GoalKind::kLangPretrained)]) throw std::invalid_argument("the model has no lang_pretrained encoder");
+  if (!d.has_goal[int(GoalKind::kLangPretrained)])
+    throw std::invalid_argument("the model has no lang_pretrained encoder");
   goal_.goal = GoalKind::kLangPretrained;
   goal_.lang_embed.assign(v, v + d.Dpre);
   m_.encode_goal(*w_, goal_, nullptr, z_.data());
@@ -86,12 +87,14 @@ void Policy::encode_obs_goal(const float* state19, const uint8_t* rgb, const flo
 }
 
 void Policy::set_goal_state(const float* state19) {
-  if (m_.dims().pixels) throw std::invalid_argument("set_goal_state: the model takes pixel observations (set_goal_image)");
+  if (m_.dims().pixels)
+    throw std::invalid_argument("set_goal_state: the model takes pixel observations (set_goal_image)");
   encode_obs_goal(state19, nullptr, nullptr);
 }
 
 void Policy::set_goal_image(const uint8_t* rgb, const float* proprio8) {
-  if (!m_.dims().pixels) throw std::invalid_argument("set_goal_image: the model takes state observations (set_goal_state)");
+  if (!m_.dims().pixels)
+    throw std::invalid_argument("set_goal_image: the model takes state observations (set_goal_state)");
   encode_obs_goal(nullptr, rgb, proprio8);
 }
 
@@ -117,7 +120,8 @@ void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8
   }
   const ModelDims& d = m_.dims();
   if (d.pixels ? (!rgb || !proprio8) : !state19)
-    throw std::invalid_argument(d.pixels ? "Policy::act: pixel model needs rgb and proprio" : "Policy::act: state model needs state19");
+    throw std::invalid_argument(d.pixels ? "Policy::act: pixel model needs rgb and proprio"
+                                         : "Policy::act: state model needs state19");
   m_.perceive(*w_, 1, state19, rgb, proprio8, s_.data());
   const float* pose = d.pixels ? proprio8 : state19;
   m_.set_velocity(s_.data(), pose, have_prev_ ? prev_pose_ : nullptr);

@@ -18,12 +18,12 @@
 namespace mcil::model {
 
 struct PolicyOptions {
-  int replan_every = 8;         // steps between plans sampled from the prior (>= 1)
-  bool sample_plan = true;      // sample z_p from the prior (false: its mean)
-  float plan_temperature = 1;   // sampled z_p = mean + plan_temperature * std * fresh noise
-  bool sample_action = true;    // sample the logistic mixture (false: its mode)
-  bool reset_on_replan = false; // zero the LSTM state at every replan (training windows start from zero)
-  int control_stride = 1;       // model.control_stride: a new action every this many act() calls, held between
+  int replan_every = 8;          // steps between plans sampled from the prior (>= 1)
+  bool sample_plan = true;       // sample z_p from the prior (false: its mean)
+  float plan_temperature = 1;    // sampled z_p = mean + plan_temperature * std * fresh noise
+  bool sample_action = true;     // sample the logistic mixture (false: its mode)
+  bool reset_on_replan = false;  // zero the LSTM state at every replan (training windows start from zero)
+  int control_stride = 1;        // model.control_stride: a new action every this many act() calls, held between
   uint64_t seed = 1;
 };
 
@@ -37,9 +37,9 @@ class Policy {
   ~Policy();
 
   // goals; each replaces the current one and forces a replan at the next act().
-  void set_goal_tokens(const int32_t* ids, int n);   // scratch subword ids (< vocab), n >= 1
-  void set_goal_embedding(const float* v);           // pretrained sentence embedding [Dpre]
-  void set_goal_state(const float* state19);         // goal state (state obs)
+  void set_goal_tokens(const int32_t* ids, int n);                 // scratch subword ids (< vocab), n >= 1
+  void set_goal_embedding(const float* v);                         // pretrained sentence embedding [Dpre]
+  void set_goal_state(const float* state19);                       // goal state (state obs)
   void set_goal_image(const uint8_t* rgb, const float* proprio8);  // goal image (pixel obs)
   void set_goal_task(int task_id);
   bool has_goal() const { return has_goal_; }
@@ -62,8 +62,8 @@ class Policy {
   const int32_t* last_bins() const { return bins_; }
   // the mixture parameters of the last decision ([8, 3M], nn/layers.h layout), for diagnostics.
   const float* last_mixture() const { return mix_.data(); }
-  int64_t steps() const { return steps_; }  // policy steps (model evaluations), not act() calls
-  int64_t plans() const { return plans_; }  // plans sampled so far
+  int64_t steps() const { return steps_; }                // policy steps (model evaluations), not act() calls
+  int64_t plans() const { return plans_; }                // plans sampled so far
   const float* latent_goal() const { return z_.data(); }  // [G]
 
  private:
@@ -74,7 +74,7 @@ class Policy {
   PolicyOptions opt_;
   std::unique_ptr<Workspace<float>> w_;
   nn::Rng rng_;
-  Batch goal_;                               // a one-row batch holding the goal fields
+  Batch goal_;  // a one-row batch holding the goal fields
   std::vector<float> z_, s_, mu_, sd_, zp_, x_, h_, c_, mix_;
   int32_t bins_[kActionDim] = {};
   float held_[kActionDim] = {};

@@ -9,9 +9,7 @@ namespace mcil::model {
 
 namespace {
 constexpr int kBins = 256;
-float step_toward(float x, float target, float max_step) {
-  return x + std::clamp(target - x, -max_step, max_step);
-}
+float step_toward(float x, float target, float max_step) { return x + std::clamp(target - x, -max_step, max_step); }
 }  // namespace
 
 ActionQuantizer SyntheticPlay::quantizer(int bins) {
@@ -24,8 +22,9 @@ ActionQuantizer SyntheticPlay::quantizer(int bins) {
 SyntheticPlay::SyntheticPlay(const SyntheticOptions& o) : opt_(o) {
   if (o.episodes < 1 || o.tasks < 1 || o.window_min < 2 || o.window_max < o.window_min ||
       o.episode_steps < o.window_min)
-    throw std::invalid_argument("SyntheticOptions: need episodes, tasks >= 1 and 2 <= window_min <= window_max, "
-                                "window_min <= episode_steps");
+    throw std::invalid_argument(
+        "SyntheticOptions: need episodes, tasks >= 1 and 2 <= window_min <= window_max, "
+        "window_min <= episode_steps");
   const int E = o.episodes, Tn = o.episode_steps;
   const ActionQuantizer q = quantizer(kBins);
   nn::Rng rng(o.seed);
@@ -36,9 +35,9 @@ SyntheticPlay::SyntheticPlay(const SyntheticOptions& o) : opt_(o) {
     const int k = e % o.tasks;
     task_[e] = k;
     const double ang = 2 * M_PI * k / o.tasks;
-    const float target[kActionDim] = {float(0.6 * std::cos(ang)), float(0.6 * std::sin(ang)), k % 2 ? 0.3f : -0.3f,
-                                      0.4f * float(k % 3 - 1),    0.f, k % 2 ? 0.2f : -0.2f,
-                                      k % 2 ? -0.8f : 0.8f,       k % 2 ? -0.8f : 0.8f};
+    const float target[kActionDim] = {
+        float(0.6 * std::cos(ang)), float(0.6 * std::sin(ang)), k % 2 ? 0.3f : -0.3f, 0.4f * float(k % 3 - 1), 0.f,
+        k % 2 ? 0.2f : -0.2f,       k % 2 ? -0.8f : 0.8f,       k % 2 ? -0.8f : 0.8f};
     const float speed[kActionDim] = {0.06f, 0.06f, 0.06f, 0.05f, 0.05f, 0.05f, 0.2f, 0.2f};
     float* s = &states_[size_t(e) * (Tn + 1) * kStateDim];
     float pose[kActionDim];

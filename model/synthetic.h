@@ -19,7 +19,7 @@
 namespace mcil::model {
 
 struct SyntheticOptions {
-  int episodes = 64;     // the whole dataset (small, so that it can be fitted)
+  int episodes = 64;  // the whole dataset (small, so that it can be fitted)
   int episode_steps = 40;
   int tasks = 6;
   int window_min = 16, window_max = 32;
@@ -39,15 +39,15 @@ class SyntheticPlay {
   // the instruction of task k (two ids) and the target of task k (8 action floats).
   void instruction(int task, int32_t* ids2) const;
   // action bounds of the toy world: [-1, 1] in every dimension.
-  static ActionQuantizer quantizer(int bins) ;
+  static ActionQuantizer quantizer(int bins);
   const SyntheticOptions& options() const { return opt_; }
 
  private:
   void window(Batch& b, int row, int episode, int start, int len) const;
   SyntheticOptions opt_;
-  std::vector<int> task_;            // [episodes]
-  std::vector<float> states_;        // [episodes, steps+1, 19]
-  std::vector<int32_t> actions_;     // [episodes, steps, 8] bins
+  std::vector<int> task_;         // [episodes]
+  std::vector<float> states_;     // [episodes, steps+1, 19]
+  std::vector<int32_t> actions_;  // [episodes, steps, 8] bins
 };
 
 }  // namespace mcil::model

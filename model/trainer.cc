@@ -19,7 +19,9 @@
 namespace mcil::model {
 
 Trainer::Trainer(Model& model, const proto::TrainConfig& cfg)
-    : m_(model), adam_(model.params().size(), nn::AdamConfig{cfg.lr()}), rng_(cfg.seed() ^ 0x9e3779b97f4a7c15ull),
+    : m_(model),
+      adam_(model.params().size(), nn::AdamConfig{cfg.lr()}),
+      rng_(cfg.seed() ^ 0x9e3779b97f4a7c15ull),
       clip_(cfg.grad_clip()) {}
 
 const StepResult& Trainer::step(const Batch* const* batches, int K) {
@@ -155,7 +157,8 @@ int cmd_train_synthetic(int argc, char** argv) {
     for (int t = 0; t < lang_b.lengths[i]; ++t) {
       float a[kActionDim];
       const size_t r = size_t(i) * lang_b.T + t;
-      pol.act(so.pixels ? nullptr : &lang_b.states[r * kStateDim], so.pixels ? &lang_b.pixels[r * so.image_size * so.image_size * 3] : nullptr,
+      pol.act(so.pixels ? nullptr : &lang_b.states[r * kStateDim],
+              so.pixels ? &lang_b.pixels[r * so.image_size * so.image_size * 3] : nullptr,
               so.pixels ? &lang_b.proprio[r * kProprioDim] : nullptr, a);
       for (int d = 0; d < kActionDim; ++d) err += std::abs(pol.last_bins()[d] - lang_b.actions[r * kActionDim + d]);
       n += kActionDim;

@@ -14,9 +14,9 @@
 namespace mcil::model {
 
 struct StepResult {
-  double loss = 0;                // MCIL loss (mean over datasets) before the update
-  double grad_norm = 0;           // global gradient norm before clipping
-  std::vector<LossTerms> terms;   // per dataset
+  double loss = 0;               // MCIL loss (mean over datasets) before the update
+  double grad_norm = 0;          // global gradient norm before clipping
+  std::vector<LossTerms> terms;  // per dataset
 };
 
 class Trainer {

@@ -126,8 +126,8 @@ void BatchSender::handle(Rank& r, int rank_index) {
       const bool known = r.credits.find(g.dataset()) != r.credits.end();
       if (g.n() < 1 || g.n() > (1 << 20) || g.dataset().empty() || g.dataset().size() > 64 ||
           (!known && r.credits.size() >= static_cast<size_t>(kMaxRepeated))) {
-        drops_.add(Drop::kShape, "credit grant of " + std::to_string(g.n()) + " for '" +
-                                     cut_text(g.dataset(), kMaxNameBytes) + "'");
+        drops_.add(Drop::kShape,
+                   "credit grant of " + std::to_string(g.n()) + " for '" + cut_text(g.dataset(), kMaxNameBytes) + "'");
         continue;
       }
       auto it = r.credits.find(g.dataset());
@@ -343,8 +343,8 @@ bool BatchReceiver::recv_one() {
   // bounded tables: a new name past PeerTable::kMaxPeers live ones, or a new connection past
   // kMaxConnections live ones, is refused before it is given anything.
   if (!health_.admit(sender, now)) {
-    drops_.add(Drop::kPeers, "a message from a new sender '" + sender + "': " +
-                                 std::to_string(PeerTable::kMaxPeers) + " senders, all alive, are known already");
+    drops_.add(Drop::kPeers, "a message from a new sender '" + sender + "': " + std::to_string(PeerTable::kMaxPeers) +
+                                 " senders, all alive, are known already");
     return true;
   }
   std::string rid(static_cast<const char*>(id.data()), id.size());
@@ -411,7 +411,8 @@ bool BatchReceiver::recv_one() {
       int held = 0;
       for (int c : route->second.credit) held += c;
       if (held <= 0) {
-        drops_.add(Drop::kCredit, "BATCH from " + sender + ", which holds no credit (it sent past what it was granted)");
+        drops_.add(Drop::kCredit,
+                   "BATCH from " + sender + ", which holds no credit (it sent past what it was granted)");
         return true;
       }
       Item it;
@@ -481,8 +482,8 @@ void BatchReceiver::note_nonce(const std::string& sender, uint64_t nonce, int64_
     return s;
   };
   if (ev == NonceTable::Event::kRestart && connection_log_.allow(now))
-    MCIL_LOG(info) << "learner rank " << rank_ << ": " << sender << " restarted (" << who(self) << "; before: "
-                   << who(other) << "): a new process, whose batches come from a new sampling stream"
+    MCIL_LOG(info) << "learner rank " << rank_ << ": " << sender << " restarted (" << who(self)
+                   << "; before: " << who(other) << "): a new process, whose batches come from a new sampling stream"
                    << connection_log_.held_back();
   else if (ev == NonceTable::Event::kDuplicate)
     MCIL_LOG(warn) << "learner rank " << rank_ << ": two processes send as " << sender << " at once (" << who(other)

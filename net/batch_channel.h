@@ -126,9 +126,9 @@ class BatchReceiver {
   std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }  // loaders as last heard
   int alive_loaders() const { return health_.alive_count(); }
   size_t stashed() const;  // received, not yet taken (bounded by loaders x datasets x credits)
-  uint64_t auth_refused() const { return gate_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t auth_refused() const { return gate_.refused(); }            // CURVE handshakes with keys not admitted
   uint64_t auth_refused_keys() const { return gate_.refused_keys(); }  // distinct such keys
-  const ServerGate& gate() const { return gate_; }  // its connection counts and refusals
+  const ServerGate& gate() const { return gate_; }                     // its connection counts and refusals
   // a known sender name heard with a new restart nonce (a restarted loader; logged at info).
   uint64_t restarts() const { return nonces_.restarts(); }
   // pairs of processes found alive together under one sender name (two loaders with one id;
@@ -136,7 +136,7 @@ class BatchReceiver {
   uint64_t duplicate_ids() const { return nonces_.duplicates(); }
   const std::string& endpoint() const { return endpoint_; }  // as bound (tcp://host:* resolved)
   const std::vector<std::string>& datasets() const { return datasets_; }
-  size_t max_batch() const { return max_batch_; }  // max_batch_bytes(cfg): larger frames are refused
+  size_t max_batch() const { return max_batch_; }        // max_batch_bytes(cfg): larger frames are refused
   size_t connections() const { return routes_.size(); }  // connections tracked (each granted credit)
 
  private:
@@ -176,10 +176,10 @@ class BatchReceiver {
   NonceTable nonces_;
   // connect, reconnect and restart lines: 30 a minute, so connection churn cannot flood the log
   LogLimiter connection_log_{30};
-  size_t max_batch_ = 0;                                                               // max_batch_bytes(cfg_)
-  std::map<std::string, Route, std::less<>> routes_;                                  // routing ids that got credit
-  std::vector<std::deque<Item>> stash_;                                               // per dataset, in arrival order
-  std::map<std::string, Item, std::less<>> slots_;                                    // handed out, per next() argument
+  size_t max_batch_ = 0;                              // max_batch_bytes(cfg_)
+  std::map<std::string, Route, std::less<>> routes_;  // routing ids that got credit
+  std::vector<std::deque<Item>> stash_;               // per dataset, in arrival order
+  std::map<std::string, Item, std::less<>> slots_;    // handed out, per next() argument
   std::vector<std::unique_ptr<proto::Batch>> free_;
   size_t next_any_ = 0;
   uint64_t batches_ = 0, bytes_ = 0;

@@ -41,13 +41,15 @@ std::string read_key(const fs::path& p) {
   try {
     s = read_file(p.string());
   } catch (const std::exception& e) {
-    std::string hint = " (net.curve_key_dir must hold <role>.secret for this process's role and <role>.pub of the "
-                       "roles it talks to, as written by `mcil net-keygen --dir " +
-                       p.parent_path().string() + "`)";
+    std::string hint =
+        " (net.curve_key_dir must hold <role>.secret for this process's role and <role>.pub of the "
+        "roles it talks to, as written by `mcil net-keygen --dir " +
+        p.parent_path().string() + "`)";
     if (old_layout(p.parent_path()))
-      hint = " (this key directory has the old layout, one client key for every role: server.* and client.*; "
-             "write per-role keys with `mcil net-keygen --dir " +
-             p.parent_path().string() + "` and give them to every process)";
+      hint =
+          " (this key directory has the old layout, one client key for every role: server.* and client.*; "
+          "write per-role keys with `mcil net-keygen --dir " +
+          p.parent_path().string() + "` and give them to every process)";
     throw KeyError("CURVE key " + p.string() + ": " + e.what() + hint);
   }
   while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.pop_back();
@@ -124,8 +126,8 @@ void ServerGate::apply(zmq::socket_t& s, Channel c) {
   }
   const std::string ep = std::string("inproc://mcil-gate-monitor-") + channel_roles(c).name;
   if (zmq_socket_monitor(s.handle(), ep.c_str(), ZMQ_EVENT_ACCEPTED | ZMQ_EVENT_DISCONNECTED) != 0)
-    throw NetError("cannot monitor the " + std::string(channel_roles(c).name) + " socket's connections: " +
-                   zmq_strerror(zmq_errno()));
+    throw NetError("cannot monitor the " + std::string(channel_roles(c).name) +
+                   " socket's connections: " + zmq_strerror(zmq_errno()));
   Monitor m{c, zmq::socket_t(ctx_, zmq::socket_type::pair)};
   m.pair.set(zmq::sockopt::linger, 0);
   m.pair.set(zmq::sockopt::rcvhwm, 0);  // no event is dropped: a lost disconnect would leak a place
@@ -194,10 +196,10 @@ std::pair<const char*, std::string> ServerGate::decide(const std::vector<zmq::me
       // say so once per key (at most 1000 keys): a client may be refused many times.
       if (logged_.size() < 1000 && logged_.insert(z85).second) {
         ++refused_keys_;
-        MCIL_LOG(warn) << "CURVE: refused a client of the " << roles.name << " socket from "
-                       << req[3].to_string_view() << " with key " << z85 << ": only " << roles.client
-                       << " keys are admitted there (a " << roles.client << " key of its own goes in net.curve_key_dir/"
-                       << roles.client << ".<name>.pub)";
+        MCIL_LOG(warn) << "CURVE: refused a client of the " << roles.name << " socket from " << req[3].to_string_view()
+                       << " with key " << z85 << ": only " << roles.client << " keys are admitted there (a "
+                       << roles.client << " key of its own goes in net.curve_key_dir/" << roles.client
+                       << ".<name>.pub)";
       }
       return {"400", std::string("client key is not a ") + roles.client + " key"};
     }
@@ -211,9 +213,10 @@ std::pair<const char*, std::string> ServerGate::decide(const std::vector<zmq::me
     ++over_cap_;
     ++cap_unlogged_;
     if (now >= next_cap_log_) {
-      MCIL_LOG(warn) << "refused " << cap_unlogged_ << " handshake(s) on the " << roles.name << " socket (the latest from "
-                     << req[3].to_string_view() << "): " << in << " connections are in, net.max_connections is "
-                     << max_connections_ << " (a refused client tries again every ~" << kHandshakeMs / 1000
+      MCIL_LOG(warn) << "refused " << cap_unlogged_ << " handshake(s) on the " << roles.name
+                     << " socket (the latest from " << req[3].to_string_view() << "): " << in
+                     << " connections are in, net.max_connections is " << max_connections_
+                     << " (a refused client tries again every ~" << kHandshakeMs / 1000
                      << " s; at most one such line a minute)";
       cap_unlogged_ = 0;
       next_cap_log_ = now + std::chrono::minutes(1);

@@ -74,8 +74,8 @@ inline constexpr const char* kKeyRoles[] = {"learner", "dashboard", "loader", "e
 // that never finish one take no place.
 class ServerGate {
  public:
-  static constexpr int kHandshakeMs = 5000;      // ZMQ_HANDSHAKE_IVL of the binding sockets
-  static constexpr int kCountedAfterMs = 7000;   // kHandshakeMs and 2 s for a loaded IO thread
+  static constexpr int kHandshakeMs = 5000;     // ZMQ_HANDSHAKE_IVL of the binding sockets
+  static constexpr int kCountedAfterMs = 7000;  // kHandshakeMs and 2 s for a loaded IO thread
   // with net.curve_key_dir set, loads for each of `channels` the secret of its server role and the
   // allow-list of its client role (throwing NetError naming a missing or malformed file); then
   // starts the ZAP handler of `ctx`. One per context, before any bind.
@@ -96,9 +96,9 @@ class ServerGate {
 
  private:
   struct Served {
-    bool on = false;                  // a channel of this gate
-    std::string secret;               // z85 secret key of the server role (CURVE only)
-    std::set<std::string> allowed;    // z85 public keys of the client role (CURVE only)
+    bool on = false;                // a channel of this gate
+    std::string secret;             // z85 secret key of the server role (CURVE only)
+    std::set<std::string> allowed;  // z85 public keys of the client role (CURVE only)
   };
   struct Monitor {
     Channel channel;
@@ -114,15 +114,15 @@ class ServerGate {
   bool curve_ = false;
   int max_connections_ = 0;
   std::array<Served, kChannelCount> served_;
-  std::mutex mu_;                      // guards added_
-  std::vector<Monitor> added_;         // monitors apply() made, not yet taken by the ZAP thread
-  std::vector<Monitor> monitors_;      // ZAP thread only
+  std::mutex mu_;                  // guards added_
+  std::vector<Monitor> added_;     // monitors apply() made, not yet taken by the ZAP thread
+  std::vector<Monitor> monitors_;  // ZAP thread only
   // ZAP thread only: each socket's open connections (fd -> when accepted) and its admissions of
   // the last kCountedAfterMs
   std::array<std::map<int, Clock::time_point>, kChannelCount> open_;
   std::array<std::deque<Clock::time_point>, kChannelCount> admissions_;
   std::array<std::atomic<size_t>, kChannelCount> admitted_count_{};
-  std::set<std::string> logged_;  // refused keys already reported (ZAP thread only)
+  std::set<std::string> logged_;      // refused keys already reported (ZAP thread only)
   Clock::time_point next_cap_log_{};  // the over-cap warning, at most one a minute
   uint64_t cap_unlogged_ = 0;
   zmq::socket_t zap_;

@@ -10,8 +10,7 @@ namespace mcil::net {
 
 // ---- History
 
-History::History(size_t cap)
-    : cap_(std::clamp<size_t>(cap, 2, static_cast<size_t>(kMaxHistoryPoints) - 1)) {}
+History::History(size_t cap) : cap_(std::clamp<size_t>(cap, 2, static_cast<size_t>(kMaxHistoryPoints) - 1)) {}
 
 void History::add(const HistoryPoint& p) {
   if (offered_ > 0 && p.step <= newest_.step) return;
@@ -71,8 +70,7 @@ std::string check_metric_history(const proto::MetricHistory& m) {
   if (m.count() < 0 || m.count() > kMaxHistoryPoints)
     return "count " + std::to_string(m.count()) + " outside 0.." + std::to_string(kMaxHistoryPoints);
   const size_t bytes = static_cast<size_t>(m.count()) * 8;
-  if (m.steps().size() != bytes || m.values().size() != bytes ||
-      (!m.unix_ms().empty() && m.unix_ms().size() != bytes))
+  if (m.steps().size() != bytes || m.values().size() != bytes || (!m.unix_ms().empty() && m.unix_ms().size() != bytes))
     return "steps, unix_ms and values have " + std::to_string(m.steps().size()) + ", " +
            std::to_string(m.unix_ms().size()) + " and " + std::to_string(m.values().size()) +
            " bytes, expected count x 8 = " + std::to_string(bytes) + " each (unix_ms may be empty)";
@@ -87,8 +85,8 @@ std::string check_metric_history(const proto::MetricHistory& m) {
 }
 
 std::vector<HistoryPoint> history_points(const proto::MetricHistory& m) {
-  const size_t n = std::min({static_cast<size_t>(std::max(0, m.count())), m.steps().size() / 8,
-                             m.values().size() / 8, static_cast<size_t>(kMaxHistoryPoints)});
+  const size_t n = std::min({static_cast<size_t>(std::max(0, m.count())), m.steps().size() / 8, m.values().size() / 8,
+                             static_cast<size_t>(kMaxHistoryPoints)});
   std::vector<HistoryPoint> pts(n);
   unpack(m.steps(), pts, &HistoryPoint::step);
   unpack(m.values(), pts, &HistoryPoint::value);
@@ -155,8 +153,8 @@ std::string check_result_history(const proto::ResultHistory& h) {
                     t.stages() <= t.n();
     if (!ok)
       return "tally " + std::to_string(i) + " (" + cut_text(t.suite(), kMaxNameBytes) + " " +
-             cut_text(t.task(), kMaxNameBytes) + ") has ok " + std::to_string(t.ok()) + " of " +
-             std::to_string(t.n()) + " episodes and stages " + std::to_string(t.stages());
+             cut_text(t.task(), kMaxNameBytes) + ") has ok " + std::to_string(t.ok()) + " of " + std::to_string(t.n()) +
+             " episodes and stages " + std::to_string(t.stages());
   }
   return "";
 }

@@ -76,14 +76,15 @@ void ParamsPublisher::run() {
   // newest, which nothing would send again: the latest goes out once more at each of these
   // delays after it was first sent, unless a newer one has gone out (subscribers skip what they
   // already have, by sender and seq, before parsing).
-  constexpr std::chrono::milliseconds kResendAfter[] = {std::chrono::milliseconds(1000), std::chrono::milliseconds(4000)};
+  constexpr std::chrono::milliseconds kResendAfter[] = {std::chrono::milliseconds(1000),
+                                                        std::chrono::milliseconds(4000)};
   std::optional<zmq::message_t> latest;
   Clock::time_point latest_sent_at;
   size_t resends_done = std::size(kResendAfter);
   zmq::pollitem_t items[2] = {{xpub_.handle(), 0, ZMQ_POLLIN, 0}, {kick_rx_.handle(), 0, ZMQ_POLLIN, 0}};
   while (true) {
     const bool stopping = stop_;  // this round still sends what publish() handed over last
-    poll_items(items, 2, 50);  // the timeout bounds shutdown and the re-sends' lateness
+    poll_items(items, 2, 50);     // the timeout bounds shutdown and the re-sends' lateness
     bool resend = false, fresh = false;
     zmq::message_t sub;
     while (kick_rx_.recv(sub, zmq::recv_flags::dontwait)) {

@@ -33,9 +33,9 @@ class ParamsPublisher {
   // copies `params` ([count] floats) into one message and hands it to the sending thread; returns
   // without waiting for the network. A publication not yet sent is replaced by a newer one.
   void publish(int64_t step, uint64_t layout_hash, std::span<const float> params);
-  uint64_t sent() const { return sent_.load(); }    // sends put on the wire, re-sends included
-  uint64_t joins() const { return joins_.load(); }  // subscriptions seen (late joiners)
-  uint64_t auth_refused() const { return gate_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t sent() const { return sent_.load(); }                       // sends put on the wire, re-sends included
+  uint64_t joins() const { return joins_.load(); }                     // subscriptions seen (late joiners)
+  uint64_t auth_refused() const { return gate_.refused(); }            // CURVE handshakes with keys not admitted
   uint64_t auth_refused_keys() const { return gate_.refused_keys(); }  // distinct such keys
   const std::string& endpoint() const { return endpoint_; }
 

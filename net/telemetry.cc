@@ -243,8 +243,8 @@ std::string shape_error(const Telemetry& t) {
                       : t.kind == proto::HELLO ? t.hello.datasets_size()
                                                : 0;
   if (entries > kMaxRepeated)
-    return "with " + std::to_string(entries) + " entries in a repeated field (at most " +
-           std::to_string(kMaxRepeated) + ")";
+    return "with " + std::to_string(entries) + " entries in a repeated field (at most " + std::to_string(kMaxRepeated) +
+           ")";
   if (t.kind == proto::METRICS_HISTORY) return check_metric_history(t.metric_history);
   if (t.kind == proto::RESULTS_HISTORY) return check_result_history(t.result_history);
   return "";

@@ -59,7 +59,7 @@ class TelemetryPublisher {
   // sent it; after each subscription (a dashboard attached) sends the Hello and the history.
   void serve_attaches();
   void send_history();
-  void record(std::string_view name, const HistoryPoint& p);  // under mu_
+  void record(std::string_view name, const HistoryPoint& p);                        // under mu_
   void put(proto::MessageKind kind, const google::protobuf::MessageLite& payload);  // under mu_
   proto::Hello hello_message() const;
   proto::Heartbeat heartbeat_message() const;  // under mu_ (reads status_)
@@ -76,7 +76,7 @@ class TelemetryPublisher {
   std::mutex mu_;
   std::string status_;
   std::map<std::string, History, std::less<>> histories_;  // metrics stream
-  ResultTallies tallies_;                                   // results stream
+  ResultTallies tallies_;                                  // results stream
   std::atomic<uint64_t> sent_{0}, attaches_{0};
   std::atomic<bool> stop_{false};
 };
@@ -106,7 +106,7 @@ class TelemetryCollector {
   std::vector<proto::PeerStatus> peers() { return health_.snapshot(); }
   int alive() const { return health_.alive_count(); }
   const DropCounter& drops() const { return drops_; }
-  uint64_t auth_refused() const { return gate_.refused(); }  // CURVE handshakes with keys not admitted
+  uint64_t auth_refused() const { return gate_.refused(); }            // CURVE handshakes with keys not admitted
   uint64_t auth_refused_keys() const { return gate_.refused_keys(); }  // distinct such keys
 
  private:
@@ -115,9 +115,9 @@ class TelemetryCollector {
 
   uint64_t hash_;
   zmq::context_t ctx_{1};
-  ServerGate gate_;            // before the sockets: its ZAP handler must outlive them
+  ServerGate gate_;  // before the sockets: its ZAP handler must outlive them
   zmq::socket_t metrics_, results_;
-  int next_socket_ = 0;          // which socket is read first next time (neither starves the other)
+  int next_socket_ = 0;  // which socket is read first next time (neither starves the other)
   Telemetry t_;
   DropCounter drops_;
   PeerTable health_;

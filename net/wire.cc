@@ -81,9 +81,9 @@ size_t max_batch_bytes(const proto::Config& cfg) {
   // per frame: the larger observation (pixels + proprio, or the state) and the action bins
   const uint64_t frame = std::max<uint64_t>(HW3 + 4 * kProprioDim, 4 * kStateDim) + kActionDim;
   // per sequence: its length, and the largest goal of any kind
-  const uint64_t goal = std::max({uint64_t{4} * kStateDim, HW3 + 4 * kProprioDim,
-                                  uint64_t{4} * uint64_t(std::max(0, lim.max_tokens)) + 4,
-                                  uint64_t{4} * uint64_t(std::max(0, lim.embed_dim)), uint64_t{4}});
+  const uint64_t goal =
+      std::max({uint64_t{4} * kStateDim, HW3 + 4 * kProprioDim, uint64_t{4} * uint64_t(std::max(0, lim.max_tokens)) + 4,
+                uint64_t{4} * uint64_t(std::max(0, lim.embed_dim)), uint64_t{4}});
   const uint64_t bytes = B * (4 + T * frame + goal) + (uint64_t{64} << 10);
   const uint64_t cap = static_cast<uint64_t>(std::max(1, cfg.net().max_message_mb())) << 20;
   return static_cast<size_t>(std::min(bytes, cap));

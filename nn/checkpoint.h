@@ -42,8 +42,8 @@ struct CheckpointState {
 // writes params (values only, not grads), the optimizer (may be null), the averaged values
 // (`average`: params.size() floats laid out as params, or null) and state to `path` with
 // write_file_atomic. throws CheckpointError / IoError naming the path.
-void save_checkpoint(const std::string& path, const Params& params, const Adam* adam,
-                     const CheckpointState& state = {}, const float* average = nullptr);
+void save_checkpoint(const std::string& path, const Params& params, const Adam* adam, const CheckpointState& state = {},
+                     const float* average = nullptr);
 
 // reads `path` into params (already registered and allocated with the same tensors) and adam
 // (may be null: its state in the file is then ignored; if non-null and the file has none, it

@@ -611,7 +611,7 @@ template <class F>
 constexpr int kLanes = 64 / int(sizeof(F));
 template <class F>
 constexpr int kPanel = 2 * kLanes<F>;  // columns per packed panel
-constexpr int kPanelRows = 8;         // rows per kernel call (2 x 8 vector accumulators)
+constexpr int kPanelRows = 8;          // rows per kernel call (2 x 8 vector accumulators)
 
 template <class F>
 int panel_count(int H) {
@@ -916,9 +916,8 @@ void lstm_backward(nd<F*> dx, nd<F*> dh0, nd<F*> dc0, nd<F*> dw_ih, nd<F*> dw_hh
         // final-state gradient
         for (int p = ur.p0; p < ur.p1; ++p) {
           const int col = p * PW, w = std::min(PW, H - col);
-          panel_rows<F>(DG, G4, P + size_t(p) * G4 * PW, G4, n, 0, acc, [&](int i, const F* a) {
-            std::memcpy(dh + size_t(i) * H + col, a, sizeof(F) * w);
-          });
+          panel_rows<F>(DG, G4, P + size_t(p) * G4 * PW, G4, n, 0, acc,
+                        [&](int i, const F* a) { std::memcpy(dh + size_t(i) * H + col, a, sizeof(F) * w); });
         }
       }
     });

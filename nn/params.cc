@@ -1,10 +1,10 @@
 #include "nn/params.h"
 
-#include "nn/parallel.h"
-
 #include <cmath>
 #include <cstring>
 #include <sstream>
+
+#include "nn/parallel.h"
 
 namespace mcil::nn {
 

@@ -53,7 +53,8 @@ T parse_number(std::string_view path, std::string_view v) {
   std::istringstream is(s);
   T x{};
   is >> x;
-  if (is.fail() || !is.eof()) throw ConfigError("config field '" + std::string(path) + "': '" + s + "' is not a valid number");
+  if (is.fail() || !is.eof())
+    throw ConfigError("config field '" + std::string(path) + "': '" + s + "' is not a valid number");
   return x;
 }
 
@@ -67,11 +68,12 @@ void set_scalar(pb::Message* m, const pb::FieldDescriptor* f, std::string_view p
   const pb::Reflection* r = m->GetReflection();
   const bool rep = f->is_repeated();
   switch (f->cpp_type()) {
-#define MCIL_CASE(CT, T, Set, Add) \
-  case pb::FieldDescriptor::CT: {  \
-    T x = parse_number<T>(path, v); \
+#define MCIL_CASE(CT, T, Set, Add)           \
+  case pb::FieldDescriptor::CT: {            \
+    T x = parse_number<T>(path, v);          \
     rep ? r->Add(m, f, x) : r->Set(m, f, x); \
-    break; }
+    break;                                   \
+  }
     MCIL_CASE(CPPTYPE_INT32, int32_t, SetInt32, AddInt32)
     MCIL_CASE(CPPTYPE_INT64, int64_t, SetInt64, AddInt64)
     MCIL_CASE(CPPTYPE_UINT32, uint32_t, SetUInt32, AddUInt32)
@@ -159,7 +161,8 @@ ConfigSource read_config_source(const std::string& name_or_path, const std::stri
   std::filesystem::path p(name_or_path);
   if (!dir.empty() && p.is_relative()) p = std::filesystem::path(dir) / p;
   std::ifstream in(p.string());
-  if (!in) throw ConfigError(what + " is neither an embedded config (" + embedded_name_list() + ") nor a readable file");
+  if (!in)
+    throw ConfigError(what + " is neither an embedded config (" + embedded_name_list() + ") nor a readable file");
   std::stringstream ss;
   ss << in.rdbuf();
   std::error_code ec;
@@ -203,7 +206,8 @@ proto::Config resolve_config(const std::string& name_or_path, const std::string&
                       ") or a .pbtxt file, or leave the field out)");
   keys.push_back(src.key);
   origins.push_back(src.origin);
-  proto::Config merged = resolve_config(cfg.base(), src.dir, "base '" + cfg.base() + "' of " + src.origin, keys, origins);
+  proto::Config merged =
+      resolve_config(cfg.base(), src.dir, "base '" + cfg.base() + "' of " + src.origin, keys, origins);
   keys.pop_back();
   origins.pop_back();
   merge_config(merged, cfg);
@@ -260,7 +264,8 @@ void apply_override(proto::Config& cfg, std::string_view assignment) {
     const pb::FieldDescriptor* f = d->FindFieldByName(name);
     walked += (walked.empty() ? "" : ".") + name;
     if (!f)
-      throw ConfigError("unknown config field '" + walked + "' (" + (d == proto::Config::descriptor() ? std::string("top level") : std::string(d->name())) +
+      throw ConfigError("unknown config field '" + walked + "' (" +
+                        (d == proto::Config::descriptor() ? std::string("top level") : std::string(d->name())) +
                         " has: " + field_list(d) + ")");
     if (dot == std::string::npos) {
       if (f->is_repeated()) {
@@ -286,8 +291,9 @@ void apply_override(proto::Config& cfg, std::string_view assignment) {
 
 void validate_config(const proto::Config& c) {
   if (c.has_base())
-    bad("base", "'" + c.base() + "' is not merged: load_config merges a config's base (name the config with "
-                "--config; --set cannot change the base)");
+    bad("base", "'" + c.base() +
+                    "' is not merged: load_config merges a config's base (name the config with "
+                    "--config; --set cannot change the base)");
   check_finite_fields(c, "");
   const auto& s = c.sim();
   if (s.control_hz() <= 0 || s.control_hz() > 1000) bad("sim.control_hz", "must be in 1..1000");
@@ -301,18 +307,23 @@ void validate_config(const proto::Config& c) {
   if (co.demos_per_task() <= 0) bad("collect.demos_per_task", "must be positive");
   if (!(co.noise_pos() >= 0 && co.noise_pos() <= 0.1)) bad("collect.noise_pos", "must be in [0, 0.1] m");
   if (!(co.noise_rot() >= 0 && co.noise_rot() <= 1)) bad("collect.noise_rot", "must be in [0, 1] rad");
-  if (!(co.play_speed() >= 0.75 && co.play_speed() <= 2)) bad("collect.play_speed", "must be in [0.75, 2] (actors/skills.h)");
+  if (!(co.play_speed() >= 0.75 && co.play_speed() <= 2))
+    bad("collect.play_speed", "must be in [0.75, 2] (actors/skills.h)");
   if (!(co.noise_corr() >= 0 && co.noise_corr() < 1)) bad("collect.noise_corr", "must be in [0, 1)");
   const auto& l = c.lang();
-  if (l.encoder() != "scratch" && l.encoder() != "pretrained") bad("lang.encoder", "must be \"scratch\" or \"pretrained\"");
+  if (l.encoder() != "scratch" && l.encoder() != "pretrained")
+    bad("lang.encoder", "must be \"scratch\" or \"pretrained\"");
   // byte-level BPE (lang/tokenizer.h): padding, 256 byte ids and 32 oov-word buckets, then merges.
   if (l.vocab_size() < 289 || l.vocab_size() > 100000)
     bad("lang.vocab_size", "must be in 289..100000 (pad + 256 bytes + 32 oov buckets + merges)");
   const auto& m = c.model();
   if (m.obs() != "state" && m.obs() != "pixels") bad("model.obs", "must be \"state\" or \"pixels\"");
-  for (auto [name, v] : {std::pair{"model.mlp_hidden", m.mlp_hidden()}, {"model.rnn_hidden", m.rnn_hidden()},
-                         {"model.plan_dim", m.plan_dim()}, {"model.goal_dim", m.goal_dim()},
-                         {"model.token_embed_dim", m.token_embed_dim()}, {"model.pretrained_dim", m.pretrained_dim()},
+  for (auto [name, v] : {std::pair{"model.mlp_hidden", m.mlp_hidden()},
+                         {"model.rnn_hidden", m.rnn_hidden()},
+                         {"model.plan_dim", m.plan_dim()},
+                         {"model.goal_dim", m.goal_dim()},
+                         {"model.token_embed_dim", m.token_embed_dim()},
+                         {"model.pretrained_dim", m.pretrained_dim()},
                          {"model.mixtures", m.mixtures()}}) {
     if (v <= 0 || v > 16384) bad(name, "must be in 1..16384");
   }
@@ -329,12 +340,15 @@ void validate_config(const proto::Config& c) {
   if (m.control_stride() < 1 || m.control_stride() > 30) bad("model.control_stride", "must be in 1..30");
   if (m.action_residual() && m.action_coding() != "absolute")
     bad("model.action_residual", "needs model.action_coding absolute (relative coding already codes the motion)");
-  for (auto [name, v] : {std::pair{"model.posterior_layers", m.posterior_layers()}, {"model.policy_layers", m.policy_layers()},
-                         {"model.prior_layers", m.prior_layers()}, {"model.goal_layers", m.goal_layers()}}) {
+  for (auto [name, v] : {std::pair{"model.posterior_layers", m.posterior_layers()},
+                         {"model.policy_layers", m.policy_layers()},
+                         {"model.prior_layers", m.prior_layers()},
+                         {"model.goal_layers", m.goal_layers()}}) {
     if (v < 1 || v > 8) bad(name, "must be in 1..8");
   }
   if (m.num_tasks() < 1 || m.num_tasks() > 100000) bad("model.num_tasks", "must be in 1..100000");
-  if (m.vocab_size() < 0 || m.vocab_size() > 100000) bad("model.vocab_size", "must be in 0..100000 (0: lang.vocab_size)");
+  if (m.vocab_size() < 0 || m.vocab_size() > 100000)
+    bad("model.vocab_size", "must be in 0..100000 (0: lang.vocab_size)");
   if (!(m.beta() >= 0)) bad("model.beta", "must be >= 0");
   const auto& t = c.train();
   if (t.batch_sequences() <= 0) bad("train.batch_sequences", "must be positive");
@@ -370,8 +384,10 @@ void validate_config(const proto::Config& c) {
   if (r.loaders() <= 0 || r.loaders() > 256) bad("replay.loaders", "must be in 1..256");
   if (r.queue_batches() <= 0) bad("replay.queue_batches", "must be positive");
   const auto& n = c.net();
-  for (auto [name, v] : {std::pair{"net.batch_endpoint", &n.batch_endpoint()}, {"net.params_endpoint", &n.params_endpoint()},
-                         {"net.metrics_endpoint", &n.metrics_endpoint()}, {"net.results_endpoint", &n.results_endpoint()}}) {
+  for (auto [name, v] : {std::pair{"net.batch_endpoint", &n.batch_endpoint()},
+                         {"net.params_endpoint", &n.params_endpoint()},
+                         {"net.metrics_endpoint", &n.metrics_endpoint()},
+                         {"net.results_endpoint", &n.results_endpoint()}}) {
     if (v->rfind("tcp://", 0) != 0 && v->rfind("ipc://", 0) != 0 && v->rfind("inproc://", 0) != 0)
       bad(name, "must be a ZeroMQ endpoint (tcp://host:port or ipc://path), got '" + *v + "'");
   }
@@ -380,7 +396,8 @@ void validate_config(const proto::Config& c) {
   if (n.heartbeat_ms() < 10 || n.heartbeat_ms() > 60000) bad("net.heartbeat_ms", "must be in 10..60000");
   if (n.peer_timeout_ms() <= n.heartbeat_ms()) bad("net.peer_timeout_ms", "must be larger than net.heartbeat_ms");
   if (n.max_connections() < 1 || n.max_connections() > 65536) bad("net.max_connections", "must be in 1..65536");
-  if (n.max_message_mb() < 1 || n.max_message_mb() > 2047) bad("net.max_message_mb", "must be in 1..2047 (messages are parsed with 31-bit sizes)");
+  if (n.max_message_mb() < 1 || n.max_message_mb() > 2047)
+    bad("net.max_message_mb", "must be in 1..2047 (messages are parsed with 31-bit sizes)");
   const auto& e = c.eval();
   if (e.evaluators() <= 0 || e.evaluators() > 256) bad("eval.evaluators", "must be in 1..256");
   if (e.episodes_per_task() <= 0) bad("eval.episodes_per_task", "must be positive");

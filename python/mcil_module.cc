@@ -66,7 +66,8 @@ py::array_t<float> float_array(const float* p, py::ssize_t n) {
 
 std::string all_task_names() {
   std::string s;
-  for (int k = 0; k < sim::kNumTasks; ++k) s += (k ? ", " : "") + std::string(sim::task_name(static_cast<sim::Task>(k)));
+  for (int k = 0; k < sim::kNumTasks; ++k)
+    s += (k ? ", " : "") + std::string(sim::task_name(static_cast<sim::Task>(k)));
   return s;
 }
 
@@ -184,7 +185,8 @@ class PyEnv {
   py::array_t<uint8_t> render(int size) {
     const int max = scene_->model()->vis.global.offwidth;
     if (size < 1 || size > max)
-      throw std::invalid_argument("render: size must be in 1.." + std::to_string(max) + ", got " + std::to_string(size));
+      throw std::invalid_argument("render: size must be in 1.." + std::to_string(max) + ", got " +
+                                  std::to_string(size));
     py::array_t<uint8_t> out(std::vector<py::ssize_t>{size, size, 3});
     uint8_t* dst = out.mutable_data();
     {
@@ -271,7 +273,8 @@ class PyEnv {
 
 class PySkill {
  public:
-  PySkill(const std::string& task, uint64_t seed, float speed) : skill_(actors::make_skill(task_named(task), seed, speed)) {}
+  PySkill(const std::string& task, uint64_t seed, float speed)
+      : skill_(actors::make_skill(task_named(task), seed, speed)) {}
 
   py::array_t<float> act(const Floats& obs) {
     float s[sim::kStateDim], a[sim::kActionDim];
@@ -329,7 +332,8 @@ class PyPolicy {
       if (instruction) set_instruction(*instruction);
       if (goal_state) set_goal_state(g);
       if (task_id) set_task(*task_id);
-      if (!policy_->has_goal()) throw std::invalid_argument("act: no goal yet: give instruction=, goal_state= or task=");
+      if (!policy_->has_goal())
+        throw std::invalid_argument("act: no goal yet: give instruction=, goal_state= or task=");
       if (d.pixels)
         policy_->act(nullptr, rgb.data(), s, a);  // proprio = state[0, 8)
       else
@@ -406,7 +410,7 @@ class PyPolicy {
     goal_task_ = t;
   }
 
-  eval::TrainedModel tm_;                  // owns the model the policy reads (declared first: destroyed last)
+  eval::TrainedModel tm_;  // owns the model the policy reads (declared first: destroyed last)
   std::unique_ptr<model::Policy> policy_;
   std::unique_ptr<CachedSentenceEncoder> encoder_;  // pretrained-language models, opened at first use
   std::vector<int32_t> tokens_;
@@ -477,10 +481,10 @@ py::dict read_shard(const std::string& path, const std::string& verify) {
   const py::ssize_t T = shard->frames();
   py::dict out;
   out["path"] = shard->path();
-  out["states"] = readonly(
-      py::array_t<float>(std::vector<py::ssize_t>{T, replay::kShardStateDim}, shard->states(0), owner));
-  out["actions"] = readonly(
-      py::array_t<float>(std::vector<py::ssize_t>{T, replay::kShardActionDim}, shard->actions(0), owner));
+  out["states"] =
+      readonly(py::array_t<float>(std::vector<py::ssize_t>{T, replay::kShardStateDim}, shard->states(0), owner));
+  out["actions"] =
+      readonly(py::array_t<float>(std::vector<py::ssize_t>{T, replay::kShardActionDim}, shard->actions(0), owner));
   if (shard->has_pixels()) {
     const py::ssize_t S = shard->image_size();
     out["pixels"] = readonly(py::array_t<uint8_t>(std::vector<py::ssize_t>{T, S, S, 3}, shard->pixels(0), owner));
@@ -571,7 +575,8 @@ py::list eval_results(const std::string& path) {
     d["other_done"] = other;
     d["seed"] = r.seed;
     d["lost"] = r.lost;
-    d["chain_protocol"] = r.kind == eval::EpisodeKind::kChain ? py::object(py::str(r.chain_protocol)) : py::object(py::none());
+    d["chain_protocol"] =
+        r.kind == eval::EpisodeKind::kChain ? py::object(py::str(r.chain_protocol)) : py::object(py::none());
     d["instruction_set"] = r.instruction_set;
     d["eval_seed"] = r.eval_seed;
     d["starts"] = r.starts;  // "neutral" or "after_task" (evaluator/README.md "Start states")
@@ -592,7 +597,8 @@ void define_module(py::module_& m) {
   m.attr("STATE_DIM") = sim::kStateDim;
   m.attr("ACTION_DIM") = sim::kActionDim;
   py::list tasks;
-  for (int k = 0; k < sim::kNumTasks; ++k) tasks.append(py::str(std::string(sim::task_name(static_cast<sim::Task>(k)))));
+  for (int k = 0; k < sim::kNumTasks; ++k)
+    tasks.append(py::str(std::string(sim::task_name(static_cast<sim::Task>(k)))));
   m.attr("TASKS") = tasks;
 
   py::class_<PyEnv>(m, "Env",
@@ -618,13 +624,15 @@ void define_module(py::module_& m) {
       .def_property_readonly("lights", &PyEnv::lights)
       .def_property_readonly("config", &PyEnv::config_text);
 
-  py::class_<PySkill>(m, "ScriptedSkill", "The scripted skill of a task (actors/skills.h), as collect and the oracle use it.")
+  py::class_<PySkill>(m, "ScriptedSkill",
+                      "The scripted skill of a task (actors/skills.h), as collect and the oracle use it.")
       .def(py::init<const std::string&, uint64_t, float>(), py::arg("task"), py::arg("seed") = 0,
            py::arg("speed") = 1.0f)
       .def("act", &PySkill::act, py::arg("obs"), "The next 8-float action for this state.")
       .def_property_readonly("finished", &PySkill::finished);
 
-  py::class_<PyPolicy>(m, "Policy", "A trained model acting (model::Policy) with the eval settings stored in its checkpoint.")
+  py::class_<PyPolicy>(m, "Policy",
+                       "A trained model acting (model::Policy) with the eval settings stored in its checkpoint.")
       .def_static("load", &PyPolicy::load, py::arg("checkpoint"), py::arg("seed") = 1,
                   "Reads a checkpoint (eval::load_trained_model; `mcil eval --untrained PATH` writes one).")
       .def("act", &PyPolicy::act, py::arg("obs"), py::kw_only(), py::arg("instruction") = py::none(),
@@ -648,7 +656,8 @@ void define_module(py::module_& m) {
   m.def("read_annotations", &read_annotations, py::arg("path"),
         "An annotation file as a dict; 'annotations' holds the columns shard, episode, start, length, instruction, "
         "label.");
-  m.def("eval_results", &eval_results, py::arg("path"), "A results file (JSON lines) as a list of dicts, one per episode.");
+  m.def("eval_results", &eval_results, py::arg("path"),
+        "A results file (JSON lines) as a list of dicts, one per episode.");
   m.def("set_threads", &nn::set_threads, py::arg("n"), "Threads for the model's kernels (n <= 0: the default).");
 }
 

@@ -18,7 +18,8 @@ namespace mcil {
 
 int cmd_annotate(int argc, char** argv) {
   Flags f("annotate",
-          "Pair a random share of play windows (train.window_min..window_max policy steps, times model.control_stride frames) with hindsight "
+          "Pair a random share of play windows (train.window_min..window_max policy steps, times model.control_stride "
+          "frames) with hindsight "
           "instructions and write a versioned, checksummed annotation file.");
   f.add_config_flags();
   f.add("play", "", "directory of play shards (default: replay.play_dir)");

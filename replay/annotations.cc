@@ -12,7 +12,7 @@ namespace mcil::replay {
 
 namespace {
 constexpr char kMagic[8] = {'M', 'C', 'I', 'L', 'A', 'N', 'N', 'O'};
-constexpr size_t kPreamble = 24;  // magic 8, version 4, crc 4, payload size 8
+constexpr size_t kPreamble = 24;                        // magic 8, version 4, crc 4, payload size 8
 constexpr uint64_t kSubsetTag = 0x6c616e6773756273ull;  // "langsubs"
 
 [[noreturn]] void fail(const std::string& path, const std::string& why) { throw AnnotationError(path + ": " + why); }

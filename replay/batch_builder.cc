@@ -76,22 +76,22 @@ struct BatchBuilder::Dataset {
   int L = 0;
   // demo datasets (sampler over demo episodes): items are the set's episodes (N = episodes).
   bool demos = false;
-  std::vector<std::string> demo_text;   // [episodes] the demo's instruction ("" if no demo)
-  std::vector<int32_t> task_of;         // [N] task_id goals: the item's task
+  std::vector<std::string> demo_text;  // [episodes] the demo's instruction ("" if no demo)
+  std::vector<int32_t> task_of;        // [N] task_id goals: the item's task
   // lang_pretrained: one row per distinct instruction.
   int D = 0;
-  std::vector<float> embed;             // [U, D]
-  std::vector<int32_t> embed_row;       // [N] item -> row of embed
+  std::vector<float> embed;        // [U, D]
+  std::vector<int32_t> embed_row;  // [N] item -> row of embed
   // restricted play: sampler episode i is frames [seg_offset[i], ..) of set episode seg_episode[i].
   std::vector<int64_t> seg_episode;
   std::vector<int32_t> seg_offset;
-  int64_t frames = 0;                   // frames the windows are drawn from
-  replay::Rng rng;                      // language: which annotation
+  int64_t frames = 0;  // frames the windows are drawn from
+  replay::Rng rng;     // language: which annotation
   // label_balance > 0: the annotations of each label, and the cumulative weight of the labels.
   std::vector<std::vector<uint32_t>> by_label;
   std::vector<double> label_cdf;
-  std::vector<replay::Window> draw;     // [B] scratch
-  std::vector<uint32_t> pick;           // [B] language: annotation index of each row
+  std::vector<replay::Window> draw;  // [B] scratch
+  std::vector<uint32_t> pick;        // [B] language: annotation index of each row
 };
 
 namespace {
@@ -133,7 +133,8 @@ void embed_rows(SentenceEncoder& enc, const std::vector<std::string>& texts, std
   std::vector<std::pair<std::string_view, int32_t>> todo(row.begin(), row.end());
   // encoders are thread-safe; each row is written by one thread.
 #pragma omp parallel for schedule(dynamic, 8)
-  for (int64_t i = 0; i < int64_t(todo.size()); ++i) enc.encode(todo[size_t(i)].first, &embed[size_t(todo[size_t(i)].second) * D]);
+  for (int64_t i = 0; i < int64_t(todo.size()); ++i)
+    enc.encode(todo[size_t(i)].first, &embed[size_t(todo[size_t(i)].second) * D]);
 }
 
 constexpr uint64_t kDemoLangTag = 0x64656d6f6c616e67ull;  // "demolang"
@@ -153,7 +154,8 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
       seed_(seed),
       stream_(stream) {
   if (cfg.model().obs() != "state" && cfg.model().obs() != "pixels")
-    throw std::invalid_argument("learner batch builder: model.obs \"" + cfg.model().obs() + "\" must be state or pixels");
+    throw std::invalid_argument("learner batch builder: model.obs \"" + cfg.model().obs() +
+                                "\" must be state or pixels");
   const sim::ActionBounds& ab = sim::action_bounds();
   quant_ = std::make_unique<model::ActionQuantizer>(model::action_quantizer(cfg.model(), ab.lo, ab.hi));
   if (cfg.train().datasets_size() == 0) throw std::invalid_argument("train.datasets is empty: nothing to train on");
@@ -166,13 +168,14 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
         own_enc = std::make_unique<CachedSentenceEncoder>(open_sentence_encoder(cfg.lang().pretrained_dir()),
                                                           cfg.lang().embedding_cache());
       } catch (const std::exception& e) {
-        throw std::runtime_error("dataset '" + dc.name() + "' (goal lang_pretrained, lang.pretrained_dir): " + e.what());
+        throw std::runtime_error("dataset '" + dc.name() +
+                                 "' (goal lang_pretrained, lang.pretrained_dir): " + e.what());
       }
       enc = own_enc.get();
     }
     if (enc->dim() != cfg.model().pretrained_dim())
-      throw std::invalid_argument("dataset '" + dc.name() + "': the sentence encoder gives " + std::to_string(enc->dim()) +
-                                  "-d embeddings but model.pretrained_dim is " +
+      throw std::invalid_argument("dataset '" + dc.name() + "': the sentence encoder gives " +
+                                  std::to_string(enc->dim()) + "-d embeddings but model.pretrained_dim is " +
                                   std::to_string(cfg.model().pretrained_dim()));
     return *enc;
   };
@@ -186,11 +189,14 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
       throw std::invalid_argument("dataset '" + dc.name() + "': windows \"" + windows +
                                   "\" must be play, annotations or demos");
     if (dc.goal() == "image" && !pixels_)
-      throw std::invalid_argument("dataset '" + dc.name() + "': goal \"image\" needs model.obs \"pixels\" (a state model's goal is \"state\")");
+      throw std::invalid_argument("dataset '" + dc.name() +
+                                  "': goal \"image\" needs model.obs \"pixels\" (a state model's goal is \"state\")");
     if (dc.goal() == "state" && pixels_)
-      throw std::invalid_argument("dataset '" + dc.name() + "': goal \"state\" with model.obs \"pixels\": a pixel model's goal is \"image\"");
+      throw std::invalid_argument("dataset '" + dc.name() +
+                                  "': goal \"state\" with model.obs \"pixels\": a pixel model's goal is \"image\"");
     if ((dc.max_frames() != 0 || dc.match_demo_frames()) && windows != "play")
-      throw std::invalid_argument("dataset '" + dc.name() + "': max_frames / match_demo_frames restrict play windows only");
+      throw std::invalid_argument("dataset '" + dc.name() +
+                                  "': max_frames / match_demo_frames restrict play windows only");
     if (dc.max_frames() < 0) throw std::invalid_argument("dataset '" + dc.name() + "': max_frames must be >= 0");
     if (!(dc.label_balance() >= 0 && dc.label_balance() <= 1))
       throw std::invalid_argument("dataset '" + dc.name() + "': label_balance must be in [0, 1], got " +
@@ -200,14 +206,16 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
     if (lang_goal && windows == "play")
       throw std::invalid_argument("dataset '" + dc.name() + "': a language goal needs windows annotations or demos");
     if (dc.goal() == "task_id" && windows != "demos")
-      throw std::invalid_argument("dataset '" + dc.name() + "': goal task_id needs windows demos (play has no task labels)");
+      throw std::invalid_argument("dataset '" + dc.name() +
+                                  "': goal task_id needs windows demos (play has no task labels)");
     if (dc.goal() == "lang_scratch" && !tok)
       throw std::invalid_argument("dataset '" + dc.name() + "': lang_scratch needs a tokenizer");
     if (windows == "play") {
       const std::string dir = dc.source().empty() ? cfg.replay().play_dir() : dc.source();
       d->set = &open_set(dir);
       if (dc.max_frames() == 0 && !dc.match_demo_frames()) {
-        d->sampler = std::make_unique<replay::WindowSampler>(replay::episode_lengths(*d->set, "play"), raw_min_, raw_max_, seed);
+        d->sampler =
+            std::make_unique<replay::WindowSampler>(replay::episode_lengths(*d->set, "play"), raw_min_, raw_max_, seed);
         d->frames = d->set->total_frames();
       } else {
         int64_t budget = dc.max_frames();
@@ -216,8 +224,8 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
           int64_t n = 0;
           for (int32_t f : replay::episode_lengths(demos, "demo")) n += f;
           if (n == 0)
-            throw std::invalid_argument("dataset '" + dc.name() + "': match_demo_frames but " + cfg.replay().demo_dir() +
-                                        " (replay.demo_dir) holds no demonstration");
+            throw std::invalid_argument("dataset '" + dc.name() + "': match_demo_frames but " +
+                                        cfg.replay().demo_dir() + " (replay.demo_dir) holds no demonstration");
           budget = dc.max_frames() > 0 ? std::min(budget, n) : n;
         }
         init_restricted_play(*d, budget, seed);
@@ -225,8 +233,8 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
     } else if (windows == "demos") {
       init_demos(*d, dc, dc.source().empty() ? cfg.replay().demo_dir() : dc.source(), seed);
       if (dc.goal() == "lang_scratch")
-        tokenize_rows(*tok, d->demo_text, true, "dataset '" + dc.name() + "': demo episode", tok->max_tokens(), d->tokens,
-                      d->token_lengths, d->L);
+        tokenize_rows(*tok, d->demo_text, true, "dataset '" + dc.name() + "': demo episode", tok->max_tokens(),
+                      d->tokens, d->token_lengths, d->L);
       else if (dc.goal() == "lang_pretrained")
         embed_rows(encoder(dc), d->demo_text, d->embed, d->embed_row);
     } else {
@@ -236,8 +244,8 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
         throw std::invalid_argument("dataset '" + dc.name() + "': annotation file " + file + " holds no annotation");
       d->set = &open_set(cfg.replay().play_dir());
       // train.max_annotations: a fixed subset of the file (the same for every process that builds batches)
-      const std::vector<int> kept =
-          replay::kept_annotations(ann.annotations_size(), cfg.train().max_annotations(), cfg.train().annotation_subset_seed());
+      const std::vector<int> kept = replay::kept_annotations(ann.annotations_size(), cfg.train().max_annotations(),
+                                                             cfg.train().annotation_subset_seed());
       if (kept.size() < size_t(ann.annotations_size()))
         MCIL_LOG(info) << "dataset " << dc.name() << ": " << kept.size() << " of the " << ann.annotations_size()
                        << " annotations of " << file << " (train.max_annotations, subset seed "
@@ -250,8 +258,9 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
         replay::Window w = replay::resolve_annotation(ann, i, *d->set);
         if (w.length < 2 * stride_ || w.length > raw_max_)
           throw std::invalid_argument("annotation " + std::to_string(i) + " of " + file + ": window length " +
-                                      std::to_string(w.length) + " frames outside " + std::to_string(2 * stride_) + ".." +
-                                      std::to_string(raw_max_) + " (train.window_max x model.control_stride; annotate with the "
+                                      std::to_string(w.length) + " frames outside " + std::to_string(2 * stride_) +
+                                      ".." + std::to_string(raw_max_) +
+                                      " (train.window_max x model.control_stride; annotate with the "
                                       "learner's config)");
         d->windows[j] = w;
         d->frames += w.length;
@@ -277,7 +286,8 @@ BatchBuilder::BatchBuilder(const proto::Config& cfg, const lang::Tokenizer* tok,
       } else {
         SentenceEncoder& e = encoder(dc);
         MCIL_LOG(info) << "dataset " << dc.name() << ": embedding the instructions of " << n << " annotations with "
-                       << e.name() << " (cached in " << (cfg.lang().embedding_cache().empty() ? "memory only" : cfg.lang().embedding_cache()) << ")";
+                       << e.name() << " (cached in "
+                       << (cfg.lang().embedding_cache().empty() ? "memory only" : cfg.lang().embedding_cache()) << ")";
         const auto t0 = std::chrono::steady_clock::now();
         embed_rows(e, texts, d->embed, d->embed_row);
         MCIL_LOG(info) << "dataset " << dc.name() << ": " << d->embed.size() / size_t(e.dim())
@@ -337,8 +347,8 @@ void BatchBuilder::init_demos(Dataset& d, const proto::DatasetConfig& dc, const 
                    << 2 * stride_ << " frames (two policy steps) and hold no window";
   // every demo equally likely, then a window of it (replay/windows.h Draw::kEpisode): a demo
   // shorter than the windows is one window of its whole length
-  d.sampler = std::make_unique<replay::WindowSampler>(frames, raw_min_, raw_max_, seed,
-                                                      replay::WindowSampler::Draw::kEpisode);
+  d.sampler =
+      std::make_unique<replay::WindowSampler>(frames, raw_min_, raw_max_, seed, replay::WindowSampler::Draw::kEpisode);
 }
 
 void BatchBuilder::init_restricted_play(Dataset& d, int64_t budget, uint64_t seed) {
@@ -385,7 +395,8 @@ const replay::ShardSet& BatchBuilder::open_set(const std::string& dir) {
     for (size_t i = 0; i < set->num_shards(); ++i) {
       const Shard& sh = set->shard(i);
       if (!sh.has_pixels())
-        throw std::invalid_argument(sh.path() + " holds no pixels, but model.obs is \"pixels\" (collect with sim.pixels: true)");
+        throw std::invalid_argument(sh.path() +
+                                    " holds no pixels, but model.obs is \"pixels\" (collect with sim.pixels: true)");
       if (sh.image_size() != S_)
         throw std::invalid_argument(sh.path() + " holds " + std::to_string(sh.image_size()) + "x" +
                                     std::to_string(sh.image_size()) + " images, the config's sim.image_size is " +
@@ -451,8 +462,9 @@ void BatchBuilder::build(int k, int B, model::Batch& out) {
         d.pick[b] = uint32_t(d.rng.below(d.windows.size()));
       } else {  // a label by its weight, then one of its annotations
         const double u = d.rng.uniform() * d.label_cdf.back();
-        const size_t l = std::min(size_t(std::upper_bound(d.label_cdf.begin(), d.label_cdf.end(), u) - d.label_cdf.begin()),
-                                  d.by_label.size() - 1);
+        const size_t l =
+            std::min(size_t(std::upper_bound(d.label_cdf.begin(), d.label_cdf.end(), u) - d.label_cdf.begin()),
+                     d.by_label.size() - 1);
         d.pick[b] = d.by_label[l][d.rng.below(d.by_label[l].size())];
       }
       d.draw[b] = d.windows[d.pick[b]];
@@ -483,7 +495,8 @@ void BatchBuilder::build(int k, int B, model::Batch& out) {
       for (int t = 0; t < T_; ++t) {
         const int from = std::min(t, len - 1) * N;
         std::copy_n(f.pixels + size_t(from) * frame_bytes, frame_bytes, px + size_t(t) * frame_bytes);
-        std::copy_n(f.states + size_t(from) * model::kStateDim, model::kProprioDim, pr + size_t(t) * model::kProprioDim);
+        std::copy_n(f.states + size_t(from) * model::kStateDim, model::kProprioDim,
+                    pr + size_t(t) * model::kProprioDim);
       }
     } else {
       float* st = &out.states[size_t(b) * T_ * model::kStateDim];

@@ -77,8 +77,8 @@ void state_normalization(const replay::ShardSet& play, float* mean19, float* std
 // embeds every instruction the config's lang_pretrained datasets train on into the
 // lang.embedding_cache file, so the processes that build batches next (the learner and each
 // loader) find them all there instead of embedding the same instructions side by side. does
-// nothing when no dataset is lang_pretrained or the cache is memory only; returns how many datasets were warmed. throws as
-// BatchBuilder does.
+// nothing when no dataset is lang_pretrained or the cache is memory only; returns how many datasets were warmed. throws
+// as BatchBuilder does.
 int warm_embedding_cache(const proto::Config& cfg);
 
 class BatchBuilder {
@@ -118,11 +118,11 @@ class BatchBuilder {
   std::vector<std::unique_ptr<Dataset>> ds_;
   std::vector<std::unique_ptr<replay::ShardSet>> sets_;  // owned shard sets (by directory)
   std::vector<std::string> set_dirs_;
-  int T_ = 0, wmin_ = 0;                // policy steps
-  int stride_ = 1;                      // model.control_stride
-  bool pixels_ = false;                 // model.obs "pixels": images + proprio instead of states
-  int S_ = 0;                           // sim.image_size for pixel batches
-  int raw_min_ = 0, raw_max_ = 0;       // window bounds in recorded frames
+  int T_ = 0, wmin_ = 0;           // policy steps
+  int stride_ = 1;                 // model.control_stride
+  bool pixels_ = false;            // model.obs "pixels": images + proprio instead of states
+  int S_ = 0;                      // sim.image_size for pixel batches
+  int raw_min_ = 0, raw_max_ = 0;  // window bounds in recorded frames
   uint64_t seed_, stream_;
   std::unique_ptr<model::ActionQuantizer> quant_;
   const replay::ShardSet& open_set(const std::string& dir);

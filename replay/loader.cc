@@ -133,15 +133,15 @@ bool LoaderFeed::fill(model::Batch* out, const std::function<bool()>& stop) {
         if (now >= next_note) {
           next_note = now + std::chrono::seconds(10);
           MCIL_LOG(warn) << "no batch of '" << datasets_[k] << "' for "
-                         << int(std::chrono::duration<double>(now - t0).count()) << " s on " << rx_->endpoint()
-                         << " (" << rx_->alive_loaders() << " loader(s) alive); is `mcil loader` running with "
+                         << int(std::chrono::duration<double>(now - t0).count()) << " s on " << rx_->endpoint() << " ("
+                         << rx_->alive_loaders() << " loader(s) alive); is `mcil loader` running with "
                          << "the same config and net.learner_ranks?";
         }
         continue;
       }
-      std::string why = v->B == B_ ? batch_from_view(*v, out[k]) : "B = " + std::to_string(v->B) +
-                                                                      " but train.batch_sequences = " +
-                                                                      std::to_string(B_);
+      std::string why = v->B == B_
+                            ? batch_from_view(*v, out[k])
+                            : "B = " + std::to_string(v->B) + " but train.batch_sequences = " + std::to_string(B_);
       if (why.empty()) {
         try {
           model::check_batch(out[k], shape_);
@@ -183,7 +183,8 @@ int cmd_loader(int argc, char** argv) {
   f.add("loader-id", "0", "this loader's id: its sampling stream (distinct batches per loader) and its name");
   f.add("play", "", "play shard directory (replay.play_dir)");
   f.add("annotations", "", "annotation file from `mcil annotate` (replay.annotations)");
-  f.add("seed", "", "sampling seed (train.seed); with --loader-id and the process's restart nonce (new at every "
+  f.add("seed", "",
+        "sampling seed (train.seed); with --loader-id and the process's restart nonce (new at every "
         "start, logged, carried in every batch) it fixes every batch this loader sends");
   f.add("max-batches", "0", "send this many batches (all datasets together), then exit; 0 = until a signal");
   f.add("every", "10", "seconds between progress lines (0: none)");
@@ -220,7 +221,8 @@ int cmd_loader(int argc, char** argv) {
     char nonce_hex[24];
     std::snprintf(nonce_hex, sizeof nonce_hex, "%016llx", static_cast<unsigned long long>(nonce));
     std::string ds;
-    for (int k = 0; k < K; ++k) ds += std::string(k ? ", " : "") + data.name(k) + " (" + std::to_string(data.num_windows(k)) + " windows)";
+    for (int k = 0; k < K; ++k)
+      ds += std::string(k ? ", " : "") + data.name(k) + " (" + std::to_string(data.num_windows(k)) + " windows)";
     MCIL_LOG(info) << "sending " << B << " x " << cfg.train().window_max() << " batches of " << ds << " to "
                    << cfg.net().learner_ranks() << " rank(s) at " << cfg.net().batch_endpoint() << " (seed " << seed
                    << ", restart nonce " << nonce_hex << ")";

@@ -171,8 +171,8 @@ int64_t run_job(const ShardJob& job, const proto::CollectConfig& c, const proto:
           replay::derive_seed({c.seed(), kPlayTag, uint64_t(job.actor), uint64_t(job.index), uint64_t(episode), 1});
       env.reset(env_seed);
       actors::PlayAgent agent(agent_seed, c.play_speed());
-      CommandNoise noise(c, replay::derive_seed({c.seed(), kPlayTag, uint64_t(job.actor), uint64_t(job.index),
-                                                 uint64_t(episode), 2}));
+      CommandNoise noise(
+          c, replay::derive_seed({c.seed(), kPlayTag, uint64_t(job.actor), uint64_t(job.index), uint64_t(episode), 2}));
       proto::Episode meta;
       meta.set_seed(env_seed);
       meta.set_actor(job.actor);
@@ -363,7 +363,8 @@ int cmd_collect(int argc, char** argv) {
     const std::string name = ent.path().filename().string();
     if (ent.path().extension() == replay::kShardSuffix && !planned.count(name))
       throw ConfigError(out + "/" + name + " is not part of this collection (" + cfg.collect().mode() + ", " +
-                        std::to_string(plan.size()) + " shards): it was collected with other settings; " + collect::kOtherOut);
+                        std::to_string(plan.size()) + " shards): it was collected with other settings; " +
+                        collect::kOtherOut);
   }
   std::map<int, std::vector<ShardJob>> jobs_by_actor;
   int64_t done = 0, done_frames = 0;
@@ -376,13 +377,15 @@ int cmd_collect(int argc, char** argv) {
         if (!why.empty()) {
           // clean demonstrations (as all were before they got the command noise, session 14)
           const proto::CollectConfig& had = s->header().collect();
-          const bool old_clean_demos = cfg.collect().mode() == "demos" && had.noise_pos() == 0 && had.noise_rot() == 0 &&
+          const bool old_clean_demos = cfg.collect().mode() == "demos" && had.noise_pos() == 0 &&
+                                       had.noise_rot() == 0 &&
                                        (cfg.collect().noise_pos() > 0 || cfg.collect().noise_rot() > 0);
           throw ConfigError(path + " was collected with other settings (" + why + "); " + collect::kOtherOut +
-                            (old_clean_demos ? ". Demonstrations are executed with collect.noise_* as play since "
-                                               "session 14: collect them again into another replay.demo_dir, or add "
-                                               "--set collect.noise_pos=0 --set collect.noise_rot=0 for these clean ones"
-                                             : ""));
+                            (old_clean_demos
+                                 ? ". Demonstrations are executed with collect.noise_* as play since "
+                                   "session 14: collect them again into another replay.demo_dir, or add "
+                                   "--set collect.noise_pos=0 --set collect.noise_rot=0 for these clean ones"
+                                 : ""));
         }
         ++done;
         done_frames += s->frames();

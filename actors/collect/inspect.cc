@@ -121,7 +121,8 @@ int cmd_inspect(int argc, char** argv) {
   Flags f("inspect",
           "Print what episode shards hold (frames, duration, mode, oracle task events, checksums). "
           "Arguments: shard files or directories of shards. Exit status 1 if any file is bad.");
-  f.add("lookback", "", "oracle events: a task done within this many frames (default: the lookback the collector stored)");
+  f.add("lookback", "",
+        "oracle events: a task done within this many frames (default: the lookback the collector stored)");
   f.add_bool("episodes", "list every episode and its events");
   f.add_bool("no-pixel-check", "skip the pixel checksum (it reads the whole file)");
   if (!f.parse(argc, argv)) return 0;

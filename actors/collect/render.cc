@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "actors/collect/events.h"
-#include "actors/collect/subtitles.h"
 #include "actors/collect/png.h"
+#include "actors/collect/subtitles.h"
 #include "actors/collect/video.h"
 #include "common/flags.h"
 #include "replay/shard.h"

@@ -73,10 +73,21 @@ std::string rate_text(int num, int den) {
 
 std::vector<std::string> ffmpeg_args(const std::string& exe, int w, int h, const std::string& rate,
                                      const std::string& out) {
-  std::vector<std::string> a = {exe,  "-hide_banner", "-loglevel", "error", "-y",
-                                "-f", "rawvideo",     "-pix_fmt",  "rgb24", "-s",
-                                std::to_string(w) + "x" + std::to_string(h), "-r",
-                                rate, "-i",           "-"};
+  std::vector<std::string> a = {exe,
+                                "-hide_banner",
+                                "-loglevel",
+                                "error",
+                                "-y",
+                                "-f",
+                                "rawvideo",
+                                "-pix_fmt",
+                                "rgb24",
+                                "-s",
+                                std::to_string(w) + "x" + std::to_string(h),
+                                "-r",
+                                rate,
+                                "-i",
+                                "-"};
   if (w % 2 || h % 2)  // yuv420p needs even sizes: one black column or row more
     a.insert(a.end(), {"-vf", "pad=" + std::to_string(w + w % 2) + ":" + std::to_string(h + h % 2)});
   // "file:": a name with a ':' or a leading '-' is still a file name to ffmpeg

@@ -1,6 +1,7 @@
 // sentence encoder speed (Universal Sentence Encoder lite in C++):
 //   BM_EncodeUncached/N: full text -> 512-d embedding of N-token sentences, nothing cached
 //   BM_EncodeGolden: the 300 varied golden sentences in turn, uncached (the realistic mix)
+//   BM_EncodeGoldenThreads/threads:K: the same from K threads at once on one encoder
 //   BM_CachedLookup: a hit in CachedSentenceEncoder (what every repeat instruction costs)
 //   BM_Tokenize: the tokenizer alone on a typical instruction
 #include <benchmark/benchmark.h>
@@ -62,6 +63,24 @@ void BM_EncodeGolden(benchmark::State& st) {
   st.counters["sentences/s"] = benchmark::Counter(double(st.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_EncodeGolden)->Unit(benchmark::kMillisecond);
+
+// the golden mix from 1 and 2 threads at once on one encoder, as `mcil run` embeds a TransferLangLfP
+// run's instructions (an OpenMP loop: replay/batch_builder.cc embed_rows); wall time, sentences/s
+// over all threads. Each call takes its own scratch, so threads do not wait for each other.
+void BM_EncodeGoldenThreads(benchmark::State& st) {
+  auto* e = encoder();
+  if (!e) return st.SkipWithError("no model: run deploy/fetch-encoder.sh");
+  const auto texts = golden_texts();
+  std::vector<float> out(512);
+  size_t i = size_t(st.thread_index());
+  for (auto _ : st) {
+    e->encode(texts[i % texts.size()], out.data());
+    i += size_t(st.threads());
+    benchmark::DoNotOptimize(out.data());
+  }
+  st.counters["sentences/s"] = benchmark::Counter(double(st.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_EncodeGoldenThreads)->Threads(1)->Threads(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 void BM_CachedLookup(benchmark::State& st) {
   if (!encoder()) return st.SkipWithError("no model: run deploy/fetch-encoder.sh");

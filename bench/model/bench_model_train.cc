@@ -63,8 +63,8 @@ int main(int argc, char** argv) {
     const std::string size = f.str("size"), obs = f.str("obs");
     if (size != "cpu" && size != "paper") throw FlagError("--size must be cpu or paper");
     if (obs != "state" && obs != "pixels") throw FlagError("--obs must be state or pixels");
-    proto::Config cfg = load_config(size, {"model.obs=" + obs, "sim.image_size=64",
-                                           "model.posterior_hidden=" + f.str("posterior-hidden")});
+    proto::Config cfg = load_config(
+        size, {"model.obs=" + obs, "sim.image_size=64", "model.posterior_hidden=" + f.str("posterior-hidden")});
     cfg.mutable_train()->clear_datasets();
     auto* d0 = cfg.mutable_train()->add_datasets();
     d0->set_name("play_goal");
@@ -89,10 +89,12 @@ int main(int argc, char** argv) {
     for (int i = 0; i < iters; ++i) loss = tr.step(bs, 2).loss;
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / iters;
     const double gflop = 1e-9 * double(nn::gemm_flops() - flops0) / iters;  // GEMM work of one step
-    std::printf("ours size=%s obs=%s posterior_hidden=%d B=%d T=%d datasets=2 params=%zu step_s=%.4f frames_per_s=%.1f gemm_gflop_per_step=%.3f "
-                "gemm_gflop_per_s=%.1f loss=%.3f\n",
-                size.c_str(), obs.c_str(), d.post_H(), B, T, m.params().num_elements() - 2 * size_t(d.norm_dim()), sec,
-                2.0 * B * T / sec, gflop, gflop / sec, loss);
+    std::printf(
+        "ours size=%s obs=%s posterior_hidden=%d B=%d T=%d datasets=2 params=%zu step_s=%.4f frames_per_s=%.1f "
+        "gemm_gflop_per_step=%.3f "
+        "gemm_gflop_per_s=%.1f loss=%.3f\n",
+        size.c_str(), obs.c_str(), d.post_H(), B, T, m.params().num_elements() - 2 * size_t(d.norm_dim()), sec,
+        2.0 * B * T / sec, gflop, gflop / sec, loss);
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_model_train: error: %s\n", e.what());

@@ -136,7 +136,12 @@ void BM_VisionConvs(benchmark::State& st) {
 // {H, B, T}: cpu = 256 units, 32 x 32; paper = 2048 units, 64 x 32
 // {1024, 32, 32}: three 1024^3 GEMMs, the machine's GEMM peak through the layers' own GEMM
 // (the figure the learner's GFLOP/s is set against, BENCHMARKS.md).
-BENCHMARK(BM_Linear)->Args({256, 32, 32})->Args({1024, 32, 32})->Args({2048, 64, 32})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Linear)
+    ->Args({256, 32, 32})
+    ->Args({1024, 32, 32})
+    ->Args({2048, 64, 32})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK(BM_LstmForward)->Args({256, 32, 32})->Args({2048, 64, 32})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_LstmForwardBackward)
     ->Args({256, 32, 32})

@@ -163,28 +163,35 @@ UseLiteEncoder::UseLiteEncoder(const std::string& dir) {
     L.ff2_b = w_.f32(P + "FFN/conv2/bias/ConcatPartitions/concat", {kDim}).data();
   }
 
-  // scratch, once: the forward pass itself does not allocate.
+  // one scratch now: the forward pass itself does not allocate (a second thread's first call makes
+  // its own).
+  pool_.push_back(new_scratch());
+}
+
+std::unique_ptr<UseLiteEncoder::Scratch> UseLiteEncoder::new_scratch() const {
   const size_t T = size_t(max_len_);
-  x0_.resize(T * emb_dim_);
-  h_.resize(T * kDim);
-  qkv_.resize(T * 3 * kDim);
-  att_.resize(T * T);
-  o_.resize(T * kDim);
-  y_.resize(T * kDim);
-  ff_.resize(T * ffn_dim_);
-  x1_.resize(T * kDim);
+  auto s = std::make_unique<Scratch>();
+  s->x0.resize(T * emb_dim_);
+  s->h.resize(T * kDim);
+  s->qkv.resize(T * 3 * kDim);
+  s->att.resize(T * T);
+  s->o.resize(T * kDim);
+  s->y.resize(T * kDim);
+  s->ff.resize(T * ffn_dim_);
+  s->x1.resize(T * kDim);
+  return s;
 }
 
 // x [T,d_in] -> y [T,512]: pre-norm attention block then pre-norm FFN block, each with a residual.
-void UseLiteEncoder::layer_forward(const Layer& L, int T, const float* x, float* y) {
+void UseLiteEncoder::layer_forward(const Layer& L, int T, const float* x, float* y, Scratch& s) {
   const int d = L.d_in, dh = d / L.heads;
-  layer_norm(x, T, d, L.ln1_g, L.ln1_b, ln_eps_, h_.data());
-  MapR QKV(qkv_.data(), T, 3 * d);  // [T, q|k|v], each head h in columns h*dh .. h*dh+dh
-  QKV.noalias() = MapR(h_.data(), T, d) * CMapR(L.qkv_w, d, 3 * d);
+  layer_norm(x, T, d, L.ln1_g, L.ln1_b, ln_eps_, s.h.data());
+  MapR QKV(s.qkv.data(), T, 3 * d);  // [T, q|k|v], each head h in columns h*dh .. h*dh+dh
+  QKV.noalias() = MapR(s.h.data(), T, d) * CMapR(L.qkv_w, d, 3 * d);
   QKV.rowwise() += CRow(L.qkv_b, 3 * d);
   QKV.leftCols(d) *= L.q_scale;  // q / sqrt(dh), folded into the graph as a constant
-  MapR S(att_.data(), T, T);     // [T,T] attention weights of one head
-  MapR O(o_.data(), T, d);       // [T,d] heads side by side
+  MapR S(s.att.data(), T, T);    // [T,T] attention weights of one head
+  MapR O(s.o.data(), T, d);      // [T,d] heads side by side
   for (int hd = 0; hd < L.heads; ++hd) {
     S.noalias() = QKV.middleCols(hd * dh, dh) * QKV.middleCols(d + hd * dh, dh).transpose();
     for (int t = 0; t < T; ++t) {
@@ -203,9 +210,9 @@ void UseLiteEncoder::layer_forward(const Layer& L, int T, const float* x, float*
   } else {
     Y += Eigen::Map<const MatR>(x, T, kDim);
   }
-  layer_norm(y, T, kDim, L.ln2_g, L.ln2_b, ln_eps_, h_.data());
-  MapR F(ff_.data(), T, ffn_dim_);
-  F.noalias() = MapR(h_.data(), T, kDim) * CMapR(L.ff1_w, kDim, ffn_dim_);
+  layer_norm(y, T, kDim, L.ln2_g, L.ln2_b, ln_eps_, s.h.data());
+  MapR F(s.ff.data(), T, ffn_dim_);
+  F.noalias() = MapR(s.h.data(), T, kDim) * CMapR(L.ff1_w, kDim, ffn_dim_);
   F.rowwise() += CRow(L.ff1_b, ffn_dim_);
   F = F.cwiseMax(0.0f);
   Y.noalias() += F * CMapR(L.ff2_w, ffn_dim_, kDim);
@@ -218,30 +225,40 @@ void UseLiteEncoder::encode_ids(const std::vector<int>& ids, float* out) {
     if (ids[size_t(t)] < 0 || ids[size_t(t)] >= vocab_rows_)
       throw std::invalid_argument("use-lite: token id " + std::to_string(ids[size_t(t)]) + " out of range [0," +
                                   std::to_string(vocab_rows_) + ")");
-  std::lock_guard<std::mutex> lock(mu_);
+  std::unique_ptr<Scratch> s;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!pool_.empty()) {
+      s = std::move(pool_.back());
+      pool_.pop_back();
+    }
+  }
+  if (!s) s = new_scratch();
   // x0 = 2*E[id] + timing(t): the graph adds the timing-signal layer's output (E + timing) to its
   // input E, so the embedding counts twice.
   const int half = emb_dim_ / 2;
   for (int t = 0; t < T; ++t) {
     const float* e = emb_ + size_t(ids[size_t(t)]) * emb_dim_;
-    float* x = x0_.data() + size_t(t) * emb_dim_;
+    float* x = s->x0.data() + size_t(t) * emb_dim_;
     for (int j = 0; j < half; ++j) {
       const float a = float(t) * inv_timescale_[j];
       x[j] = 2.0f * e[j] + std::sin(a);
       x[half + j] = 2.0f * e[half + j] + std::cos(a);
     }
   }
-  layer_forward(layers_[0], T, x0_.data(), x1_.data());
-  layer_forward(layers_[1], T, x1_.data(), y_.data());
+  layer_forward(layers_[0], T, s->x0.data(), s->x1.data(), *s);
+  layer_forward(layers_[1], T, s->x1.data(), s->y.data(), *s);
   // mean over the tokens (an empty text pools to zeros: the reference graph returns no row for it).
   Eigen::Map<Eigen::RowVectorXf> v(out, kDim);
   v.setZero();
-  for (int t = 0; t < T; ++t) v += Eigen::Map<const Eigen::RowVectorXf>(y_.data() + size_t(t) * kDim, kDim);
+  for (int t = 0; t < T; ++t) v += Eigen::Map<const Eigen::RowVectorXf>(s->y.data() + size_t(t) * kDim, kDim);
   v /= float(std::max(T, 1));
   Eigen::Matrix<float, 1, kDim> z = v * CMapR(final_w_, kDim, kDim);
   z += CRow(final_b_, kDim);
   z = z.array().tanh().matrix();
   v = z / std::sqrt(std::max(z.squaredNorm(), l2_eps_));
+  std::lock_guard<std::mutex> lock(mu_);
+  pool_.push_back(std::move(s));
 }
 
 void UseLiteEncoder::encode(std::string_view text, float* out) { encode_ids(tok_.encode(text), out); }

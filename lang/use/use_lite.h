@@ -7,6 +7,7 @@
 //   mean over T -> tanh(W p + b) -> L2 normalize                          [512]
 // (T tokens, 256/512 channels; pre-norm transformer, see README.md for how this was read off the graph.)
 #pragma once
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -41,7 +42,14 @@ class UseLiteEncoder : public SentenceEncoder {
     const float *res_w = nullptr, *res_b = nullptr;              // layer 0: [256,512] residual projection
     const float *ln2_g, *ln2_b, *ff1_w, *ff1_b, *ff2_w, *ff2_b;  // [512], [512,1536], [1536,512]
   };
-  void layer_forward(const Layer& L, int T, const float* x, float* y);
+  // scratch for one sentence, sized for max_len_ tokens. encode is thread-safe: a call takes a
+  // scratch of its own from the pool, so threads encode side by side (one scratch per thread
+  // that ever encoded at once; the first is made by the constructor).
+  struct Scratch {
+    std::vector<float> x0, h, qkv, att, o, y, ff, x1;
+  };
+  std::unique_ptr<Scratch> new_scratch() const;
+  void layer_forward(const Layer& L, int T, const float* x, float* y, Scratch& s);
 
   TfjsWeights w_;
   UseTokenizer tok_;
@@ -51,9 +59,8 @@ class UseLiteEncoder : public SentenceEncoder {
   const float *emb_, *inv_timescale_, *final_w_, *final_b_;  // [V,256], [128], [512,512], [512]
   Layer layers_[2];
 
-  // scratch for one sentence, sized for max_len_ tokens; guarded by mu_ (encode is thread-safe).
-  std::mutex mu_;
-  std::vector<float> x0_, h_, qkv_, att_, o_, y_, ff_, x1_;
+  std::mutex mu_;  // guards pool_
+  std::vector<std::unique_ptr<Scratch>> pool_;
 };
 
 }  // namespace mcil::use

@@ -55,7 +55,9 @@ TEST_P(SkillTest, SolvesItsTaskFromValidStarts) {
         const bool s = run_demo(env, task, seed, states, actions, speed);
         const bool known = known_failure(task, speed, seed);
         expected -= known ? 1 : 0;
-        if (known) EXPECT_FALSE(s) << "the known failure from seed " << seed << " succeeds now: update sim/README.md";
+        if (known) {
+          EXPECT_FALSE(s) << "the known failure from seed " << seed << " succeeds now: update sim/README.md";
+        }
         ok += s && !known;
         if (!s && !known) failed += " " + std::to_string(seed);
         EXPECT_EQ(states.size() / sim::kStateDim, actions.size() / sim::kActionDim);
@@ -63,7 +65,7 @@ TEST_P(SkillTest, SolvesItsTaskFromValidStarts) {
         EXPECT_LE(actions.size() / sim::kActionDim, 300u);
       }
       EXPECT_EQ(ok, expected) << sim::task_name(task) << " (table seed " << table_seed << ") at speed " << speed
-                                  << " failed from seed(s)" << failed;
+                              << " failed from seed(s)" << failed;
     }
   }
 }

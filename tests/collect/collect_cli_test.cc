@@ -232,13 +232,14 @@ TEST(CollectCli, CommandNoisePerturbsTheExecutedCommandNotTheRecordedOne) {
   TempDir d;
   std::string out;
   const std::string args = " --hours 0.002 --actors 1 --seed 9";
-  ASSERT_EQ(run(kMcil + " collect --out " + d / "clean" + args + " --set collect.noise_pos=0 --set collect.noise_rot=0", &out),
-            0)
-      << out;
-  ASSERT_EQ(run(kMcil + " collect --out " + d / "noisy" + args +
-                    " --set collect.noise_pos=0.02 --set collect.noise_rot=0.1",
+  ASSERT_EQ(run(kMcil + " collect --out " + d / "clean" + args + " --set collect.noise_pos=0 --set collect.noise_rot=0",
                 &out),
             0)
+      << out;
+  ASSERT_EQ(
+      run(kMcil + " collect --out " + d / "noisy" + args + " --set collect.noise_pos=0.02 --set collect.noise_rot=0.1",
+          &out),
+      0)
       << out;
   auto tracking = [](const std::string& dir, std::vector<float>* first) {
     replay::ShardSet set = replay::ShardSet::open_dir(dir, {replay::Verify::kFull, false});
@@ -269,11 +270,13 @@ TEST(CollectCli, DemosAreExecutedWithTheCommandNoiseAndRecordedClean) {
   TempDir d;
   std::string out;
   const std::string args = " --mode demos --demos-per-task 1 --actors 1 --seed 4";
-  ASSERT_EQ(run(kMcil + " collect --out " + d / "clean" + args + " --set collect.noise_pos=0 --set collect.noise_rot=0", &out),
+  ASSERT_EQ(run(kMcil + " collect --out " + d / "clean" + args + " --set collect.noise_pos=0 --set collect.noise_rot=0",
+                &out),
             0)
       << out;
   ASSERT_EQ(
-      run(kMcil + " collect --out " + d / "noisy" + args + " --set collect.noise_pos=0.02 --set collect.noise_rot=0.1", &out),
+      run(kMcil + " collect --out " + d / "noisy" + args + " --set collect.noise_pos=0.02 --set collect.noise_rot=0.1",
+          &out),
       0)
       << out;
   // mean |pos_{t+1} - recorded command_t| over x, y, z of every demo, and each demo's success;

@@ -77,7 +77,8 @@ TEST(Plan, ShardsWithoutPlaySpeedArePlayAtSpeedOne) {
   *h.mutable_collect() = plan_identity(old_cfg.collect());
   *h.mutable_sim() = old_cfg.sim();
   ASSERT_FALSE(h.collect().has_play_speed());
-  EXPECT_EQ(plan_mismatch(h, load_config("cpu", {"collect.seed=3", "collect.play_speed=1"}).collect(), old_cfg.sim()), "");
+  EXPECT_EQ(plan_mismatch(h, load_config("cpu", {"collect.seed=3", "collect.play_speed=1"}).collect(), old_cfg.sim()),
+            "");
   const proto::Config fast = load_config("cpu", {"collect.seed=3", "collect.play_speed=1.5"});
   EXPECT_NE(plan_mismatch(h, fast.collect(), fast.sim()).find("play_speed"), std::string::npos);
 }

@@ -34,10 +34,10 @@ using mcil::collect::VideoOptions;
 using mcil::collect::VideoWriter;
 using mcil::testing::TempDir;
 
-#define SKIP_WITHOUT_FFMPEG()                                          \
-  do {                                                                 \
-    const std::string why = mcil::testing::no_ffmpeg_reason();        \
-    if (!why.empty()) GTEST_SKIP() << why;                             \
+#define SKIP_WITHOUT_FFMPEG()                                  \
+  do {                                                         \
+    const std::string why = mcil::testing::no_ffmpeg_reason(); \
+    if (!why.empty()) GTEST_SKIP() << why;                     \
   } while (0)
 
 // w x h RGB: four flat quadrants, red, green / blue, white (chroma subsampling keeps them).
@@ -212,13 +212,13 @@ TEST(VideoWriter, DroppedUnfinishedLeavesNoFileAndNoZombie) {
 // after its last (30 frames/s: frame k at k/30 s, to the nearest millisecond).
 TEST(Subtitles, CuesOfAScriptedSequenceTimesOrderAndText) {
   Subtitles s(30);
-  s.frame("");                                      // frame 0: before any instruction
-  s.frame("> open the drawer\n");                   // 1, 2: the instruction (an empty second line)
+  s.frame("");                     // frame 0: before any instruction
+  s.frame("> open the drawer\n");  // 1, 2: the instruction (an empty second line)
   s.frame("> open the drawer\n");
   s.frame("> open the drawer\ndone: open_drawer");  // 3, 4: its event fired at frame 3
   s.frame("> open the drawer\ndone: open_drawer");
-  s.frame("\n");                                    // 5: a reset, nothing shown
-  s.frame("> push\x01 the red button\r\n\n  \n");    // 6: a control byte, a CR, blank lines
+  s.frame("\n");                                   // 5: a reset, nothing shown
+  s.frame("> push\x01 the red button\r\n\n  \n");  // 6: a control byte, a CR, blank lines
   EXPECT_EQ(s.frames(), 7);
   EXPECT_EQ(s.cues(), 3);
   EXPECT_EQ(s.srt(),

@@ -11,9 +11,8 @@ namespace mcil::testing {
 struct TempDir {
   std::filesystem::path p;
   explicit TempDir(const std::string& prefix) {
-    p = std::filesystem::temp_directory_path() /
-        (prefix + "_" + std::to_string(::getpid()) + "_" +
-         ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    p = std::filesystem::temp_directory_path() / (prefix + "_" + std::to_string(::getpid()) + "_" +
+                                                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
     std::filesystem::remove_all(p);
     std::filesystem::create_directories(p);
   }

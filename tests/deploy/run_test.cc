@@ -73,8 +73,9 @@ TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
   fs::create_directories(dir);
   const std::string d = dir.string();
   const std::string cmd = std::string(MCIL_BINARY_DIR "/mcil run --minutes 0.1 --episodes-per-task 1") +
-                          " --set collect.hours=0.01 --set replay.play_dir=" + d + "/play --set replay.annotations=" + d +
-                          "/ann.bin --dir " + d + "/run" + joined(endpoint_sets(d)) + " > " + d + "/log.txt 2>&1";
+                          " --set collect.hours=0.01 --set replay.play_dir=" + d +
+                          "/play --set replay.annotations=" + d + "/ann.bin --dir " + d + "/run" +
+                          joined(endpoint_sets(d)) + " > " + d + "/log.txt 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << "see " << d << "/log.txt";
   // a results line per Multi-18 episode
   std::ifstream in(d + "/run/results.jsonl");
@@ -105,7 +106,8 @@ TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
       learn |= line.find(exe + "learn ") != std::string::npos;
       loader |= line.find(exe + "loader ") != std::string::npos;
       live |= line.find(exe + "eval ") != std::string::npos && line.find(" --live ") != std::string::npos;
-      EXPECT_NE(line.find("--set net.curve_key_dir=" + keys), std::string::npos) << "a child without the keys: " << line;
+      EXPECT_NE(line.find("--set net.curve_key_dir=" + keys), std::string::npos)
+          << "a child without the keys: " << line;
     }
     EXPECT_GE(children, 6) << "collect, annotate, the loaders, the live evaluator, learn and eval";
     EXPECT_TRUE(learn && loader && live) << "learn " << learn << ", loader " << loader << ", eval --live " << live;
@@ -145,8 +147,8 @@ TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
   const int64_t last_step = fc == std::string::npos ? -1 : number_after(text.substr(fc), " (step ");
   ASSERT_GE(ran, 1) << "the rerun's learner trained no step in its budget:\n" << text;
   ASSERT_GE(last_step, 0) << "no \"final checkpoint: ... (step N)\" line:\n" << text;
-  EXPECT_EQ(last_step - ran, at) << "the rerun's first step should be " << at + 1 << " (resumed at " << at
-                                 << "), not " << last_step - ran + 1 << ":\n"
+  EXPECT_EQ(last_step - ran, at) << "the rerun's first step should be " << at + 1 << " (resumed at " << at << "), not "
+                                 << last_step - ran + 1 << ":\n"
                                  << text;
   const std::vector<int64_t> second = checkpoint_steps(ckdir);
   ASSERT_FALSE(second.empty());
@@ -160,8 +162,11 @@ TEST(Run, WholePipelineOnTinyBudgetThenResumes) {
       << metrics_after;
   if (metrics_after.size() > metrics_before.size()) {
     std::istringstream rows(metrics_after.substr(metrics_before.size()));
-    for (std::string row; std::getline(rows, row);)
-      if (!row.empty()) EXPECT_GT(std::stoll(row), at) << "a row of the rerun before its checkpoint: " << row;
+    for (std::string row; std::getline(rows, row);) {
+      if (!row.empty()) {
+        EXPECT_GT(std::stoll(row), at) << "a row of the rerun before its checkpoint: " << row;
+      }
+    }
   }
   fs::remove_all(dir);
 }
@@ -172,8 +177,8 @@ TEST(Run, RefusesPlayCollectedWithOtherSettings) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string d = dir.string();
-  const std::string collect = std::string(MCIL_BINARY_DIR "/mcil collect --out ") + d + "/play --set collect.hours=0.01 > " +
-                              d + "/collect.txt 2>&1";
+  const std::string collect = std::string(MCIL_BINARY_DIR "/mcil collect --out ") + d +
+                              "/play --set collect.hours=0.01 > " + d + "/collect.txt 2>&1";
   ASSERT_EQ(std::system(collect.c_str()), 0) << "see " << d << "/collect.txt";
   auto shards = [&] {
     int n = 0;
@@ -184,14 +189,15 @@ TEST(Run, RefusesPlayCollectedWithOtherSettings) {
   ASSERT_GT(before, 0);
   const std::string cmd = std::string(MCIL_BINARY_DIR "/mcil run --minutes 0.1 --episodes-per-task 1") +
                           " --set collect.hours=0.01 --set collect.play_speed=1.5 --set replay.play_dir=" + d +
-                          "/play --set replay.annotations=" + d + "/ann.bin --dir " + d + "/run" + joined(endpoint_sets(d)) +
-                          " > " + d + "/log.txt 2>&1";
+                          "/play --set replay.annotations=" + d + "/ann.bin --dir " + d + "/run" +
+                          joined(endpoint_sets(d)) + " > " + d + "/log.txt 2>&1";
   // exit 1 (collect's refusal, reported by run), not a crash: a signal reads as 128 + it
   EXPECT_EQ(mcil::testing::run_shell(cmd).rc, 1);
   std::ifstream log(d + "/log.txt");
   std::string text((std::istreambuf_iterator<char>(log)), {});
   EXPECT_NE(text.find("collected with other settings"), std::string::npos) << text;
-  EXPECT_NE(text.find("modified: play_speed"), std::string::npos) << "the differing field, not only the command line: " << text;
+  EXPECT_NE(text.find("modified: play_speed"), std::string::npos)
+      << "the differing field, not only the command line: " << text;
   EXPECT_FALSE(fs::exists(d + "/ann.bin")) << "nothing after collect should have run";
   EXPECT_EQ(shards(), before);
   fs::remove_all(dir);
@@ -214,7 +220,8 @@ int processes_mentioning(const std::string& needle, pid_t self) {
 // process group as Ctrl-C is: it must still reach the learner (a final checkpoint), stop every
 // child, and, for SIGINT only, go on to evaluate.
 void signal_run_alone(int sig) {
-  const fs::path dir = fs::temp_directory_path() / ("mcil_run_sig" + std::to_string(sig) + "_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("mcil_run_sig" + std::to_string(sig) + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string d = dir.string();
@@ -225,10 +232,24 @@ void signal_run_alone(int sig) {
     const std::string out = d + "/log.txt";
     FILE* f = std::fopen(out.c_str(), "w");
     if (f) ::dup2(::fileno(f), 1), ::dup2(::fileno(f), 2);
-    std::vector<std::string> args = {"mcil", "run", "--minutes", "10", "--episodes-per-task", "1", "--dir", d + "/run",
-                                      "--live-evaluators", "1", "--set", "collect.hours=0.01", "--set",
-                                      "replay.play_dir=" + d + "/play", "--set", "replay.annotations=" + d + "/ann.bin",
-                                      "--set", "train.checkpoint_every=10"};
+    std::vector<std::string> args = {"mcil",
+                                     "run",
+                                     "--minutes",
+                                     "10",
+                                     "--episodes-per-task",
+                                     "1",
+                                     "--dir",
+                                     d + "/run",
+                                     "--live-evaluators",
+                                     "1",
+                                     "--set",
+                                     "collect.hours=0.01",
+                                     "--set",
+                                     "replay.play_dir=" + d + "/play",
+                                     "--set",
+                                     "replay.annotations=" + d + "/ann.bin",
+                                     "--set",
+                                     "train.checkpoint_every=10"};
     for (const auto& e : endpoint_sets(d)) args.push_back(e);
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -253,7 +274,8 @@ void signal_run_alone(int sig) {
   int status = 0;
   pid_t got = 0;
   const auto t1 = std::chrono::steady_clock::now();
-  while ((got = ::waitpid(pid, &status, WNOHANG)) == 0 && std::chrono::steady_clock::now() - t1 < std::chrono::seconds(120))
+  while ((got = ::waitpid(pid, &status, WNOHANG)) == 0 &&
+         std::chrono::steady_clock::now() - t1 < std::chrono::seconds(120))
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   if (got == 0) {
     ::kill(-pid, SIGKILL);
@@ -264,7 +286,8 @@ void signal_run_alone(int sig) {
   EXPECT_EQ(processes_mentioning(d, ::getpid()), 0) << "children left running after the run exited";
   std::ifstream log(d + "/log.txt");
   const std::string text((std::istreambuf_iterator<char>(log)), {});
-  EXPECT_NE(text.find("final checkpoint"), std::string::npos) << "the learner should write a final checkpoint; log:\n" << text;
+  EXPECT_NE(text.find("final checkpoint"), std::string::npos) << "the learner should write a final checkpoint; log:\n"
+                                                              << text;
   if (sig == SIGTERM) {
     EXPECT_EQ(WEXITSTATUS(status), 143);
     EXPECT_FALSE(fs::exists(d + "/run/results.jsonl")) << "SIGTERM stops without evaluating";
@@ -310,9 +333,21 @@ TEST(Run, SigkillLeavesNoChildRunning) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string d = dir.string();
-  std::vector<std::string> args = {"--minutes", "10", "--episodes-per-task", "1", "--dir", d + "/run",
-                                   "--live-evaluators", "1", "--dashboard", "plain", "--set", "collect.hours=0.01",
-                                   "--set", "replay.play_dir=" + d + "/play", "--set",
+  std::vector<std::string> args = {"--minutes",
+                                   "10",
+                                   "--episodes-per-task",
+                                   "1",
+                                   "--dir",
+                                   d + "/run",
+                                   "--live-evaluators",
+                                   "1",
+                                   "--dashboard",
+                                   "plain",
+                                   "--set",
+                                   "collect.hours=0.01",
+                                   "--set",
+                                   "replay.play_dir=" + d + "/play",
+                                   "--set",
                                    "replay.annotations=" + d + "/ann.bin"};
   for (const auto& e : endpoint_sets(d)) args.push_back(e);
   const pid_t pid = spawn_run(args, d + "/log.txt");
@@ -322,7 +357,7 @@ TEST(Run, SigkillLeavesNoChildRunning) {
   while ((mcil::testing::pids_with_arg(d, "learn").empty() || processes_mentioning(d, ::getpid()) < 6) &&
          std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180))
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  std::this_thread::sleep_for(std::chrono::seconds(1));  // the children past their start-up
+  std::this_thread::sleep_for(std::chrono::seconds(1));        // the children past their start-up
   const int before = processes_mentioning(d, ::getpid()) - 1;  // not the run itself
   ASSERT_EQ(::kill(pid, SIGKILL), 0);
   int status = 0;
@@ -366,10 +401,25 @@ TEST(Run, AnnotationsOfAnIncompleteCollectionAreRedone) {
   fs::rename(dir / "aside" / shards.back().filename(), shards.back());
   ASSERT_EQ(mcil::replay::read_annotations(d + "/ann.bin").shards_size(), int(shards.size()) - 1);
 
-  std::vector<std::string> args = {"--minutes", "0.05", "--episodes-per-task", "1", "--dir", d + "/run",
-                                   "--in-process", "--live-evaluators", "0", "--dashboard", "off", "--set",
-                                   "collect.hours=0.01", "--set", "collect.actors=2", "--set",
-                                   "replay.play_dir=" + d + "/play", "--set", "replay.annotations=" + d + "/ann.bin"};
+  std::vector<std::string> args = {"--minutes",
+                                   "0.05",
+                                   "--episodes-per-task",
+                                   "1",
+                                   "--dir",
+                                   d + "/run",
+                                   "--in-process",
+                                   "--live-evaluators",
+                                   "0",
+                                   "--dashboard",
+                                   "off",
+                                   "--set",
+                                   "collect.hours=0.01",
+                                   "--set",
+                                   "collect.actors=2",
+                                   "--set",
+                                   "replay.play_dir=" + d + "/play",
+                                   "--set",
+                                   "replay.annotations=" + d + "/ann.bin"};
   for (const auto& e : endpoint_sets(d)) args.push_back(e);
   const std::string log = d + "/log.txt";
   const pid_t pid = spawn_run(args, log);
@@ -378,7 +428,8 @@ TEST(Run, AnnotationsOfAnIncompleteCollectionAreRedone) {
   const auto t0 = std::chrono::steady_clock::now();
   int status = 0;
   bool exited = false;
-  while (slurp(log).find(" learn --") == std::string::npos && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180)) {
+  while (slurp(log).find(" learn --") == std::string::npos &&
+         std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180)) {
     if (::waitpid(pid, &status, WNOHANG) == pid) {
       exited = true;
       break;
@@ -391,7 +442,7 @@ TEST(Run, AnnotationsOfAnIncompleteCollectionAreRedone) {
   ASSERT_NE(text.find(" learn --"), std::string::npos) << "the run did not reach training:\n" << text;
   EXPECT_NE(text.find("annotated while the collection was incomplete"), std::string::npos) << text;
   EXPECT_EQ(text.find("using the annotations in"), std::string::npos) << "the partial annotations were reused:\n"
-                                                                       << text;
+                                                                      << text;
   EXPECT_TRUE(fs::exists(d + "/ann.bin.partial-play")) << "the old file is kept aside";
   EXPECT_EQ(mcil::replay::read_annotations(d + "/ann.bin").shards_size(), int(shards.size()))
       << "the annotations cover the whole play";
@@ -462,9 +513,11 @@ TEST(Run, LangBcCollectsDemonstrationsOnlyTrainsAndEvaluatesWithLanguage) {
   ASSERT_EQ(learns.size(), 1u) << text;
   EXPECT_FALSE(loaders.empty()) << text;
   for (const auto& line : learns)
-    EXPECT_TRUE(line.find(" --play ") == std::string::npos && line.find(" --annotations ") == std::string::npos) << line;
+    EXPECT_TRUE(line.find(" --play ") == std::string::npos && line.find(" --annotations ") == std::string::npos)
+        << line;
   for (const auto& line : loaders)
-    EXPECT_TRUE(line.find(" --play ") == std::string::npos && line.find(" --annotations ") == std::string::npos) << line;
+    EXPECT_TRUE(line.find(" --play ") == std::string::npos && line.find(" --annotations ") == std::string::npos)
+        << line;
   EXPECT_NE(text.find("demo_lang (lang_scratch, "), std::string::npos) << "the learner's datasets line:\n" << text;
   const std::vector<int64_t> steps = checkpoint_steps(d + "/run/ckpt");
   ASSERT_FALSE(steps.empty()) << "no checkpoint in " << d << "/run/ckpt";
@@ -497,7 +550,8 @@ TEST(Run, RestrictedCollectsPlayAndDemonstrationsAnnotatesTrainsAndEvaluates) {
   EXPECT_NE(learns[0].find(" --play " + d + "/play"), std::string::npos) << learns[0];
   EXPECT_NE(learns[0].find(" --annotations " + d + "/ann.bin"), std::string::npos) << learns[0];
   EXPECT_NE(text.find("dataset restricted_play: restricted play, "), std::string::npos)
-      << "the play subsample sized by the demos:\n" << text;
+      << "the play subsample sized by the demos:\n"
+      << text;
   const std::vector<int64_t> steps = checkpoint_steps(d + "/run/ckpt");
   ASSERT_FALSE(steps.empty()) << "no checkpoint in " << d << "/run/ckpt";
   EXPECT_GT(steps.back(), 0);

@@ -236,8 +236,9 @@ TEST(ResultsCli, PngOfPipedResultsGoesThroughATemporaryCopy) {
   const std::string lines = result_line(0) + "\n" + result_line(1) + "\n";
   mcil::write_file_atomic(res, lines);
   // prints its arguments, then the file it was given (the input after "--", less its ":LABEL")
-  mcil::write_file_atomic(stub, "echo \"stub args: $*\"\nfor a in \"$@\"; do last=$a; done\n"
-                                "echo \"stub reads: ${last%:*}\"\ncat \"${last%:*}\"\n");
+  mcil::write_file_atomic(stub,
+                          "echo \"stub args: $*\"\nfor a in \"$@\"; do last=$a; done\n"
+                          "echo \"stub reads: ${last%:*}\"\ncat \"${last%:*}\"\n");
   const CmdOut r = mcil::testing::run_shell("cat " + res + " | MCIL_PYTHON=/bin/sh MCIL_PLOTS=" + stub + " " +
                                             std::string(MCIL_BINARY_DIR) + "/mcil results /dev/stdin --png " + png);
   ASSERT_EQ(r.rc, 0) << r.out;
@@ -265,11 +266,11 @@ TEST(ResultsCli, PngOfPipedResultsGoesThroughATemporaryCopy) {
 // /dev/full fails every write with ENOSPC, as a full disk does: the run stops and exits non-zero
 // naming the file (the results writer used to ignore write errors and exit 0).
 TEST(EvalCli, AResultsWriteErrorIsReportedNamingTheFile) {
-  const CmdOut r = run("eval --method scripted --evaluators 1 --episodes-per-task 1 --tasks open_drawer,push_red "
-                       "--results /dev/full");
+  const CmdOut r =
+      run("eval --method scripted --evaluators 1 --episodes-per-task 1 --tasks open_drawer,push_red "
+          "--results /dev/full");
   EXPECT_EQ(r.rc, 1) << r.out;
-  EXPECT_NE(r.out.find("cannot write the results file /dev/full: No space left on device"), std::string::npos)
-      << r.out;
+  EXPECT_NE(r.out.find("cannot write the results file /dev/full: No space left on device"), std::string::npos) << r.out;
 }
 
 // a dead evaluator loses only its in-flight episode: MCIL_EVAL_TEST_DIE_AT_EPISODE=1 SIGKILLs
@@ -281,7 +282,8 @@ TEST(EvalCli, ADeadEvaluatorLosesOnlyItsInFlightEpisode) {
   const std::string res = tmp("died.jsonl");
   const CmdOut r = mcil::testing::run_shell(
       "MCIL_EVAL_TEST_DIE_AT_EPISODE=1 " + std::string(MCIL_BINARY_DIR) +
-      "/mcil eval --method scripted --evaluators 2 --episodes-per-task 3 --tasks open_drawer,push_red --results " + res);
+      "/mcil eval --method scripted --evaluators 2 --episodes-per-task 3 --tasks open_drawer,push_red --results " +
+      res);
   EXPECT_EQ(r.rc, 3) << r.out;
   EXPECT_NE(r.out.find("killed by signal 9; lost episode 1, 2 to reassign"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("5 episodes in "), std::string::npos) << r.out;

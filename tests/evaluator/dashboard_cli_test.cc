@@ -235,9 +235,9 @@ TEST(DashboardCli, PlainDashboardAttachedLateGetsTheHistory) {
   mcil::net::TelemetryPublisher evaluator(cfg, mcil::net::Stream::kResults, "evaluator", 3, re);
   send_periods(learner, 1, 30);  // steps 10..300, before any dashboard
   send_version_100(evaluator);
-  const mcil::testing::CmdOut r = mcil::testing::run_mcil("dashboard --plain --seconds 4 --every 1" +
-                                                          std::string(" --metrics-endpoint ") + me +
-                                                          " --results-endpoint " + re + " --dump-screen " + dump);
+  const mcil::testing::CmdOut r =
+      mcil::testing::run_mcil("dashboard --plain --seconds 4 --every 1" + std::string(" --metrics-endpoint ") + me +
+                              " --results-endpoint " + re + " --dump-screen " + dump);
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_EQ(learner.attaches(), 1u) << r.out;
   EXPECT_NE(r.out.find("history: 60 points of 2 metrics since step 10, results of 1 versions since step 100"),
@@ -269,8 +269,18 @@ TEST(DashboardCli, TerminalAttachedLateShowsTheRunFromStepZero) {
   send_version_100(evaluator);
   // everything the child needs is made before the fork (this process has threads: the child only execs)
   const std::string bin = std::string(MCIL_BINARY_DIR) + "/mcil";
-  std::vector<std::string> args = {bin,          "dashboard",  "--refresh-ms",         "100", "--seconds", "20",
-                                   "--metrics-endpoint", me, "--results-endpoint", re,    "--dump-screen", dump};
+  std::vector<std::string> args = {bin,
+                                   "dashboard",
+                                   "--refresh-ms",
+                                   "100",
+                                   "--seconds",
+                                   "20",
+                                   "--metrics-endpoint",
+                                   me,
+                                   "--results-endpoint",
+                                   re,
+                                   "--dump-screen",
+                                   dump};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -312,4 +322,3 @@ TEST(DashboardCli, TerminalAttachedLateShowsTheRunFromStepZero) {
 }
 
 }  // namespace
-

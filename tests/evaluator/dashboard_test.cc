@@ -470,7 +470,8 @@ TEST(DashboardDraw, LateAttachShowsTheRunFromStepZero) {
   DashboardModel m(3000, 600000, t0);
   m.on_metrics("learner-0", metrics(18100, {{"loss", 2.0}}), t0);
   m.on_metric_history("learner-0",
-                      history_of("loss", 100, 18100, [](int64_t st) { return 5.0 - double(st) / 6000; }, 1700000000000),
+                      history_of(
+                          "loss", 100, 18100, [](int64_t st) { return 5.0 - double(st) / 6000; }, 1700000000000),
                       t0);
   const mcil::eval::Series* loss = m.total_loss();
   ASSERT_NE(loss, nullptr);
@@ -518,7 +519,7 @@ TEST(DashboardModel, ResultHistoryCountsEachSendersVersionOnce) {
   chain->set_n(2);
   chain->set_stages(1.0);
   m.on_result_history("evaluator-1", v200, t0);
-  m.on_result("evaluator-1", result(300, "multi18", "knock", true), t0);  // live, after attaching
+  m.on_result("evaluator-1", result(300, "multi18", "knock", true), t0);       // live, after attaching
   m.on_result_history("evaluator-1", result_history(100, "knock", 1, 2), t0);  // it attached again
   m.on_result_history("evaluator-1", result_history(300, "knock", 1, 1), t0);
   m.on_result_history("evaluator-2", result_history(100, "knock", 2, 2), t0);  // another's share

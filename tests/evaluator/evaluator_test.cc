@@ -218,8 +218,8 @@ TEST(Results, StandardRowsPerSeedAndPooled) {
     r.eval_seed = seed;
     recs.push_back(r);
   };
-  for (int i = 0; i < 4; ++i) rec("test", {"open_drawer"}, {i < 3}, 100);   // 3/4
-  for (int i = 0; i < 4; ++i) rec("test", {"push_red"}, {i < 1}, 303);      // 1/4
+  for (int i = 0; i < 4; ++i) rec("test", {"open_drawer"}, {i < 3}, 100);  // 3/4
+  for (int i = 0; i < 4; ++i) rec("test", {"push_red"}, {i < 1}, 303);     // 1/4
   rec("people", {"push_red"}, {true}, 100);
   rec("test", {"open_drawer", "push_red"}, {true, false}, 100);
   rec("test", {"open_drawer", "push_red"}, {true, true}, 303);
@@ -347,8 +347,8 @@ TEST(Runner, ChainStagesScoredAgainstTheirOwnStart) {
   EXPECT_TRUE(st[2].attempted && st[2].success);
   EXPECT_EQ(skip_on.stages_begun(), 3);
   {
-    const auto paper = summarize({make_record(ep, {{true, true, true, 50, {}}, {true, true, false, 240, {}}, {}}, Method::kScripted,
-                                              0, "x", 0, ChainProtocol::kPaper)});
+    const auto paper = summarize({make_record(ep, {{true, true, true, 50, {}}, {true, true, false, 240, {}}, {}},
+                                              Method::kScripted, 0, "x", 0, ChainProtocol::kPaper)});
     EXPECT_NEAR(paper[0].chains.at(3).mean(), 1.0 / 3.0, 1e-12);
     const auto cont = summarize({make_record(ep, st, Method::kScripted, 0, "x", 0, ChainProtocol::kContinue)});
     EXPECT_TRUE(cont[0].chains.empty());  // never mixed into the paper's Chain-N
@@ -473,7 +473,8 @@ TEST(Runner, UntrainedPolicyRunsAndScoresLow) {
   const TrainedModel& tm = u.tm;
   const auto& scene = u.scene;
   sim::Env& env = u.env;
-  const auto work = Untrained::one_episode_each({Task::kOpenDrawer, Task::kGraspLift, Task::kRotateLeft, Task::kPushBlue});
+  const auto work =
+      Untrained::one_episode_each({Task::kOpenDrawer, Task::kGraspLift, Task::kRotateLeft, Task::kPushBlue});
   std::vector<StageResult> st;
   int ok = 0;
   for (Method m : {Method::kLang, Method::kGoalState}) {
@@ -544,11 +545,11 @@ TEST(Results, JsonRoundTripAndBadLines) {
   const char* old_chain =
       R"({"format":1,"episode":0,"method":"x","kind":"chain","tasks":["push_red","push_blue"],"success":[false,true]})";
   EXPECT_EQ(record_from_json(old_chain, "f:0").chain_protocol, "continue");
-  EXPECT_THROW(record_from_json(
-                   R"({"format":1,"episode":0,"method":"x","kind":"chain","tasks":["push_red","push_blue"],)"
-                   R"("success":[false,true],"chain_protocol":"lenient"})",
-                   "f:5"),
-               std::runtime_error);
+  EXPECT_THROW(
+      record_from_json(R"({"format":1,"episode":0,"method":"x","kind":"chain","tasks":["push_red","push_blue"],)"
+                       R"("success":[false,true],"chain_protocol":"lenient"})",
+                       "f:5"),
+      std::runtime_error);
   EXPECT_THROW(record_from_json("{", "f:1"), std::runtime_error);
   EXPECT_THROW(record_from_json(
                    R"({"format":1,"episode":0,"method":"x","kind":"multi","tasks":["nope"],"success":[true]})", "f:2"),

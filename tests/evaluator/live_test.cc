@@ -48,7 +48,8 @@ std::string slurp(const std::string& path) {
 }
 
 int sh(const std::string& cmd, std::string* out = nullptr) {
-  const std::string log = (fs::temp_directory_path() / ("mcil-live-test-" + std::to_string(getpid()) + ".log")).string();
+  const std::string log =
+      (fs::temp_directory_path() / ("mcil-live-test-" + std::to_string(getpid()) + ".log")).string();
   const int rc = std::system((cmd + " > " + log + " 2>&1").c_str());
   if (out) *out = slurp(log);
   fs::remove(log);
@@ -193,7 +194,9 @@ void Live::expect_published_versions_are_the_checkpoints(bool average) {
     const float* want = average ? avg.data() : ref.params().value();
     ASSERT_EQ(values.size(), ref.params().size());
     EXPECT_EQ(0, std::memcmp(values.data(), want, values.size() * sizeof(float))) << "step " << step;
-    if (average) EXPECT_NE(0, std::memcmp(values.data(), ref.params().value(), values.size() * sizeof(float)));
+    if (average) {
+      EXPECT_NE(0, std::memcmp(values.data(), ref.params().value(), values.size() * sizeof(float)));
+    }
   }
   // the versions change as training goes on
   EXPECT_NE(versions.begin()->second, versions.rbegin()->second);
@@ -295,8 +298,8 @@ TEST_F(Live, EvaluatorsFollowTheLearnerSurviveAKillAndALateJoinerTakesAShare) {
     EXPECT_GT(r.param_step, 0);
     EXPECT_EQ(r.param_step % 20, 0) << r.param_step;
     EXPECT_EQ(r.param_version, "learner-0");
-    EXPECT_TRUE(done.insert({r.param_step, r.episode}).second) << "episode " << r.episode << " of step "
-                                                               << r.param_step << " ran twice";
+    EXPECT_TRUE(done.insert({r.param_step, r.episode}).second)
+        << "episode " << r.episode << " of step " << r.param_step << " ran twice";
     evaluators.insert(r.evaluator);
   }
   EXPECT_EQ(evaluators, (std::set<int>{0, 10, 20, 30}));

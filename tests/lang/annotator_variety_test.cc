@@ -132,7 +132,8 @@ const std::vector<Annotation>& samples() {
     o.join_prob = 0;
     const Window w = make("open_drawer", 3, 19);
     std::vector<Annotation> out;
-    for (uint64_t seed = 0; seed < static_cast<uint64_t>(kN); ++seed) out.push_back(annotate(w.s.data(), w.T, seed, PhraseSet::kTrain, o));
+    for (uint64_t seed = 0; seed < static_cast<uint64_t>(kN); ++seed)
+      out.push_back(annotate(w.s.data(), w.T, seed, PhraseSet::kTrain, o));
     return out;
   }();
   return v;

@@ -255,7 +255,9 @@ TEST(AnnotatorOnPlay, WindowsAgreeWithOraclesAndWithTheAgent) {
   // grasp_flat, a sweep towards the drawer passes 10 cm to the right first (sweep_right), a
   // "partial" door move can close the door. those windows are labelled by what happened, so
   // this share stays below 100% by design (84.7% on this stream); it guards against gross errors.
-  if (task_labels > 0) EXPECT_GE(static_cast<double>(agent_agree) / task_labels, 0.7);
+  if (task_labels > 0) {
+    EXPECT_GE(static_cast<double>(agent_agree) / task_labels, 0.7);
+  }
 }
 
 }  // namespace

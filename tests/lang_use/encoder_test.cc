@@ -6,8 +6,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include "common/atomic_file.h"
 #include "lang/use/sentence_encoder.h"
@@ -63,6 +65,26 @@ TEST(UseLite, OutputIsUnitLengthAndDeterministic) {
     EXPECT_EQ(a, b) << t.substr(0, 20);
     for (float x : a) ASSERT_TRUE(std::isfinite(x));
   }
+}
+
+// encode is thread-safe and threads do not wait for each other (each call takes its own scratch):
+// sentences encoded by four threads at once are bit for bit those of one thread. (`mcil run`
+// embeds a TransferLangLfP run's instructions in an OpenMP loop over it: replay/batch_builder.cc
+// embed_rows; it used to run one sentence at a time behind a lock.)
+TEST(UseLite, ThreadsEncodeSideBySideBitForBit) {
+  NEED_MODEL();
+  const auto golden = testing::load_golden(testing::source_path("tests/lang_use/golden.json"));
+  const size_t n = std::min<size_t>(golden.size(), 64);
+  std::vector<float> one(n * 512), many(n * 512);
+  for (size_t i = 0; i < n; ++i) enc->encode(golden[i].text, &one[i * 512]);
+  std::vector<std::thread> threads;
+  for (size_t k = 0; k < 4; ++k)
+    threads.emplace_back([&, k] {
+      for (size_t i = k; i < n; i += 4) enc->encode(golden[i].text, &many[i * 512]);
+    });
+  for (auto& t : threads) t.join();
+  for (size_t i = 0; i < n; ++i)
+    EXPECT_EQ(0, std::memcmp(&one[i * 512], &many[i * 512], 512 * sizeof(float))) << "\"" << golden[i].text << "\"";
 }
 
 // the graph keeps the first 128 tokens: a longer text embeds as its first 128 tokens.

@@ -39,8 +39,8 @@ struct TempDir : mcil::testing::TempDir {
 
 // the tiny model's config, with `more` overrides after its own.
 proto::Config tiny_config(const std::vector<std::string>& more = {}) {
-  std::vector<std::string> sets = {"model.mlp_hidden=8",      "model.rnn_hidden=8",   "model.plan_dim=2",
-                                   "model.goal_dim=2",        "model.token_embed_dim=2", "lang.vocab_size=289",
+  std::vector<std::string> sets = {"model.mlp_hidden=8", "model.rnn_hidden=8",      "model.plan_dim=2",
+                                   "model.goal_dim=2",   "model.token_embed_dim=2", "lang.vocab_size=289",
                                    "model.mixtures=1"};
   sets.insert(sets.end(), more.begin(), more.end());
   return load_config("cpu", sets);

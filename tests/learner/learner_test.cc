@@ -19,10 +19,10 @@
 #include <thread>
 #include <vector>
 
-#include "replay/batch_builder.h"
 #include "learner/checkpoints.h"
 #include "model/model.h"
 #include "proto/config.h"
+#include "replay/batch_builder.h"
 #include "replay/shard.h"
 #include "sim/env.h"
 #include "tests/common/processes.h"
@@ -46,7 +46,8 @@ std::string slurp(const std::string& path) {
 
 // runs a shell command, output (stdout + stderr) into *out; returns the exit status.
 int sh(const std::string& cmd, std::string* out = nullptr) {
-  const std::string log = (fs::temp_directory_path() / ("mcil-learner-test-" + std::to_string(getpid()) + ".log")).string();
+  const std::string log =
+      (fs::temp_directory_path() / ("mcil-learner-test-" + std::to_string(getpid()) + ".log")).string();
   const int rc = std::system((cmd + " > " + log + " 2>&1").c_str());
   if (out) *out = slurp(log);
   fs::remove(log);
@@ -213,7 +214,9 @@ TEST_F(Learner, TwoRanksWithHalfBatchesMatchOneRankWithTheFullBatch) {
       tmax = std::max(tmax, double(std::fabs(g1[i])));
       tdiff = std::max(tdiff, double(std::fabs(g1[i] - g2[i])));
     }
-    if (!t.frozen) EXPECT_GT(tmax, 0.0) << t.name << " has no gradient: the comparison would be empty";
+    if (!t.frozen) {
+      EXPECT_GT(tmax, 0.0) << t.name << " has no gradient: the comparison would be empty";
+    }
     EXPECT_LE(tdiff, 1e-4 * tmax + 1e-9 * gmax)
         << t.name << ": averaged half-batch gradients differ from the full batch's (max |g1| " << tmax << ")";
   }
@@ -238,7 +241,8 @@ TEST_F(Learner, TwoRanksStayIdenticalAndCheckpoint) {
 TEST_F(Learner, AnErrorOnOneRankEndsEveryRankWithItsMessage) {
   std::string out;
   const std::string d = dir("one-rank-fails");
-  const int rc = sh("timeout -s KILL 60 env MCIL_LEARN_TEST_THROW_AT_STEP=6 " + kMpi + "-np 2 " + learn(d, 100000), &out);
+  const int rc =
+      sh("timeout -s KILL 60 env MCIL_LEARN_TEST_THROW_AT_STEP=6 " + kMpi + "-np 2 " + learn(d, 100000), &out);
   // mpirun has exited; its ranks, if any are left, get 5 s to go
   std::vector<pid_t> left = mcil::testing::pids_with_arg(d, "learn");
   for (int i = 0; i < 100 && !left.empty(); ++i) {
@@ -338,7 +342,8 @@ TEST_F(Learner, TheParameterAverageIsCheckpointedAndResumedAndActs) {
   ASSERT_EQ(at20.average.size(), at20.values.size());
   EXPECT_NE(at20.average, at20.values);
   EXPECT_TRUE(load_avg(learner::checkpoint_path(plain, 20)).average.empty());
-  const WithAverage a = load_avg(learner::checkpoint_path(straight, 30)), b = load_avg(learner::checkpoint_path(resumed, 30));
+  const WithAverage a = load_avg(learner::checkpoint_path(straight, 30)),
+                    b = load_avg(learner::checkpoint_path(resumed, 30));
   EXPECT_EQ(b.values, a.values);
   EXPECT_EQ(b.average, a.average) << "the resumed run's average differs from the uninterrupted run's";
   // a run without the average resumed with it on: it starts from the parameters, and says so
@@ -350,16 +355,18 @@ TEST_F(Learner, TheParameterAverageIsCheckpointedAndResumedAndActs) {
   const std::string ck = learner::checkpoint_path(straight, 30);
   for (const std::string weights : {"average", "trained"}) {
     const std::string res = dir("avg-" + weights + ".jsonl");
-    ASSERT_EQ(sh(kMcil + " eval --checkpoint " + ck + " --tasks push_red --episodes-per-task 1 --evaluators 1 --results " +
-                     res + " --set eval.weights=" + weights,
-                 &out),
-              0)
+    ASSERT_EQ(
+        sh(kMcil + " eval --checkpoint " + ck + " --tasks push_red --episodes-per-task 1 --evaluators 1 --results " +
+               res + " --set eval.weights=" + weights,
+           &out),
+        0)
         << out;
     EXPECT_NE(out.find(weights == "average" ? "averaged parameters" : "trained parameters"), std::string::npos) << out;
     EXPECT_NE(slurp(res).find(ck + " (" + weights + ")"), std::string::npos) << slurp(res);
   }
-  EXPECT_EQ(sh(kMcil + " eval --checkpoint " + ck + " --tasks push_red --episodes-per-task 1 --set eval.weights=mean", &out),
-            1)
+  EXPECT_EQ(
+      sh(kMcil + " eval --checkpoint " + ck + " --tasks push_red --episodes-per-task 1 --set eval.weights=mean", &out),
+      1)
       << out;
   EXPECT_NE(out.find("eval.weights"), std::string::npos) << out;
 }

@@ -1,6 +1,8 @@
 // a resumed learner's dashboard history from its metrics file (learner/publish.h
 // read_metrics_history): the published names, rows up to the resume step, rows logged again
 // after an earlier resume replacing the old ones, lines cut by a crash skipped.
+#include "learner/publish.h"
+
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -8,7 +10,6 @@
 #include <string>
 #include <vector>
 
-#include "learner/publish.h"
 #include "tests/common/temp_dir.h"
 
 namespace {

@@ -15,13 +15,13 @@ TEST(LrSchedule, ConstantWithoutDecay) {
 }
 
 TEST(LrSchedule, CosineOverTheLastShareDownToTheFinalFraction) {
-  proto::Config c = load_config("cpu", {"train.steps=1000", "train.lr=1e-3", "train.lr_decay_share=0.4",
-                                        "train.lr_final=0.05"});
+  proto::Config c =
+      load_config("cpu", {"train.steps=1000", "train.lr=1e-3", "train.lr_decay_share=0.4", "train.lr_final=0.05"});
   const auto& t = c.train();
   const double tol = 1e-6 * 1e-3;  // the config's floats
   EXPECT_NEAR(learner::scheduled_lr(t, 0), 1e-3, tol);
   EXPECT_NEAR(learner::scheduled_lr(t, 599), 1e-3, tol);
-  EXPECT_NEAR(learner::scheduled_lr(t, 600), 1e-3, tol);                 // the decay starts here
+  EXPECT_NEAR(learner::scheduled_lr(t, 600), 1e-3, tol);  // the decay starts here
   EXPECT_LT(learner::scheduled_lr(t, 601), learner::scheduled_lr(t, 600));
   EXPECT_NEAR(learner::scheduled_lr(t, 800), 0.5 * (1e-3 + 5e-5), tol);  // half way: the mean
   EXPECT_NEAR(learner::scheduled_lr(t, 1000), 5e-5, tol);                // at train.steps
@@ -37,8 +37,8 @@ TEST(LrSchedule, CosineOverTheLastShareDownToTheFinalFraction) {
 // a wall-time budget that will stop the run at step 500 of 1,000: the same share of [0, 500)
 // decays, and the lr is at its floor by step 500; an end beyond train.steps changes nothing.
 TEST(LrSchedule, AnEarlierEndStepCompressesTheDecay) {
-  proto::Config c = load_config("cpu", {"train.steps=1000", "train.lr=1e-3", "train.lr_decay_share=0.4",
-                                        "train.lr_final=0.05"});
+  proto::Config c =
+      load_config("cpu", {"train.steps=1000", "train.lr=1e-3", "train.lr_decay_share=0.4", "train.lr_final=0.05"});
   const auto& t = c.train();
   const double tol = 1e-6 * 1e-3;
   EXPECT_NEAR(learner::scheduled_lr(t, 300, 500), 1e-3, tol);
@@ -65,7 +65,8 @@ TEST(ParameterAverage, DecayWarmsUpThenHoldsAndTheUpdateIsAConvexStep) {
   EXPECT_DOUBLE_EQ(learner::average_decay(0.999, 100), 101.0 / 110.0);
   EXPECT_DOUBLE_EQ(learner::average_decay(0.999, 100000), 0.999);
   EXPECT_DOUBLE_EQ(learner::average_decay(0.9, 80), 0.9);  // (1 + 80) / 90 = 0.9: the warm-up ends
-  for (int64_t t = 1; t < 20000; t += 7) EXPECT_LE(learner::average_decay(0.999, t), learner::average_decay(0.999, t + 7));
+  for (int64_t t = 1; t < 20000; t += 7)
+    EXPECT_LE(learner::average_decay(0.999, t), learner::average_decay(0.999, t + 7));
 
   std::vector<float> avg = {1.f, -2.f, 0.f, 4.f}, p = {3.f, -2.f, 1.f, 0.f};
   learner::update_average(avg.data(), p.data(), avg.size(), 0.5, 1000);

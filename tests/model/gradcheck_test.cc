@@ -8,7 +8,6 @@
 // kink). sampled entries per tensor (all of a small tensor's).
 // catches: one tensor's gradient zeroed or scaled, however small its true gradient.
 #include <gtest/gtest.h>
-
 #include <omp.h>
 
 #include <algorithm>
@@ -128,8 +127,8 @@ void check_gradients(const ModelDims& d, const std::vector<GoalKind>& kinds, int
     double max_an = 0;
     for (const Entry& e : es) {
       max_an = std::max(max_an, std::abs(e.an));
-      EXPECT_TRUE(within(e, S)) << info.name << "[" << e.i << "]: finite difference " << e.fd << " vs analytic "
-                                << e.an << " (tensor scale " << S << ")";
+      EXPECT_TRUE(within(e, S)) << info.name << "[" << e.i << "]: finite difference " << e.fd << " vs analytic " << e.an
+                                << " (tensor scale " << S << ")";
       ++checked;
     }
     // a tensor whose checked gradients are all zero, or whose analytic gradient is zeroed, would

@@ -38,7 +38,9 @@ inline Batch random_batch(const ModelDims& d, GoalKind kind, int B, int T, int L
   }
   b.goal = kind;
   switch (kind) {
-    case GoalKind::kObs: b.fill_obs_goal_from_last(); break;
+    case GoalKind::kObs:
+      b.fill_obs_goal_from_last();
+      break;
     case GoalKind::kLangScratch:
       b.L = L;
       b.tokens.resize(size_t(B) * L);

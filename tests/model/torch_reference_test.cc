@@ -137,8 +137,12 @@ void compare_with_torch(const ModelDims& d, const std::vector<GoalKind>& kinds, 
         ex.add(pre + "tokens", "i32", b.tokens.data(), {b.B, b.L});
         ex.add(pre + "token_lengths", "i32", b.token_lengths.data(), {b.B});
         break;
-      case GoalKind::kLangPretrained: ex.add_f64(pre + "lang_embed", b.lang_embed.data(), {b.B, d.Dpre}); break;
-      case GoalKind::kTaskId: ex.add(pre + "task_ids", "i32", b.task_ids.data(), {b.B}); break;
+      case GoalKind::kLangPretrained:
+        ex.add_f64(pre + "lang_embed", b.lang_embed.data(), {b.B, d.Dpre});
+        break;
+      case GoalKind::kTaskId:
+        ex.add(pre + "task_ids", "i32", b.task_ids.data(), {b.B});
+        break;
     }
     ex.add_f64(pre + "eps", eps[k].data(), {b.B, d.P});
   }
@@ -197,7 +201,8 @@ void compare_with_torch(const ModelDims& d, const std::vector<GoalKind>& kinds, 
     EXPECT_GT(gmax, 0) << info.name << " has an all-zero reference gradient";
     ++compared;
   }
-  std::printf("%s: loss %.9g (torch %.9g), %d gradient tensors compared\n", tag.c_str(), loss, ref["loss"][0], compared);
+  std::printf("%s: loss %.9g (torch %.9g), %d gradient tensors compared\n", tag.c_str(), loss, ref["loss"][0],
+              compared);
 }
 
 TEST(TorchReference, StateAllEncodersDouble) {

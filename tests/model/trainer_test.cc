@@ -1,5 +1,7 @@
 // the trainer fits a small synthetic dataset; the acting policy behaves (goals, replanning,
 // swapping instructions, determinism); batches and configs with errors are refused clearly.
+#include "model/trainer.h"
+
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -12,7 +14,6 @@
 #include "model/model.h"
 #include "model/policy.h"
 #include "model/synthetic.h"
-#include "model/trainer.h"
 #include "proto/config.h"
 #include "tests/model/test_util.h"
 
@@ -137,9 +138,10 @@ void fits_small_synthetic_dataset(bool mlp_policy) {
   }
   const double err_const = mean_bin_error(ev, [&](int, int, int32_t* bins) { std::copy_n(median, kActionDim, bins); });
 
-  std::printf("loss %.3f -> %.3f; policy mean |bin error| %.2f -> %.2f (another task's instruction %.2f); "
-              "copy %.2f, constant %.2f\n",
-              first, last, err0, err1, err_wrong_goal, err_copy, err_const);
+  std::printf(
+      "loss %.3f -> %.3f; policy mean |bin error| %.2f -> %.2f (another task's instruction %.2f); "
+      "copy %.2f, constant %.2f\n",
+      first, last, err0, err1, err_wrong_goal, err_copy, err_const);
   EXPECT_GT(first, 30.0);
   EXPECT_LT(last, first / 1.4);
   EXPECT_LT(err1, err0 / 2);
@@ -230,7 +232,7 @@ TEST_F(ModelTrain, PolicyGoalsReplanAndSwap) {
       EXPECT_LE(x[k], 1.f);
     }
   }
-  EXPECT_EQ(a.plans(), 3);  // steps 0, 3, 6
+  EXPECT_EQ(a.plans(), 3);     // steps 0, 3, 6
   a.set_goal_tokens(ids2, 2);  // a new instruction mid-episode: new latent goal, immediate replan
   EXPECT_NE(std::vector<float>(a.latent_goal(), a.latent_goal() + d.G), z1);
   a.act(s, nullptr, nullptr, act);
@@ -365,7 +367,7 @@ TEST_F(ModelTrain, PolicyControlStrideHoldsEachActionAndActsAtOnceOnANewGoal) {
     }
   }
   EXPECT_EQ(a.steps(), 3);
-  EXPECT_EQ(a.plans(), 2);  // decisions 0 and 2 (replan_every counts decisions)
+  EXPECT_EQ(a.plans(), 2);        // decisions 0 and 2 (replan_every counts decisions)
   a.act(s, nullptr, nullptr, x);  // call 9: a decision
   EXPECT_EQ(a.steps(), 4);
   a.set_goal_tokens(ids2, 2);  // mid-hold: the next call decides with the new goal

@@ -368,7 +368,8 @@ TEST(Params, SubscriberThatStoppedReadingGetsTheNewestOnceItReads) {
     got.push_back(params.step());
   }
   ASSERT_FALSE(got.empty()) << "the stalled subscriber got nothing";
-  EXPECT_LT(got.size(), size_t(kPublications)) << "nothing was dropped: the queues held all ten, the test shows nothing";
+  EXPECT_LT(got.size(), size_t(kPublications))
+      << "nothing was dropped: the queues held all ten, the test shows nothing";
   EXPECT_EQ(got.back(), kPublications) << "the newest publication never reached it; it got " << got.size()
                                        << ", the last step " << got.back();
 }
@@ -544,7 +545,9 @@ TEST(Curve, KeygenWritesAPrivatePairPerRoleAndMissingKeysAreNamed) {
   expect_error([&] { ParamsPublisher p(with_keys(cfg, keys.only("no-evaluator-pub", {"learner.secret"}))); },
                "evaluator.pub");
   expect_error(
-      [&] { TelemetryCollector c(with_keys(cfg, keys.only("no-dashboard-secret", {"learner.pub", "evaluator.pub"}))); },
+      [&] {
+        TelemetryCollector c(with_keys(cfg, keys.only("no-dashboard-secret", {"learner.pub", "evaluator.pub"})));
+      },
       "dashboard.secret");
   // a damaged key is named
   const std::string damaged = keys.variant("damaged", {});
@@ -737,8 +740,11 @@ void expect_dashboard_takes_only(const std::string& tag, Stream stream, const st
   // the right key, the other stream's kind: dropped by name
   publish(good, 1, false);
   const auto kinds_until = std::chrono::steady_clock::now() + 3s;
-  while (dash.drops().count(Drop::kKind) == 0 && std::chrono::steady_clock::now() < kinds_until)
-    if (const Telemetry* t = dash.next(20)) EXPECT_TRUE(t->kind == proto::HELLO || t->kind == proto::HEARTBEAT) << t->kind;
+  while (dash.drops().count(Drop::kKind) == 0 && std::chrono::steady_clock::now() < kinds_until) {
+    if (const Telemetry* t = dash.next(20)) {
+      EXPECT_TRUE(t->kind == proto::HELLO || t->kind == proto::HEARTBEAT) << t->kind;
+    }
+  }
   EXPECT_EQ(dash.drops().count(Drop::kKind), 1u) << "the other stream's kind was not refused";
 
   // an impostor dashboard (a dashboard key pair of its own) hears nothing from a genuine publisher

@@ -2,6 +2,8 @@
 // downsampled history of each metric, its message round trip and the checks that refuse crafted
 // ones, the per-version result tallies, and the publishers answering an attaching dashboard
 // (and a returning one) with their history before anything else.
+#include "net/history.h"
+
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -14,7 +16,6 @@
 #include <thread>
 #include <vector>
 
-#include "net/history.h"
 #include "net/telemetry.h"
 #include "net/wire.h"
 #include "tests/net/test_util.h"
@@ -251,7 +252,7 @@ TEST(ResultHistory, CraftedHistoriesAreRefused) {
 struct Heard {
   std::vector<proto::MetricHistory> metric_histories;
   std::vector<proto::ResultHistory> result_histories;
-  std::vector<int64_t> live_steps;         // METRICS steps, in order of arrival
+  std::vector<int64_t> live_steps;           // METRICS steps, in order of arrival
   std::vector<int64_t> live_before_history;  // those that came before the first METRICS_HISTORY
 };
 

@@ -163,7 +163,7 @@ TEST(Limits, UncreditedBatchesAreDroppedAndCountedNotStashed) {
   SyntheticBatch g(cfg, "play_goal", proto::GOAL_STATE, proto::OBS_STATE, 4);
   SyntheticBatch l(cfg, "play_lang", proto::GOAL_LANG_TOKENS, proto::OBS_STATE, 4);
   const std::string goal = batch_message(cfg, "loader-9", g.view()), lang = batch_message(cfg, "loader-9", l.view());
-  put(raw, heartbeat(cfg, "loader-9", 99));  // first contact: 2 credits per dataset
+  put(raw, heartbeat(cfg, "loader-9", 99));    // first contact: 2 credits per dataset
   for (int i = 0; i < 5; ++i) put(raw, goal);  // 2 within the credit, 3 past it
   ASSERT_TRUE(poll_until(rx, [&] { return rx.drops().count(Drop::kCredit) >= 3; }))
       << "batches past the credit were not counted (stashed: " << rx.stashed() << ")";
@@ -570,8 +570,8 @@ TEST(Limits, FloodKeepsMemoryBoundedAndTheLoaderDelivering) {
   EXPECT_EQ(rx.drops().count(Drop::kTooLarge), static_cast<uint64_t>(kBigHellos + kBigBatches));
   EXPECT_LE(rx.stashed(), 4u) << "the flood's 2 credited batches, the loader's play_goal none, its play_lang 2";
   EXPECT_LE(rx.peers().size(), PeerTable::kMaxPeers);
-  EXPECT_LT(peak - before, size_t{64} << 20) << "RSS grew from " << (before >> 20) << " MiB to " << (peak >> 20)
-                                             << " MiB";
+  EXPECT_LT(peak - before, size_t{64} << 20)
+      << "RSS grew from " << (before >> 20) << " MiB to " << (peak >> 20) << " MiB";
   EXPECT_GT(taken, 0) << "the genuine loader delivered nothing during the flood";
   EXPECT_EQ(take_from(rx, "play_lang", 1, 10), 10) << "the genuine loader should keep delivering after it";
   stop = true;

@@ -442,7 +442,7 @@ TEST(Lstm, TwoThreadsAgreeWithOne) {
   };
   auto run = [&](int threads) {
     set_threads(threads);
-    Out o{std::vector<float>(B * T * H), std::vector<float>(B * H), std::vector<float>(x.size()),
+    Out o{std::vector<float>(B * T * H),  std::vector<float>(B * H),      std::vector<float>(x.size()),
           std::vector<float>(wih.size()), std::vector<float>(whh.size()), std::vector<float>(b.size())};
     LstmWork<float> wk;
     const LstmDims d{.B = B, .T = T, .C = C, .H = H, .reverse = true};

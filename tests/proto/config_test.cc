@@ -1,3 +1,5 @@
+#include "proto/config.h"
+
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/util/message_differencer.h>
 #include <gtest/gtest.h>
@@ -10,8 +12,6 @@
 #include <string>
 #include <utility>
 #include <vector>
-
-#include "proto/config.h"
 
 namespace mcil {
 namespace {
@@ -30,7 +30,8 @@ TEST(Config, EmbeddedDefaultsLoadAndValidate) {
 }
 
 TEST(Config, OverrideSetsNestedAndRepeatedFields) {
-  proto::Config c = load_config("cpu", {"model.rnn_hidden=128", "eval.chains=2,4", "sim.pixels=true", "model.obs=pixels"});
+  proto::Config c =
+      load_config("cpu", {"model.rnn_hidden=128", "eval.chains=2,4", "sim.pixels=true", "model.obs=pixels"});
   EXPECT_EQ(c.model().rnn_hidden(), 128);
   ASSERT_EQ(c.eval().chains_size(), 2);
   EXPECT_EQ(c.eval().chains(1), 4);
@@ -44,7 +45,8 @@ TEST(Config, UnknownFieldIsNamed) {
     FAIL() << "expected ConfigError";
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("model.rnn_hiden"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("rnn_hidden"), std::string::npos) << "should list the real fields: " << e.what();
+    EXPECT_NE(std::string(e.what()).find("rnn_hidden"), std::string::npos)
+        << "should list the real fields: " << e.what();
   }
 }
 
@@ -112,8 +114,7 @@ TEST(Config, NonFiniteNumbersAreRefusedWithTheField) {
   refused("model { log_scale_min: -inf }", "model.log_scale_min");
   refused("collect { play_speed: nan }", "collect.play_speed");
   refused("model { relative_range: [1, 1, 1, 1, 1, 1, 1, inf] }", "model.relative_range[7]");
-  refused("train { datasets { name: \"a\" goal: \"state\" label_balance: inf } }",
-          "train.datasets[0].label_balance");
+  refused("train { datasets { name: \"a\" goal: \"state\" label_balance: inf } }", "train.datasets[0].label_balance");
 
   const std::string path =
       (std::filesystem::temp_directory_path() / ("mcil_config_nan_" + std::to_string(::getpid()) + ".pbtxt")).string();
@@ -167,7 +168,8 @@ const pb::FieldDescriptor* field_at(const std::string& path) {
   size_t start = 0;
   while (d) {
     const size_t dot = path.find('.', start);
-    const pb::FieldDescriptor* f = d->FindFieldByName(path.substr(start, dot == std::string::npos ? std::string::npos : dot - start));
+    const pb::FieldDescriptor* f =
+        d->FindFieldByName(path.substr(start, dot == std::string::npos ? std::string::npos : dot - start));
     if (!f || dot == std::string::npos) return f;
     d = f->message_type();
     start = dot + 1;
@@ -200,9 +202,9 @@ std::vector<std::pair<std::string, std::string>> datasets_of(const proto::Config
 
 struct MethodConfig {
   std::string name;
-  std::vector<std::string> fields;  // all that may differ from cpu's effective config
+  std::vector<std::string> fields;                            // all that may differ from cpu's effective config
   std::vector<std::pair<std::string, std::string>> datasets;  // (name, goal)
-  std::function<void(const proto::Config&)> check;           // the method's other fields
+  std::function<void(const proto::Config&)> check;            // the method's other fields
 };
 
 const std::vector<MethodConfig>& method_configs() {
@@ -216,7 +218,8 @@ const std::vector<MethodConfig>& method_configs() {
        {{"demo_lang", "lang_scratch"}},
        [](const proto::Config& c) {
          EXPECT_EQ(c.collect().mode(), "demos");
-         EXPECT_EQ(c.collect().out_dir(), c.replay().demo_dir()) << "collect --config langbc writes the demos it trains on";
+         EXPECT_EQ(c.collect().out_dir(), c.replay().demo_dir())
+             << "collect --config langbc writes the demos it trains on";
          EXPECT_EQ(c.train().datasets(0).windows(), "demos");
        }},
       {"restricted",
@@ -229,7 +232,9 @@ const std::vector<MethodConfig>& method_configs() {
        [](const proto::Config&) {}},
       {"mcil",
        {"name", "train.checkpoint_dir", "train.datasets"},
-       {{"play_goal", "state"}, {"play_lang", "lang_scratch"}, {"play_lang_pretrained", "lang_pretrained"},
+       {{"play_goal", "state"},
+        {"play_lang", "lang_scratch"},
+        {"play_lang_pretrained", "lang_pretrained"},
         {"demo_task", "task_id"}},
        [](const proto::Config& c) { EXPECT_EQ(c.train().datasets(3).windows(), "demos"); }},
   };
@@ -249,12 +254,14 @@ TEST(ConfigBase, EachMethodConfigIsCpuPlusTheFieldsOfItsMethod) {
   for (const MethodConfig& m : method_configs()) {
     SCOPED_TRACE(m.name);
     const auto names = embedded_config_names();
-    ASSERT_NE(std::find(names.begin(), names.end(), m.name), names.end()) << "configs/" << m.name << ".pbtxt is not embedded";
+    ASSERT_NE(std::find(names.begin(), names.end(), m.name), names.end())
+        << "configs/" << m.name << ".pbtxt is not embedded";
     proto::Config c;
     ASSERT_NO_THROW(c = load_config(m.name));
     EXPECT_EQ(c.name(), m.name);
     EXPECT_FALSE(c.has_base()) << "the loaded config is the whole effective config";
-    EXPECT_EQ(differences_except(cpu, c, m.fields), "") << "configs/" << m.name << ".pbtxt differs from cpu beyond its method";
+    EXPECT_EQ(differences_except(cpu, c, m.fields), "")
+        << "configs/" << m.name << ".pbtxt differs from cpu beyond its method";
     ASSERT_EQ(datasets_of(c), m.datasets) << "replaced, not appended to cpu's";
     EXPECT_EQ(c.train().checkpoint_dir(), "runs/" + m.name + "/ckpt");
     EXPECT_EQ(c.train().steps(), cpu.train().steps()) << "the same step budget as the default";
@@ -269,7 +276,8 @@ TEST(ConfigBase, EachMethodConfigIsCpuPlusTheFieldsOfItsMethod) {
 }
 
 struct BaseFiles : ::testing::Test {
-  std::filesystem::path dir = std::filesystem::temp_directory_path() / ("mcil_config_base_" + std::to_string(::getpid()));
+  std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("mcil_config_base_" + std::to_string(::getpid()));
   void SetUp() override { std::filesystem::create_directories(dir); }
   void TearDown() override { std::filesystem::remove_all(dir); }
   std::string write(const std::string& name, const std::string& text) {
@@ -363,11 +371,11 @@ TEST_F(BaseFiles, BasesChainAndOverridesApplyAfterTheMerge) {
   const std::string leaf = write("sub/leaf.pbtxt", "base: \"../mid.pbtxt\"\nname: \"leaf\"\nmodel { plan_dim: 8 }\n");
   const proto::Config c = load_config(leaf, {"train.steps=50"});
   EXPECT_EQ(c.name(), "leaf");
-  EXPECT_EQ(c.model().plan_dim(), 8);                        // leaf
-  EXPECT_EQ(c.model().rnn_hidden(), 128);                    // mid
-  EXPECT_EQ(c.lang().encoder(), "pretrained");               // transfer
-  EXPECT_EQ(c.model().control_stride(), 3);                  // cpu
-  EXPECT_EQ(c.train().steps(), 50);                          // --set over all of them
+  EXPECT_EQ(c.model().plan_dim(), 8);           // leaf
+  EXPECT_EQ(c.model().rnn_hidden(), 128);       // mid
+  EXPECT_EQ(c.lang().encoder(), "pretrained");  // transfer
+  EXPECT_EQ(c.model().control_stride(), 3);     // cpu
+  EXPECT_EQ(c.train().steps(), 50);             // --set over all of them
   EXPECT_EQ(datasets_of(c), datasets_of(load_config("transfer")));
   EXPECT_EQ(load_config("transfer", {"lang.encoder=scratch"}).lang().encoder(), "scratch");
 }

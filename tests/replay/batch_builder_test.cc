@@ -16,8 +16,8 @@
 #include <set>
 
 #include "lang/phrases.h"
-#include "proto/config.h"
 #include "model/model.h"
+#include "proto/config.h"
 #include "replay/annotations.h"
 #include "sim/env.h"
 #include "tests/common/temp_dir.h"
@@ -34,7 +34,8 @@ struct TempDir : mcil::testing::TempDir {
 // state[10] holds a frame id unique over every shard of a test: a batch row names its frames.
 constexpr int kIdDim = 10;
 
-void write_shard(const std::string& path, const std::vector<int>& lengths, float id0, const std::vector<proto::Episode>& metas) {
+void write_shard(const std::string& path, const std::vector<int>& lengths, float id0,
+                 const std::vector<proto::Episode>& metas) {
   ShardWriter w(path, 0);
   float s[kShardStateDim], a[kShardActionDim];
   float id = id0;
@@ -102,7 +103,8 @@ struct Data {
     const std::vector<int> dl = {40, 55, 70, 48, 63, 41};
     write_shard(demos + "/demo-open_drawer-000.shard", {dl[0], dl[1]}, 10000,
                 {demo_meta("open_drawer", 0), demo_meta("open_drawer", 1)});
-    write_shard(demos + "/demo-push_red-000.shard", {dl[2], dl[3]}, 20000, {demo_meta("push_red", 0), demo_meta("push_red", 1)});
+    write_shard(demos + "/demo-push_red-000.shard", {dl[2], dl[3]}, 20000,
+                {demo_meta("push_red", 0), demo_meta("push_red", 1)});
     write_shard(demos + "/demo-grasp_lift-000.shard", {dl[4], dl[5]}, 30000,
                 {demo_meta("grasp_lift", 0), demo_meta("grasp_lift", 1)});
     for (int n : dl) demo_frames += n;
@@ -199,7 +201,8 @@ TEST(BatchBuilder, LangPretrainedGoalIsTheEmbeddingOfEachWindowsInstruction) {
 TEST(BatchBuilder, DemoLangPairsEachDemoWithATrainingPhrasingOfItsTask) {
   Data data;
   FakeEncoder enc;
-  const proto::Config cfg = data.config({{"lang_pretrained", "demos"}, {"task_id", "demos"}, {"lang_scratch", "demos"}});
+  const proto::Config cfg =
+      data.config({{"lang_pretrained", "demos"}, {"task_id", "demos"}, {"lang_scratch", "demos"}});
   const lang::Tokenizer tok = training_tokenizer(cfg);
   BatchBuilder bb(cfg, &tok, 9, 1, &enc);
   EXPECT_EQ(bb.num_frames(0), data.demo_frames);
@@ -218,8 +221,8 @@ TEST(BatchBuilder, DemoLangPairsEachDemoWithATrainingPhrasingOfItsTask) {
     const auto task = sim::task_from_name(set.episode_meta(e).task());
     ASSERT_TRUE(task);
     const auto& train = pb.train(*task);
-    EXPECT_TRUE(std::binary_search(train.begin(), train.end(), text)) << "'" << text << "' is no training phrasing of "
-                                                                      << set.episode_meta(e).task();
+    EXPECT_TRUE(std::binary_search(train.begin(), train.end(), text))
+        << "'" << text << "' is no training phrasing of " << set.episode_meta(e).task();
   }
   const int B = 16, T = cfg.train().window_max();
   model::Batch b, t, s;
@@ -279,7 +282,9 @@ TEST(BatchBuilder, RestrictedPlayDrawsFromAFixedSubsampleOfTheDemoSetsSize) {
         const float* st = &x.states[size_t(r) * T * model::kStateDim];
         for (int t = 0; t < x.lengths[r]; ++t) {
           frames.insert(st[size_t(t) * model::kStateDim + kIdDim]);
-          if (t) ASSERT_EQ(st[size_t(t) * model::kStateDim + kIdDim], st[size_t(t - 1) * model::kStateDim + kIdDim] + 1);
+          if (t) {
+            ASSERT_EQ(st[size_t(t) * model::kStateDim + kIdDim], st[size_t(t - 1) * model::kStateDim + kIdDim] + 1);
+          }
         }
       }
     }
@@ -344,9 +349,11 @@ TEST(BatchBuilder, ControlStrideTakesEveryNthFrameAndTheLastActionBeforeTheNext)
             telling += first[j] != want[j];
           }
         }
-        if (k == 0)
-          for (int i = 0; i < model::kStateDim; ++i)
+        if (k == 0) {
+          for (int i = 0; i < model::kStateDim; ++i) {
             ASSERT_EQ(x.goal_states[size_t(r) * model::kStateDim + i], st[size_t(L - 1) * model::kStateDim + i]);
+          }
+        }
       }
     }
   EXPECT_GT(lengths.size(), 5u) << "window lengths vary";
@@ -374,7 +381,7 @@ TEST(BatchBuilder, PixelObservationsComeFromTheShardsImages) {
       st[kIdDim] = float(t);
       for (int i = 0; i < kShardActionDim; ++i) a[i] = st[i];
       for (size_t i = 0; i < F; ++i) px[i] = uint8_t((t * 7 + int(i)) % 251);  // frame t's image,
-      px[0] = uint8_t(t % 256), px[1] = uint8_t(t / 256);                     // named by its first 2 bytes
+      px[0] = uint8_t(t % 256), px[1] = uint8_t(t / 256);                      // named by its first 2 bytes
       w.add_frame(st, a, px.data());
     }
     w.end_episode(play_meta());
@@ -397,7 +404,8 @@ TEST(BatchBuilder, PixelObservationsComeFromTheShardsImages) {
     bb.build(0, 6, x);
     bb.set_step(4);
     bb.build(0, 6, y);
-    EXPECT_TRUE(x.pixels == y.pixels && x.proprio == y.proprio && x.goal_pixels == y.goal_pixels) << "a batch is a function of its step";
+    EXPECT_TRUE(x.pixels == y.pixels && x.proprio == y.proprio && x.goal_pixels == y.goal_pixels)
+        << "a batch is a function of its step";
     const int T = x.T;
     ASSERT_EQ(x.image_size, S);
     ASSERT_EQ(x.pixels.size(), size_t(6) * T * F);
@@ -412,9 +420,11 @@ TEST(BatchBuilder, PixelObservationsComeFromTheShardsImages) {
         const int fr = t0 + N * t;
         const uint8_t* img = &x.pixels[(size_t(r) * T + t) * F];
         ASSERT_EQ(img[0] + 256 * img[1], fr) << "row " << r << " step " << t;
-        for (size_t i = 2; i < F; i += 37) ASSERT_EQ(img[i], uint8_t((fr * 7 + int(i)) % 251)) << "row " << r << " step " << t;
+        for (size_t i = 2; i < F; i += 37)
+          ASSERT_EQ(img[i], uint8_t((fr * 7 + int(i)) % 251)) << "row " << r << " step " << t;
         for (int i = 0; i < model::kProprioDim; ++i)
-          ASSERT_FLOAT_EQ(x.proprio[(size_t(r) * T + t) * model::kProprioDim + i], 0.01f * float(i) + 0.001f * float(fr % 7));
+          ASSERT_FLOAT_EQ(x.proprio[(size_t(r) * T + t) * model::kProprioDim + i],
+                          0.01f * float(i) + 0.001f * float(fr % 7));
       }
       ASSERT_TRUE(std::equal(&x.goal_pixels[r * F], &x.goal_pixels[r * F] + F, &x.pixels[(size_t(r) * T + L - 1) * F]));
       ASSERT_TRUE(std::equal(&x.goal_proprio[size_t(r) * 8], &x.goal_proprio[size_t(r) * 8] + 8,
@@ -441,7 +451,8 @@ TEST(BatchBuilder, PixelObservationsComeFromTheShardsImages) {
   no_pixels.mutable_replay()->set_play_dir(data.play);
   EXPECT_NE(message(no_pixels).find("holds no pixels"), std::string::npos) << message(no_pixels);
   proto::Config image_goal_state_model = data.config({{"image", "play"}});
-  EXPECT_NE(message(image_goal_state_model).find("needs model.obs"), std::string::npos) << message(image_goal_state_model);
+  EXPECT_NE(message(image_goal_state_model).find("needs model.obs"), std::string::npos)
+      << message(image_goal_state_model);
 }
 
 // label_balance: 27 annotations of one label, 3 of another. As annotated (0) the rare label is
@@ -467,7 +478,8 @@ TEST(BatchBuilder, LabelBalanceDrawsRareLabelsAsOftenAsAsked) {
     for (int step = 0; step < steps; ++step) {
       bb.set_step(step);
       bb.build(0, B, b);
-      for (int r = 0; r < B; ++r) rare += std::equal(rare_row.begin(), rare_row.end(), b.lang_embed.begin() + size_t(r) * 512);
+      for (int r = 0; r < B; ++r)
+        rare += std::equal(rare_row.begin(), rare_row.end(), b.lang_embed.begin() + size_t(r) * 512);
     }
     return double(rare) / (B * steps);
   };
@@ -684,9 +696,10 @@ TEST(BatchBuilder, DataNeedsOfEveryMethodConfigFollowItsDatasetsWindows) {
     const char* config;
     bool play, annotations, demos;
   };
-  for (const Want& w : {Want{"cpu", true, true, false}, Want{"transfer", true, true, false}, Want{"lfp", true, false, false},
-                        Want{"langbc", false, false, true}, Want{"restricted", true, true, true},
-                        Want{"mcil", true, true, true}, Want{"paper", true, true, false}}) {
+  for (const Want& w :
+       {Want{"cpu", true, true, false}, Want{"transfer", true, true, false}, Want{"lfp", true, false, false},
+        Want{"langbc", false, false, true}, Want{"restricted", true, true, true}, Want{"mcil", true, true, true},
+        Want{"paper", true, true, false}}) {
     SCOPED_TRACE(w.config);
     const DataNeeds n = data_needs(load_config(w.config));
     EXPECT_EQ(n.play, w.play);

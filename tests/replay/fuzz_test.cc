@@ -2,6 +2,8 @@
 // crafted values (headers and payloads re-checksummed, so the checks behind the checksum are
 // reached too), random truncations and random bit flips. Every case either opens with
 // consistent contents or throws the reader's error naming the file; none crashes.
+#include "tests/common/fuzz.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -16,7 +18,6 @@
 #include "common/checksum.h"
 #include "replay/annotations.h"
 #include "replay/shard.h"
-#include "tests/common/fuzz.h"
 #include "tests/common/temp_dir.h"
 
 namespace mcil::replay {
@@ -27,8 +28,8 @@ using mcil::testing::damaged;
 using mcil::testing::with_field;
 using mcil::testing::write_raw;
 
-constexpr size_t kFooter = 32;         // replay/shard.cc: u64 header offset, u32 size, u32 crc, u32 version, ...
-constexpr size_t kAnnoPreamble = 24;   // replay/annotations.cc: magic, u32 version, u32 crc, u64 size
+constexpr size_t kFooter = 32;        // replay/shard.cc: u64 header offset, u32 size, u32 crc, u32 version, ...
+constexpr size_t kAnnoPreamble = 24;  // replay/annotations.cc: magic, u32 version, u32 crc, u64 size
 constexpr int kImage = 4;
 constexpr int kRandomCases = 3000;
 

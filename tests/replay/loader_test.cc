@@ -5,6 +5,8 @@
 // restarted with the same id and seed sends new batches (its restart nonce seeds them), not the
 // ones it sent before; `mcil learn --loaders 2` trains a few steps from two loader processes and
 // finishes; SIGTERM stops two learner ranks together while one of them waits for its loader.
+#include "replay/loader.h"
+
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/prctl.h>
@@ -29,7 +31,6 @@
 #include "net/wire.h"
 #include "proto/config.h"
 #include "replay/batch_builder.h"
-#include "replay/loader.h"
 #include "tests/common/processes.h"
 
 namespace fs = std::filesystem;
@@ -49,7 +50,8 @@ std::string slurp(const std::string& path) {
 }
 
 int sh(const std::string& cmd, std::string* out = nullptr) {
-  const std::string log = (fs::temp_directory_path() / ("mcil-loader-test-" + std::to_string(getpid()) + ".log")).string();
+  const std::string log =
+      (fs::temp_directory_path() / ("mcil-loader-test-" + std::to_string(getpid()) + ".log")).string();
   const int rc = std::system((cmd + " > " + log + " 2>&1").c_str());
   if (out) *out = slurp(log);
   fs::remove(log);
@@ -114,8 +116,8 @@ class Loader : public ::testing::Test {
   // ipc endpoints named by this process's pid: no port shared with any other test
   static std::string endpoint(const std::string& what) { return "ipc:///tmp/" + endpoint_stem() + "-" + what; }
   static std::vector<std::string> sets(const std::string& ep) {
-    return {"model.mlp_hidden=32", "model.rnn_hidden=32", "train.batch_sequences=4", "net.batch_endpoint=" + ep,
-            "net.peer_timeout_ms=500", "net.heartbeat_ms=100"};
+    return {"model.mlp_hidden=32",      "model.rnn_hidden=32",     "train.batch_sequences=4",
+            "net.batch_endpoint=" + ep, "net.peer_timeout_ms=500", "net.heartbeat_ms=100"};
   }
   static std::string set_flags(const std::string& ep) {
     std::string s;
@@ -221,10 +223,10 @@ TEST_F(Loader, FeedDropsBatchesTheModelCannotTake) {
 
 TEST_F(Loader, BadInputIsRefusedWithAMessage) {
   std::string out;
-  EXPECT_NE(sh(kMcil + " loader --play " + (root_ / "nope").string() + " --annotations " + ann() +
-                   set_flags(endpoint("bad")),
-               &out),
-            0);
+  EXPECT_NE(
+      sh(kMcil + " loader --play " + (root_ / "nope").string() + " --annotations " + ann() + set_flags(endpoint("bad")),
+         &out),
+      0);
   EXPECT_NE(out.find("nope"), std::string::npos) << out;
   EXPECT_NE(sh(kMcil + " loader --loader-id -1 --play " + play() + " --annotations " + ann(), &out), 0);
   EXPECT_NE(out.find("--loader-id"), std::string::npos) << out;
@@ -383,10 +385,10 @@ TEST_F(Loader, LearnFromTwoLoadersFinishes) {
   const std::string log1 = (root_ / "l1.log").string(), log2 = (root_ / "l2.log").string(),
                     llog = (root_ / "learn.log").string();
   pid_t a = spawn(loader_cmd(ep, 1), log1), b = spawn(loader_cmd(ep, 2), log2);
-  const pid_t learner = spawn(kMcil + " learn --loaders 2 --play " + play() + " --annotations " + ann() +
-                                  " --checkpoint-dir " + ck + " --steps 12 --checkpoint-every 6 --log-every 4 --threads 1" +
-                                  set_flags(ep),
-                              llog);
+  const pid_t learner =
+      spawn(kMcil + " learn --loaders 2 --play " + play() + " --annotations " + ann() + " --checkpoint-dir " + ck +
+                " --steps 12 --checkpoint-every 6 --log-every 4 --threads 1" + set_flags(ep),
+            llog);
   const int rc = wait_for(learner, 90000ms);
   if (rc < 0) kill_and_reap(learner);
   kill(a, SIGTERM);
@@ -432,15 +434,15 @@ TEST_F(Loader, SigtermStopsTwoRanksWhileOneWaitsForItsLoader) {
                     llog = (root_ / "ranks.log").string();
   // each loader sees one rank: loader 1 rank 0's endpoint, loader 2 rank 1's
   const pid_t a = spawn(loader_cmd(ep, 1, "--set net.learner_ranks=1"), log0);
-  const pid_t b = spawn(loader_cmd(ep, 2, "--set net.learner_ranks=1 --set net.batch_endpoint=" + net::rank_endpoint(ep, 1)),
-                        log1);
-  const pid_t learner =
-      spawn("env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
-            "mpirun --oversubscribe -np 2 " +
-                kMcil + " learn --loaders 1 --play " + play() + " --annotations " + ann() + " --checkpoint-dir " + ck +
-                " --steps 1000000 --checkpoint-every 1000000 --log-every 2 --threads 1" + set_flags(ep) +
-                " --set net.learner_ranks=2",
-            llog);
+  const pid_t b =
+      spawn(loader_cmd(ep, 2, "--set net.learner_ranks=1 --set net.batch_endpoint=" + net::rank_endpoint(ep, 1)), log1);
+  const pid_t learner = spawn(
+      "env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
+      "mpirun --oversubscribe -np 2 " +
+          kMcil + " learn --loaders 1 --play " + play() + " --annotations " + ann() + " --checkpoint-dir " + ck +
+          " --steps 1000000 --checkpoint-every 1000000 --log-every 2 --threads 1" + set_flags(ep) +
+          " --set net.learner_ranks=2",
+      llog);
   bool reaped = false;  // mpirun waited for: its pid may be another process's by now
   const auto stop_all = [&] {
     for (pid_t p : mcil::testing::pids_with_arg(ck, "learn")) kill(p, SIGKILL);

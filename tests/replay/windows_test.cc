@@ -84,7 +84,9 @@ TEST(Windows, EpisodeDrawWeighsEpisodesAlikeAndTakesShortOnesWhole) {
     ++per_episode[w.episode];
     ASSERT_GE(w.start, 0);
     ASSERT_LE(w.start + w.length, frames[size_t(w.episode)]) << "window leaves episode " << w.episode;
-    if (w.episode == 1) ASSERT_EQ(std::tie(w.start, w.length), std::make_tuple(0, 10)) << "a short episode is taken whole";
+    if (w.episode == 1) {
+      ASSERT_EQ(std::tie(w.start, w.length), std::make_tuple(0, 10)) << "a short episode is taken whole";
+    }
     if (w.episode == 0) ++lengths_of_0[w.length];
     if (w.episode == 3) ++lengths_of_3[w.length];
   }
@@ -94,7 +96,8 @@ TEST(Windows, EpisodeDrawWeighsEpisodesAlikeAndTakesShortOnesWhole) {
   for (auto& [l, c] : lengths_of_0) EXPECT_NEAR(double(c) / per_episode[0], 1.0 / 5, 0.02) << l;
   ASSERT_EQ(lengths_of_3.size(), 3u);  // 16..18: no longer window fits 18 frames
   EXPECT_THROW(ws.at(0), std::logic_error);
-  EXPECT_THROW(WindowSampler(std::vector<int32_t>{0, 0}, 16, 20, 5, WindowSampler::Draw::kEpisode), std::invalid_argument);
+  EXPECT_THROW(WindowSampler(std::vector<int32_t>{0, 0}, 16, 20, 5, WindowSampler::Draw::kEpisode),
+               std::invalid_argument);
 }
 
 TEST(Windows, DistinctSampleHasNoRepeats) {

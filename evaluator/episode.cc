@@ -22,6 +22,8 @@ const char* method_name(Method m) {
       return "pretrained";
     case Method::kGoalState:
       return "goal_state";
+    case Method::kPosterior:
+      return "posterior";
     case Method::kTaskId:
       return "task_id";
     case Method::kScripted:
@@ -31,9 +33,11 @@ const char* method_name(Method m) {
 }
 
 Method method_from_name(const std::string& s) {
-  for (Method m : {Method::kLang, Method::kPretrained, Method::kGoalState, Method::kTaskId, Method::kScripted})
+  for (Method m :
+       {Method::kLang, Method::kPretrained, Method::kGoalState, Method::kPosterior, Method::kTaskId, Method::kScripted})
     if (s == method_name(m)) return m;
-  throw std::invalid_argument("unknown method '" + s + "' (lang, pretrained, goal_state, task_id, scripted)");
+  throw std::invalid_argument("unknown method '" + s +
+                              "' (lang, pretrained, goal_state, posterior, task_id, scripted)");
 }
 
 Method default_method(const model::ModelDims& d) {
@@ -226,8 +230,8 @@ class PolicyAgent : public Agent {
       : tm_(tm),
         method_(method),
         emb_(emb),
-        policy_(*tm.model, model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi),
-                policy_options(tm.cfg)) {
+        quantizer_(model::action_quantizer(tm.cfg.model(), sim::action_bounds().lo, sim::action_bounds().hi)),
+        policy_(*tm.model, quantizer_, policy_options(tm.cfg)) {
     const auto& d = tm.model->dims();
     auto need = [&](model::GoalKind k, const char* what) {
       if (!d.has_goal[static_cast<int>(k)])
@@ -242,8 +246,10 @@ class PolicyAgent : public Agent {
       if (!emb_) throw std::invalid_argument("method pretrained: no sentence embeddings given");
     } else if (method == Method::kTaskId) {
       need(model::GoalKind::kTaskId, "task id");
-    } else if (method == Method::kGoalState) {
-      if (d.pixels) throw std::invalid_argument("method goal_state: pixel models take goal images (not done yet)");
+    } else if (method == Method::kGoalState || method == Method::kPosterior) {
+      if (d.pixels)
+        throw std::invalid_argument(std::string("method ") + method_name(method) +
+                                    ": pixel models take goal images (not done yet)");
       proto::SimConfig sc = tm.cfg.sim();
       sc.set_pixels(false);
       demo_env_ = std::make_unique<sim::Env>(scene, sc);
@@ -274,19 +280,15 @@ class PolicyAgent : public Agent {
       case Method::kTaskId:
         policy_.set_goal_task(static_cast<int>(task));
         break;
-      case Method::kGoalState: {
-        // the goal a test demonstration would show: the scripted skill's end state from here, at
-        // the tempo of the play the model learned from.
-        demo_env_->pose(start);
-        auto skill = actors::make_skill(task, rng_(), tm_.cfg.collect().play_speed());
-        float s[sim::kStateDim], a[sim::kActionDim];
-        for (int t = 0; t < 300; ++t) {
-          demo_env_->state(s);
-          if (!skill->act(s, a)) break;
-          demo_env_->step(a);
-        }
-        demo_env_->state(goal_);
-        policy_.set_goal_state(goal_);
+      case Method::kGoalState:
+      case Method::kPosterior: {
+        run_demonstration(*demo_env_, task, rng_(), tm_.cfg.collect().play_speed(), start,
+                          method_ == Method::kPosterior ? &quantizer_ : nullptr,
+                          std::max(1, tm_.cfg.model().control_stride()), tm_.cfg.train().window_max(), &demo_);
+        if (demo_.steps() == 0)  // goal_state, or a demonstration shorter than one policy step
+          policy_.set_goal_state(demo_.end19);
+        else
+          policy_.set_goal_demo(demo_.end19, demo_.states.data(), demo_.bins.data(), demo_.steps());
         break;
       }
       case Method::kScripted:
@@ -309,14 +311,40 @@ class PolicyAgent : public Agent {
   const TrainedModel& tm_;
   Method method_;
   const EmbeddingTable* emb_;
+  model::ActionQuantizer quantizer_;
   model::Policy policy_;
   std::unique_ptr<sim::Env> demo_env_;
+  Demonstration demo_;
   std::vector<int32_t> tokens_;
   sim::Rng rng_;
-  float goal_[sim::kStateDim] = {};
 };
 
 }  // namespace
+
+void run_demonstration(sim::Env& env, Task task, uint64_t skill_seed, float speed, const float* start19,
+                       const model::ActionQuantizer* record, int stride, int window_max, Demonstration* out) {
+  env.pose(start19);
+  auto skill = actors::make_skill(task, skill_seed, speed);
+  out->states.clear();
+  out->bins.clear();
+  const size_t max_bins = static_cast<size_t>(std::max(0, window_max)) * sim::kActionDim;
+  float s[sim::kStateDim], a[sim::kActionDim];
+  int32_t bins[sim::kActionDim];
+  for (int t = 0; t < 300; ++t) {
+    env.state(s);
+    if (!skill->act(s, a)) break;
+    if (record && out->bins.size() < max_bins) {
+      if (t % stride == 0) out->states.insert(out->states.end(), s, s + sim::kStateDim);
+      if (t % stride == stride - 1) {
+        record->quantize(a, out->states.data() + out->states.size() - sim::kStateDim, bins);
+        out->bins.insert(out->bins.end(), bins, bins + sim::kActionDim);
+      }
+    }
+    env.step(a);
+  }
+  env.state(out->end19);
+  out->states.resize(size_t(out->steps()) * sim::kStateDim);  // whole steps only
+}
 
 std::unique_ptr<Agent> make_scripted_agent(float speed) { return std::make_unique<ScriptedAgent>(speed); }
 

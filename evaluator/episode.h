@@ -25,11 +25,13 @@ enum class Method {
   kLang,        // scratch subword tokens of the instruction (LangBC, LangLfP)
   kPretrained,  // a frozen sentence embedding of the instruction (TransferLangLfP)
   kGoalState,   // the final state of a scripted demonstration from the stage start (LfP)
+  kPosterior,   // diagnostic: that goal state, and the plan the posterior gives the demonstration
+                // itself instead of the prior's (model::Policy::set_goal_demo)
   kTaskId,      // the task id (a restricted baseline)
   kScripted,    // no model: the scripted skill of the task (evaluator sanity oracle)
 };
 const char* method_name(Method);
-// "lang", "pretrained", "goal_state", "task_id", "scripted"; throws std::invalid_argument.
+// "lang", "pretrained", "goal_state", "posterior", "task_id", "scripted"; throws std::invalid_argument.
 Method method_from_name(const std::string&);
 // the method a model was trained for: lang if it has a scratch language encoder, else
 // pretrained, else goal_state.
@@ -118,10 +120,26 @@ model::PolicyOptions policy_options(const proto::Config& cfg, uint64_t seed = 1)
 // instruction with no tokens becomes one space.
 void instruction_tokens(const lang::Tokenizer& tok, int vocab, const std::string& text, std::vector<int32_t>* ids);
 
+// the demonstration a test would show (goal_state, posterior): the scripted skill of `task` run in
+// `env` from `start19`, at `speed` (the tempo of the model's play), for at most 300 control steps.
+// end19 gets its final state; with record, states [T,19] and bins [T,8] get its first window_max
+// policy steps as a training window holds them (replay/batch_builder.cc: policy step t observes
+// recorded frame t*stride and acts with the action commanded on frame t*stride + stride - 1,
+// coded against the observed frame's pose; whole steps only, so T may be 0).
+struct Demonstration {
+  float end19[sim::kStateDim] = {};
+  std::vector<float> states;
+  std::vector<int32_t> bins;
+  int steps() const { return static_cast<int>(bins.size() / sim::kActionDim); }
+};
+void run_demonstration(sim::Env& env, sim::Task task, uint64_t skill_seed, float speed, const float* start19,
+                       const model::ActionQuantizer* record, int stride, int window_max, Demonstration* out);
+
 // a model::Policy over tm.model (which must outlive the agent) for `method`. kGoalState runs
 // the scripted skill in a private Env (from `scene`) from the stage start and uses its final
-// state. kPretrained needs `embeddings` (not owned). throws std::invalid_argument when the model
-// has no encoder for the method, or a kLang model has no tokenizer.
+// state; kPosterior also the posterior's plan of its window (model::Policy::set_goal_demo). kPretrained needs
+// `embeddings` (not owned). throws std::invalid_argument when the model has no encoder for the method, or a kLang model
+// has no tokenizer.
 std::unique_ptr<Agent> make_policy_agent(const TrainedModel& tm, Method method, std::shared_ptr<const sim::Scene> scene,
                                          const EmbeddingTable* embeddings);
 

@@ -212,7 +212,9 @@ int cmd_eval(int argc, char** argv) {
         "standard: the benchmark every reported figure uses (evaluator/benchmark.h: eval seeds 100/303/404/505/606, "
         "Multi-18 with the test and people's instructions, Chain-2/3/4 by the paper's protocol); it fixes the "
         "episodes, so --episodes-per-task, --chains, --chain-samples, --tasks, --instructions and --seed are refused");
-  f.add("method", "auto", "lang, pretrained, goal_state, task_id, scripted; auto: what the model was trained for");
+  f.add("method", "auto",
+        "lang, pretrained, goal_state, task_id, scripted; posterior (diagnostic: goal_state with the plan the "
+        "posterior gives the demonstration, not the prior's); auto: what the model was trained for");
   f.add("evaluators", "", "evaluator processes (default eval.evaluators)");
   f.add("episodes-per-task", "", "Multi-18 episodes per task (default eval.episodes_per_task; 0: no Multi-18)");
   f.add("chains", "", "chain lengths, e.g. 2,3,4 (default eval.chains)");

@@ -190,8 +190,8 @@ int cmd_interact(int argc, char** argv) {
   f.add("checkpoint", "",
         "model checkpoint (eval::save_trained_model layout; `mcil eval --untrained PATH` writes one)");
   f.add("method", "auto",
-        "lang, pretrained (free text), task_id, goal_state (the line is a task name); auto: what the model was trained "
-        "for");
+        "lang, pretrained (free text), task_id, goal_state, posterior (the line is a task name); auto: what the model "
+        "was trained for");
   f.add("steps", "240", "control steps per instruction (30 Hz: 240 = 8 s); on a terminal a new line interrupts");
   f.add("frames", "", "save PNG frames into this directory");
   f.add("frame-every", "10", "save one frame every N control steps");

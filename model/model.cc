@@ -72,6 +72,7 @@ ModelDims dims_from_config(const proto::Config& cfg) {
     }
   }
   d.beta = m.beta();
+  d.prior_plan_share = m.prior_plan_share();
   d.ls_min = m.log_scale_min();
   if (!(d.ls_min < 0) || !std::isfinite(d.ls_min))
     throw std::invalid_argument("model.log_scale_min " + std::to_string(d.ls_min) + " must be negative and finite");
@@ -528,6 +529,30 @@ void ModelT<F>::set_velocity(F* s_row, const float* pose, const float* prev_pose
     v[j] = prev_pose ? F(kVelocityGain) * (F(pose[j]) - F(prev_pose[j])) / sd[j] : F(0);
 }
 
+template <class F>
+void ModelT<F>::posterior(Workspace<F>& w, int B, int T, const int32_t* lens, const F* s, const F* acont) const {
+  const int N = B * T, S = d_.S(), P = d_.P, Hq = d_.post_H(), A = kActionDim;
+  nn::concat_forward<F>(w.xpost.data(), {{s, S}, {acont, A}}, N);
+  const int Lq = d_.post_layers;
+  for (int l = 0; l < Lq; ++l) {
+    const bool last = l == Lq - 1;
+    const F* in = l == 0 ? w.xpost.data() : w.pcat[l - 1].data();
+    const Lstm &Lf = post_f_[l], &Lb = post_b_[l];
+    const nn::LstmDims df{B, T, Lf.C, Hq, false}, db{B, T, Lb.C, Hq, true};
+    w.pf[l].resize(df);
+    w.pb[l].resize(db);
+    nn::lstm_forward<F>(w.pof[l].data(), last ? w.hnf.data() : nullptr, nullptr, w.pf[l], in, lens, (const F*)nullptr,
+                        (const F*)nullptr, p_.value(Lf.w_ih), p_.value(Lf.w_hh), p_.value(Lf.b), df);
+    nn::lstm_forward<F>(w.pob[l].data(), last ? w.hnb.data() : nullptr, nullptr, w.pb[l], in, lens, (const F*)nullptr,
+                        (const F*)nullptr, p_.value(Lb.w_ih), p_.value(Lb.w_hh), p_.value(Lb.b), db);
+    if (!last) nn::concat_forward<F>(w.pcat[l].data(), {{w.pof[l].data(), Hq}, {w.pob[l].data(), Hq}}, N);
+  }
+  // forward state after the last valid step, backward state after step 0
+  nn::concat_forward<F>(w.hq.data(), {{w.hnf.data(), Hq}, {w.hnb.data(), Hq}}, B);
+  nn::linear_forward(w.rawq.data(), w.hq.data(), p_.value(post_out_.w), p_.value(post_out_.b), B, 2 * Hq, 2 * P);
+  nn::gaussian_params_forward(w.muq.data(), w.sdq.data(), w.rawq.data(), B, P);
+}
+
 // ---- one dataset's LMP loss -----------------------------------------------------------------
 
 template <class F>
@@ -591,37 +616,19 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
     }
   }
 
-  // posterior q(z_p | s, a)
-  nn::concat_forward<F>(w.xpost.data(), {{s, S}, {w.acont.data(), A}}, N);
-  const int Lq = d_.post_layers;
-  for (int l = 0; l < Lq; ++l) {
-    const bool last = l == Lq - 1;
-    const F* in = l == 0 ? w.xpost.data() : w.pcat[l - 1].data();
-    const Lstm &Lf = post_f_[l], &Lb = post_b_[l];
-    const nn::LstmDims df{B, T, Lf.C, Hq, false}, db{B, T, Lb.C, Hq, true};
-    w.pf[l].resize(df);
-    w.pb[l].resize(db);
-    nn::lstm_forward<F>(w.pof[l].data(), last ? w.hnf.data() : nullptr, nullptr, w.pf[l], in, lens, (const F*)nullptr,
-                        (const F*)nullptr, p_.value(Lf.w_ih), p_.value(Lf.w_hh), p_.value(Lf.b), df);
-    nn::lstm_forward<F>(w.pob[l].data(), last ? w.hnb.data() : nullptr, nullptr, w.pb[l], in, lens, (const F*)nullptr,
-                        (const F*)nullptr, p_.value(Lb.w_ih), p_.value(Lb.w_hh), p_.value(Lb.b), db);
-    if (!last) nn::concat_forward<F>(w.pcat[l].data(), {{w.pof[l].data(), Hq}, {w.pob[l].data(), Hq}}, N);
-  }
-  // forward state after the last valid step, backward state after step 0
-  nn::concat_forward<F>(w.hq.data(), {{w.hnf.data(), Hq}, {w.hnb.data(), Hq}}, B);
-  nn::linear_forward(w.rawq.data(), w.hq.data(), p_.value(post_out_.w), p_.value(post_out_.b), B, 2 * Hq, 2 * P);
-  nn::gaussian_params_forward(w.muq.data(), w.sdq.data(), w.rawq.data(), B, P);
+  posterior(w, B, T, lens, s, w.acont.data());
 
   // prior p(z_p | s_0, z)
   for (int bb = 0; bb < B; ++bb) std::copy_n(s + size_t(bb) * T * S, S, w.s0.data() + size_t(bb) * S);
   prior(w, B, w.s0.data(), w.z.data(), w.mup.data(), w.sdp.data());
   const F* rawp = w.pacts[d_.prior_layers].data();
 
+  // the plan: rows [0, B - kp) from the posterior, the last kp from the prior (model.prior_plan_share)
   std::copy_n(eps, size_t(B) * P, w.eps.data());
-  if (plan_from_prior_ && !grad)
-    nn::gaussian_sample_forward(w.zp.data(), w.mup.data(), w.sdp.data(), w.eps.data(), size_t(B) * P);
-  else
-    nn::gaussian_sample_forward(w.zp.data(), w.muq.data(), w.sdq.data(), w.eps.data(), size_t(B) * P);
+  const int kp = plan_from_prior_ && !grad ? B : d_.prior_plan_rows(B);
+  const size_t nq = size_t(B - kp) * P, np = size_t(kp) * P;
+  nn::gaussian_sample_forward(w.zp.data(), w.muq.data(), w.sdq.data(), w.eps.data(), nq);
+  nn::gaussian_sample_forward(w.zp.data() + nq, w.mup.data() + nq, w.sdp.data() + nq, w.eps.data() + nq, np);
   nn::gaussian_kl_forward(w.kl.data(), w.muq.data(), w.sdq.data(), w.mup.data(), w.sdp.data(), B, P);
   double kl = 0;
   for (int bb = 0; bb < B; ++bb) kl += double(w.kl[bb]);
@@ -705,7 +712,8 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
   zero(w.dsdq, size_t(B) * P);
   zero(w.dmup, size_t(B) * P);
   zero(w.dsdp, size_t(B) * P);
-  nn::gaussian_sample_backward(w.dmuq.data(), w.dsdq.data(), w.dzp.data(), w.eps.data(), size_t(B) * P);
+  nn::gaussian_sample_backward(w.dmuq.data(), w.dsdq.data(), w.dzp.data(), w.eps.data(), nq);
+  nn::gaussian_sample_backward(w.dmup.data() + nq, w.dsdp.data() + nq, w.dzp.data() + nq, w.eps.data() + nq, np);
   for (int bb = 0; bb < B; ++bb) w.dkl[bb] = F(scale * d_.beta / B);
   nn::gaussian_kl_backward(w.dmuq.data(), w.dsdq.data(), w.dmup.data(), w.dsdp.data(), w.dkl.data(), w.muq.data(),
                            w.sdq.data(), w.mup.data(), w.sdp.data(), B, P);
@@ -721,6 +729,7 @@ double ModelT<F>::dataset_forward_backward(Workspace<F>& w, const Batch& b, cons
   zero(w.hnf, size_t(B) * Hq);
   zero(w.hnb, size_t(B) * Hq);
   nn::concat_backward<F>({{dhnf, Hq}, {dhnb, Hq}}, w.dhq.data(), B);
+  const int Lq = d_.post_layers;
   for (int l = Lq - 1; l >= 0; --l) {
     const bool last = l == Lq - 1;
     const Lstm &Lf = post_f_[l], &Lb = post_b_[l];

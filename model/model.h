@@ -10,6 +10,7 @@
 // 64+8 pixels), G latent goal, P plan, Hm MLP width, Hr LSTM width, A = 8 action dims,
 // M mixture components, NB bins, L tokens, E token embedding width.
 #pragma once
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -30,6 +31,9 @@ struct ModelDims {
   float beta = 0.01f;
   double ls_min = -7.0;  // model.log_scale_min: the mixture components' log-scale floor
   int post_layers = 1, prior_layers = 2, policy_layers = 1, goal_layers = 2;
+  double prior_plan_share = 0;  // model.prior_plan_share: rows prior_plan_rows(B) act on the prior's plan
+  // the batch rows B - k .. B - 1 whose policy NLL takes the plan from the prior (k of B).
+  int prior_plan_rows(int B) const { return static_cast<int>(std::lround(prior_plan_share * B)); }
   int num_tasks = 18, vocab = 512;
   bool has_goal[kNumGoalKinds] = {true, false, false, false};  // encoders present (GoalKind)
   int max_B = 64, max_T = 32, max_L = 32;                      // initial workspace capacity
@@ -114,6 +118,10 @@ class ModelT {
   void encode_goal(Workspace<F>& w, const Batch& b, const F* sg, F* z) const;
   // prior p(z_p | s0, z): mu, sigma [B,P].
   void prior(Workspace<F>& w, int B, const F* s0, const F* z, F* mu, F* sigma) const;
+  // posterior q(z_p | s, a) of B windows of T steps, row b valid for lens[b] steps: perceived
+  // frames s [B*T,S] and actions in [-1,1] acont [B*T,8] (bin centres) → w.muq, w.sdq [B,P].
+  // w must hold B x T (Workspace::reserve); its LSTM activations stay in w for the backward.
+  void posterior(Workspace<F>& w, int B, int T, const int32_t* lens, const F* s, const F* acont) const;
   // one policy step for B rows: x [B, S+G+P] → mixture params [B, A*3M]; h, c [policy_layers,
   // B, Hr] carried in place (untouched by an MLP policy).
   void policy_step(Workspace<F>& w, int B, const F* x, F* h, F* c, F* mix) const;

@@ -64,6 +64,7 @@ void Policy::set_goal_tokens(const int32_t* ids, int n) {
   m_.encode_goal(*w_, goal_, nullptr, z_.data());
   has_goal_ = true;
   need_plan_ = true;
+  demo_plan_ = false;
 }
 
 void Policy::set_goal_embedding(const float* v) {
@@ -75,6 +76,7 @@ void Policy::set_goal_embedding(const float* v) {
   m_.encode_goal(*w_, goal_, nullptr, z_.data());
   has_goal_ = true;
   need_plan_ = true;
+  demo_plan_ = false;
 }
 
 void Policy::encode_obs_goal(const float* state19, const uint8_t* rgb, const float* proprio8) {
@@ -84,6 +86,7 @@ void Policy::encode_obs_goal(const float* state19, const uint8_t* rgb, const flo
   m_.encode_goal(*w_, goal_, sg.data(), z_.data());
   has_goal_ = true;
   need_plan_ = true;
+  demo_plan_ = false;
 }
 
 void Policy::set_goal_state(const float* state19) {
@@ -109,6 +112,32 @@ void Policy::set_goal_task(int task_id) {
   m_.encode_goal(*w_, goal_, nullptr, z_.data());
   has_goal_ = true;
   need_plan_ = true;
+  demo_plan_ = false;
+}
+
+void Policy::set_goal_demo(const float* goal_state19, const float* states, const int32_t* bins, int T) {
+  const ModelDims& d = m_.dims();
+  if (d.pixels) throw std::invalid_argument("set_goal_demo: the model takes pixel observations (state models only)");
+  if (T < 1) throw std::invalid_argument("set_goal_demo: a demonstration needs at least one policy step");
+  for (int i = 0; i < T * kActionDim; ++i)
+    if (bins[i] < 0 || bins[i] >= d.NB)
+      throw std::invalid_argument("set_goal_demo: action bin " + std::to_string(bins[i]) + " is outside 0.." +
+                                  std::to_string(d.NB - 1));
+  set_goal_state(goal_state19);
+  const int S = d.S();
+  w_->reserve(1, T, 1);
+  std::vector<float> s(size_t(T) * S), acont(size_t(T) * kActionDim);
+  m_.perceive(*w_, T, states, nullptr, nullptr, s.data());
+  for (int t = 0; t < T; ++t)
+    m_.set_velocity(s.data() + size_t(t) * S, states + size_t(t) * kStateDim,
+                    t > 0 ? states + size_t(t - 1) * kStateDim : nullptr);
+  for (int i = 0; i < T * kActionDim; ++i) acont[i] = float(nn::bin_center(bins[i], d.NB));
+  const int32_t len = T;
+  m_.posterior(*w_, 1, T, &len, s.data(), acont.data());
+  demo_mu_.assign(w_->muq.begin(), w_->muq.begin() + d.P);
+  demo_sd_.assign(w_->sdq.begin(), w_->sdq.begin() + d.P);
+  demo_plan_ = true;
+  have_prev_ = false;  // a window's first step has no velocity
 }
 
 void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8, float* action8) {
@@ -127,11 +156,16 @@ void Policy::act(const float* state19, const uint8_t* rgb, const float* proprio8
   m_.set_velocity(s_.data(), pose, have_prev_ ? prev_pose_ : nullptr);
   std::copy_n(pose, kProprioDim, prev_pose_);
   have_prev_ = true;
-  if (need_plan_ || since_plan_ >= opt_.replan_every) {
-    m_.prior(*w_, 1, s_.data(), z_.data(), mu_.data(), sd_.data());
+  if (need_plan_ || (!demo_plan_ && since_plan_ >= opt_.replan_every)) {
+    if (demo_plan_) {
+      std::copy(demo_mu_.begin(), demo_mu_.end(), mu_.begin());
+      std::copy(demo_sd_.begin(), demo_sd_.end(), sd_.begin());
+    } else {
+      m_.prior(*w_, 1, s_.data(), z_.data(), mu_.data(), sd_.data());
+    }
     const float temp = opt_.plan_temperature;
     for (int i = 0; i < d.P; ++i) zp_[i] = opt_.sample_plan ? mu_[i] + temp * sd_[i] * float(rng_.normal()) : mu_[i];
-    if (opt_.reset_on_replan) {
+    if (opt_.reset_on_replan || demo_plan_) {
       std::fill(h_.begin(), h_.end(), 0.f);
       std::fill(c_.begin(), c_.end(), 0.f);
     }

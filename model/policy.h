@@ -42,6 +42,13 @@ class Policy {
   void set_goal_state(const float* state19);                       // goal state (state obs)
   void set_goal_image(const uint8_t* rgb, const float* proprio8);  // goal image (pixel obs)
   void set_goal_task(int task_id);
+  // a diagnostic goal: the goal state, and the plan the posterior gives a demonstration of T policy
+  // steps (states [T,19], action bins [T,8] as a training window holds them) instead of the prior's,
+  // held for the whole goal as one training window (no replanning; the LSTM starts from zero and
+  // the velocity input at 0 at the goal's first act()). It tells whether a failure is the prior's plan or the policy's
+  // decoding
+  // (`mcil eval --method posterior`). State models only; T >= 1.
+  void set_goal_demo(const float* goal_state19, const float* states, const int32_t* bins, int T);
   bool has_goal() const { return has_goal_; }
 
   // zero the LSTM state and the step counter (new episode); the goal is kept.
@@ -80,7 +87,9 @@ class Policy {
   float held_[kActionDim] = {};
   float prev_pose_[kProprioDim] = {};  // model.velocity_input: the pose at the previous decision
   bool have_prev_ = false;
-  int hold_left_ = 0;  // act() calls left that return held_
+  int hold_left_ = 0;                     // act() calls left that return held_
+  std::vector<float> demo_mu_, demo_sd_;  // set_goal_demo: the posterior's plan distribution
+  bool demo_plan_ = false;                // the plan comes from demo_mu_/demo_sd_, once per goal
   bool has_goal_ = false, need_plan_ = true;
   int64_t steps_ = 0, plans_ = 0, since_plan_ = 0;
 };

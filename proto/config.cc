@@ -350,6 +350,7 @@ void validate_config(const proto::Config& c) {
   if (m.vocab_size() < 0 || m.vocab_size() > 100000)
     bad("model.vocab_size", "must be in 0..100000 (0: lang.vocab_size)");
   if (!(m.beta() >= 0)) bad("model.beta", "must be >= 0");
+  if (!(m.prior_plan_share() >= 0 && m.prior_plan_share() <= 1)) bad("model.prior_plan_share", "must be in [0, 1]");
   const auto& t = c.train();
   if (t.batch_sequences() <= 0) bad("train.batch_sequences", "must be positive");
   if (t.window_min() < 2) bad("train.window_min", "must be at least 2");

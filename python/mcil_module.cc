@@ -33,6 +33,7 @@
 #include "replay/annotations.h"
 #include "replay/shard.h"
 #include "sim/env.h"
+#include "sim/scene_facts.h"
 #include "sim/tasks.h"
 
 namespace py = pybind11;
@@ -118,9 +119,9 @@ py::dict observation_space() {
   float lo[sim::kStateDim], hi[sim::kStateDim];
   for (int i = 0; i < sim::kStateDim; ++i) lo[i] = -inf, hi[i] = inf;
   for (int i = 0; i < sim::kProprioDim; ++i) lo[i] = sim::kActionLo[i], hi[i] = sim::kActionHi[i];
-  lo[sim::kDoor] = 0.f, hi[sim::kDoor] = 0.20f;
-  lo[sim::kDrawer] = 0.f, hi[sim::kDrawer] = 0.25f;
-  for (int i = sim::kRed; i <= sim::kGreen; ++i) lo[i] = 0.f, hi[i] = 0.015f;
+  lo[sim::kDoor] = 0.f, hi[sim::kDoor] = sim::kDoorTravel;
+  lo[sim::kDrawer] = 0.f, hi[sim::kDrawer] = sim::kDrawerTravel;
+  for (int i = sim::kRed; i <= sim::kGreen; ++i) lo[i] = 0.f, hi[i] = sim::kButtonTravel;
   return space(lo, hi, sim::kStateDim);
 }
 

@@ -11,6 +11,7 @@
 #include <map>
 #include <set>
 
+#include "actors/skills.h"
 #include "common/atomic_file.h"
 #include "evaluator/benchmark.h"
 #include "evaluator/episode.h"
@@ -477,15 +478,69 @@ TEST(Runner, UntrainedPolicyRunsAndScoresLow) {
       Untrained::one_episode_each({Task::kOpenDrawer, Task::kGraspLift, Task::kRotateLeft, Task::kPushBlue});
   std::vector<StageResult> st;
   int ok = 0;
-  for (Method m : {Method::kLang, Method::kGoalState}) {
+  for (Method m : {Method::kLang, Method::kGoalState, Method::kPosterior}) {
     auto agent = make_policy_agent(tm, m, scene, nullptr);
     for (const auto& e : work) {
       run_episode(env, *agent, e, {60, 5}, st);
       ok += st[0].success;
     }
   }
-  EXPECT_LE(ok, 2);
+  EXPECT_LE(ok, 3);
   EXPECT_THROW(make_policy_agent(tm, Method::kPretrained, scene, nullptr), std::invalid_argument);
+  EXPECT_EQ(method_from_name("posterior"), Method::kPosterior);
+}
+
+// The posterior method's demonstration window is a training window: with control stride 3,
+// policy step t holds recorded frame 3t and the action commanded on frame 3t + 2, coded against
+// frame 3t's pose (a relative quantizer shows the pose used); at most window_max steps, whole steps
+// only; the end state is the skill's last. Without a quantizer nothing is recorded.
+// catches: actions coded against their own frame's pose, off-by-one frames, a window past window_max.
+TEST(Demonstration, RecordsAWindowAsTheBatchBuilderDoes) {
+  auto scene = sim::Scene::load_default();
+  sim::Env env(scene, proto::Config().sim());
+  sim::Rng rng(5);
+  float start[sim::kStateDim];
+  sim::sample_valid_start(Task::kOpenDrawer, rng, start);
+  // every frame of the same skill run by hand
+  std::vector<float> frames, actions;
+  {
+    env.pose(start);
+    auto skill = actors::make_skill(Task::kOpenDrawer, 11, 2.0f);
+    float s[sim::kStateDim], a[sim::kActionDim];
+    for (int t = 0; t < 300; ++t) {
+      env.state(s);
+      if (!skill->act(s, a)) break;
+      frames.insert(frames.end(), s, s + sim::kStateDim);
+      actions.insert(actions.end(), a, a + sim::kActionDim);
+      env.step(a);
+    }
+  }
+  const int F = static_cast<int>(actions.size() / sim::kActionDim);
+  ASSERT_GE(F, 30) << "the drawer skill should take a few dozen frames";
+  const auto& ab = sim::action_bounds();
+  const model::ActionQuantizer q =
+      model::ActionQuantizer::make_relative(model::kDefaultRelativeRange, ab.lo, ab.hi, 256);
+  for (int window_max : {4, 1000}) {
+    Demonstration d;
+    run_demonstration(env, Task::kOpenDrawer, 11, 2.0f, start, &q, 3, window_max, &d);
+    const int T = std::min(window_max, F / 3);
+    ASSERT_EQ(d.steps(), T) << "window_max " << window_max;
+    ASSERT_EQ(d.states.size(), size_t(T) * sim::kStateDim);
+    for (int t = 0; t < T; ++t) {
+      int32_t want[sim::kActionDim];
+      q.quantize(&actions[size_t(3 * t + 2) * sim::kActionDim], &frames[size_t(3 * t) * sim::kStateDim], want);
+      for (int k = 0; k < sim::kStateDim; ++k)
+        ASSERT_EQ(d.states[size_t(t) * sim::kStateDim + k], frames[size_t(3 * t) * sim::kStateDim + k]) << t;
+      for (int k = 0; k < sim::kActionDim; ++k) ASSERT_EQ(d.bins[size_t(t) * sim::kActionDim + k], want[k]) << t;
+    }
+    float end[sim::kStateDim];
+    env.state(end);
+    EXPECT_EQ(std::vector<float>(d.end19, d.end19 + sim::kStateDim), std::vector<float>(end, end + sim::kStateDim));
+  }
+  Demonstration none;
+  run_demonstration(env, Task::kOpenDrawer, 11, 2.0f, start, nullptr, 3, 32, &none);
+  EXPECT_EQ(none.steps(), 0);
+  EXPECT_TRUE(none.states.empty());
 }
 
 // An episode's plan and action noise come from its own seed: running another episode on the same

@@ -201,6 +201,13 @@ TEST_F(ModelGradcheck, MlpPolicy) {
   check_state_and_pixels([](ModelDims& d) { d.policy_mlp = true; }, 24);
 }
 
+// model.prior_plan_share: the last round(share * B) rows (1 of the 3 here) act on a plan sampled
+// from the prior, whose gradient reaches the prior's MLP and the goal encoders through the sample
+// as well as through the KL.
+TEST_F(ModelGradcheck, PriorPlanRows) {
+  check_state_and_pixels([](ModelDims& d) { d.prior_plan_share = 0.4; }, 24);
+}
+
 TEST_F(ModelGradcheck, LossIgnoresPadding) {
   // frames past a sequence's length must not change the loss or its gradient (LSTM and MLP policy)
   for (bool mlp : {false, true}) {

@@ -14,6 +14,7 @@
 #include "model/model.h"
 #include "model/policy.h"
 #include "model/synthetic.h"
+#include "nn/layers.h"
 #include "proto/config.h"
 #include "tests/model/test_util.h"
 
@@ -250,6 +251,66 @@ TEST_F(ModelTrain, PolicyGoalsReplanAndSwap) {
   const int32_t bad[1] = {d.vocab};
   EXPECT_THROW(a.set_goal_tokens(bad, 1), std::invalid_argument);
   EXPECT_THROW(a.set_goal_image(nullptr, nullptr), std::invalid_argument);
+}
+
+// set_goal_demo (`mcil eval --method posterior`): acting teacher-forced on the demonstration's own
+// states with its goal gives, step by step, the mixtures of the loss with the posterior's mean
+// plan (Model::plan_loss), one plan for the whole window however often the options replan; the
+// prior's mean plan gives another NLL (so the check can tell them apart). A later goal of another
+// kind replans as usual again.
+// catches: a plan from the prior, a replan or LSTM reset inside the demonstration, a posterior
+// that reads other frames than the loss's.
+TEST_F(ModelTrain, PolicyDemoGoalActsWithThePosteriorsPlanAsTheLossDoes) {
+  SyntheticOptions so;
+  so.episodes = 4;
+  so.window_min = 8, so.window_max = 12, so.episode_steps = 16;
+  SyntheticPlay play(so);
+  ModelDims d = small_dims(play.vocab());
+  d.has_goal[int(GoalKind::kObs)] = true;
+  Model m(d, 5);
+  Batch g;
+  nn::Rng rng(3);
+  play.sample_goal_batch(g, 1, rng);
+  const int L = g.lengths[0];
+  ASSERT_GE(L, 8);
+  LossTerms post, prior;
+  m.plan_loss(g, false, &post);
+  m.plan_loss(g, true, &prior);
+  const double tol = 1e-6 * std::fabs(post.nll);
+  ASSERT_GT(std::fabs(post.nll - prior.nll), 10 * tol) << "the posterior's and the prior's plans must differ";
+
+  PolicyOptions po;
+  po.replan_every = 2;
+  po.sample_plan = false, po.sample_action = false;
+  Policy pol(m, SyntheticPlay::quantizer(d.NB), po);
+  {  // another goal first: the LSTM state it leaves must not reach the demonstration's window
+    pol.set_goal_state(&g.states[size_t(L - 1) * kStateDim]);
+    float a[kActionDim];
+    for (int t = 0; t < 3; ++t) pol.act(&g.states[size_t(t) * kStateDim], nullptr, nullptr, a);
+  }
+  const int64_t plans_before = pol.plans();
+  pol.set_goal_demo(g.goal_states.data(), g.states.data(), g.actions.data(), L);
+  double nll = 0;
+  for (int t = 0; t < L; ++t) {
+    float a[kActionDim], lp[kActionDim];
+    pol.act(&g.states[size_t(t) * kStateDim], nullptr, nullptr, a);
+    nn::logistic_mixture_forward<float>(lp, pol.last_mixture(), &g.actions[size_t(t) * kActionDim], 1, kActionDim, d.M,
+                                        d.NB, d.ls_min);
+    for (float v : lp) nll -= v;
+  }
+  nll /= L;
+  EXPECT_NEAR(nll, post.nll, tol);
+  EXPECT_EQ(pol.plans(), plans_before + 1);
+
+  pol.set_goal_state(g.goal_states.data());
+  float a[kActionDim];
+  for (int t = 0; t < 3; ++t) pol.act(&g.states[0], nullptr, nullptr, a);
+  EXPECT_EQ(pol.plans(), plans_before + 3) << "a goal state replans every 2 steps again";
+
+  int32_t bad[kActionDim] = {};
+  bad[3] = d.NB;
+  EXPECT_THROW(pol.set_goal_demo(g.goal_states.data(), g.states.data(), bad, 1), std::invalid_argument);
+  EXPECT_THROW(pol.set_goal_demo(g.goal_states.data(), g.states.data(), g.actions.data(), 0), std::invalid_argument);
 }
 
 // control_stride 3: the model runs on calls 0, 3, 6, ... and the calls between repeat its action
